@@ -1,0 +1,30 @@
+# hshade: install, test, generate.
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+PYTEST := PYTHONWARNINGS=error $(PY) -m pytest
+
+.PHONY: install test test-slow accuracy verilog clean
+
+install: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $@
+
+test: install
+	$(PYTEST) -m "not slow"
+
+test-slow: install
+	$(PYTEST) -m slow
+
+accuracy: install
+	$(VENV)/bin/hshade accuracy
+
+verilog: install
+	mkdir -p build
+	for u in log2 exp2 divider power; do $(VENV)/bin/hshade generate --unit $$u -o build/$$u.v; done
+
+clean:
+	rm -rf build .pytest_cache

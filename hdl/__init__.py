@@ -1,0 +1,1 @@
+"""The Amaranth datapath of hshade, one block per module."""

@@ -1,0 +1,84 @@
+"""Log2 converter: fixed-point in, fixed-point log2 out."""
+
+from amaranth.hdl import Mux, Const, signed, unsigned
+
+from ..formats import Log2Config
+from .arith import leading_one, round_shift_right
+from .pipeline import StreamPipeline
+
+
+__all__ = ["LOG2_LATENCY", "log2_datapath", "Log2Unit"]
+
+#: Pipeline steps of :func:`log2_datapath`.
+LOG2_LATENCY = 4
+
+
+def log2_datapath(cfg, stage, x, *, name="log2"):
+    """log2 of ``x``, ``LOG2_LATENCY`` steps later: ``(value, zero)``.
+
+    1. leading-one detection e and normalization (the mantissa below the
+       leading one);
+    2. table read at the mantissa's top bits;
+    3. slope times the remaining mantissa bits;
+    4. base plus the rounded product, rounded off the guard bits, plus
+       ``e - frac_bits`` as the integer part. log2(0) gives ``zero`` and
+       the value ``cfg.log_zero``.
+    """
+    table = cfg.table
+    # 1
+    e = leading_one(x)
+    norm = (x << (cfg.width - 1 - e)[:max(1, (cfg.width - 1).bit_length())])[:cfg.mant_bits]
+    e1 = stage.reg(e, name=f"{name}_exp1", shape=range(cfg.width))
+    mant1 = stage.reg(norm, name=f"{name}_mant1")
+    zero1 = stage.reg(x == 0, name=f"{name}_zero1")
+    # 2
+    word = stage.lookup(table.words(), table.word_width, mant1[cfg.rem_bits:],
+                        name=f"{name}_table")
+    base2, slope2 = word[:table.base_width], word[table.base_width:]
+    rem2 = stage.reg(mant1[:cfg.rem_bits] if cfg.rem_bits else Const(0, 1), name=f"{name}_rem2")
+    e2 = stage.reg(e1, name=f"{name}_exp2")
+    zero2 = stage.reg(zero1, name=f"{name}_zero2")
+    # 3
+    prod3 = stage.reg(slope2 * rem2, name=f"{name}_prod3")
+    base3 = stage.reg(base2, name=f"{name}_base3")
+    e3 = stage.reg(e2, name=f"{name}_exp3")
+    zero3 = stage.reg(zero2, name=f"{name}_zero3")
+    # 4
+    frac = round_shift_right(base3 + round_shift_right(prod3, cfg.rem_bits), cfg.guard_bits)
+    value = ((e3 - cfg.frac_bits) << cfg.log_frac) + frac
+    value4 = stage.reg(Mux(zero3, cfg.log_zero, value), name=f"{name}_value",
+                       shape=signed(cfg.log_width))
+    return value4, stage.reg(zero3, name=f"{name}_zero")
+
+
+class Log2Unit(StreamPipeline):
+    """Fixed-point log2, one result per cycle.
+
+    Parameters (keyword-only; see :class:`hshade.formats.Log2Config`)
+    ----------
+    width, frac_bits : input format, unsigned
+    log_frac : fractional bits of the result
+    table_size : intervals of the mantissa table (a power of two)
+    guard_bits : extra fractional bits of the table
+
+    Members
+    -------
+    i : In(stream.Signature(unsigned(width)))
+    o : Out(stream.Signature(StructLayout({"value": signed(log_width), "zero": 1})))
+    """
+    def __init__(self, **params):
+        self.cfg = Log2Config(**params)
+        super().__init__(unsigned(self.cfg.width), self.out_layout(self.cfg))
+
+    @staticmethod
+    def out_layout(cfg):
+        from amaranth.lib.data import StructLayout
+        return StructLayout({"value": signed(cfg.log_width), "zero": 1})
+
+    @property
+    def latency(self):
+        return LOG2_LATENCY
+
+    def datapath(self, stage, x):
+        value, zero = log2_datapath(self.cfg, stage, x)
+        return {"value": value, "zero": zero}

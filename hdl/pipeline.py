@@ -1,0 +1,113 @@
+"""Pipeline plumbing shared by every datapath block.
+
+The arithmetic units are *global-stall* pipelines: every register of a unit
+moves on one enable, ``advance``. A stream-facing unit advances when its last
+stage is empty or its output is taken::
+
+    advance = ~o.valid | o.ready        i.ready = advance
+
+so one item enters and one leaves per cycle while the consumer is ready, and
+nothing moves (nothing is lost, nothing duplicated, the output payload holds)
+while it is not. Datapaths are written as functions of a :class:`Stage`
+builder, so a larger unit (the divider, the power unit, the light unit) can
+embed a smaller one's datapath under its own ``advance``.
+"""
+
+from amaranth.hdl import Module, Signal, Value
+from amaranth.lib import wiring, stream
+from amaranth.lib.memory import Memory
+from amaranth.lib.wiring import In, Out
+
+
+__all__ = ["Stage", "StreamPipeline"]
+
+
+class Stage:
+    """Builds registers that load on one enable.
+
+    Parameters
+    ----------
+    m : Module
+    advance : Value
+        The pipeline's enable.
+    """
+    def __init__(self, m, advance):
+        self.m = m
+        self.advance = advance
+        self._n_memories = 0
+
+    def reg(self, value, *, name, shape=None):
+        """A register loaded with ``value`` when the pipeline advances."""
+        value = Value.cast(value)
+        sig = Signal(shape if shape is not None else value.shape(), name=name)
+        with self.m.If(self.advance):
+            self.m.d.sync += sig.eq(value)
+        return sig
+
+    def delay(self, value, cycles, *, name):
+        """``value`` delayed by ``cycles`` pipeline steps."""
+        for i in range(cycles):
+            value = self.reg(value, name=f"{name}_d{i + 1}")
+        return value
+
+    def lookup(self, words, width, addr, *, name):
+        """A synchronous table read: ``words[addr]``, one step later.
+
+        The read port's enable is ``advance``, so the data holds while the
+        pipeline stalls, like every other register of it.
+        """
+        mem = Memory(shape=width, depth=len(words), init=words)
+        self.m.submodules[name] = mem
+        port = mem.read_port(domain="sync")
+        self.m.d.comb += [port.addr.eq(addr), port.en.eq(self.advance)]
+        return port.data
+
+
+class StreamPipeline(wiring.Component):
+    """Base of a fully pipelined unit with one stream in and one stream out.
+
+    A subclass passes its payload layouts and implements
+    :meth:`datapath`, which returns the output payload ``latency`` steps
+    after the input.
+
+    Members
+    -------
+    i : In(stream.Signature(in_layout))
+    o : Out(stream.Signature(out_layout))
+    """
+    def __init__(self, in_layout, out_layout):
+        super().__init__({
+            "i": In(stream.Signature(in_layout)),
+            "o": Out(stream.Signature(out_layout)),
+        })
+
+    @property
+    def latency(self):
+        """Cycles from an accepted input to its output, with no stall."""
+        raise NotImplementedError
+
+    #: Cycles between accepted inputs at full rate.
+    initiation_interval = 1
+
+    def datapath(self, stage, payload):
+        """Build the datapath; return the output payload (a Value, or a dict
+        of field values)."""
+        raise NotImplementedError
+
+    def elaborate(self, platform):
+        m = Module()
+        advance = Signal()
+        m.d.comb += advance.eq(~self.o.valid | self.o.ready)
+        stage = Stage(m, advance)
+
+        result = self.datapath(stage, self.i.payload)
+        if isinstance(result, dict):
+            m.d.comb += [self.o.payload[k].eq(v) for k, v in result.items()]
+        else:
+            m.d.comb += self.o.payload.eq(result)
+
+        valid = self.i.valid
+        for n in range(self.latency):
+            valid = stage.reg(valid, name=f"valid_{n + 1}")
+        m.d.comb += [self.o.valid.eq(valid), self.i.ready.eq(advance)]
+        return m

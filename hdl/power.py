@@ -1,0 +1,64 @@
+"""Log-space power: x^n = 2^(n * log2 x), for the specular term."""
+
+from amaranth.hdl import Mux, signed, unsigned
+from amaranth.lib.data import StructLayout
+
+from ..formats import PowerConfig, DOT
+from .exp2 import EXP2_LATENCY, exp2_datapath
+from .log2 import LOG2_LATENCY, log2_datapath
+from .pipeline import StreamPipeline
+
+
+__all__ = ["POWER_LATENCY", "power_datapath", "scale_log", "PowerUnit"]
+
+#: log2 x, times n, clamp, exp2.
+POWER_LATENCY = LOG2_LATENCY + 2 + EXP2_LATENCY
+
+
+def scale_log(cfg, stage, log_x, n, *, name):
+    """``max(n * min(log_x, 0), -exp_clamp)``, two steps later.
+
+    The product n * log2 x is this unit's own small multiplier
+    (``n_width`` by ``log_width`` bits), separate from the light unit's six.
+    """
+    log_x = Mux(log_x > 0, 0, log_x)          # x > 1 is taken as 1
+    scaled = stage.reg(n * log_x, name=f"{name}_scaled", shape=signed(cfg.scaled_width))
+    floor = -cfg.exp_clamp << cfg.log_frac
+    return stage.reg(Mux(scaled < floor, floor, scaled), name=f"{name}_clamped",
+                     shape=signed(cfg.exp2.in_width))
+
+
+def power_datapath(cfg, stage, x, n, *, name="pow"):
+    """x^n in the :data:`DOT` format, ``POWER_LATENCY`` steps later."""
+    log_x, zero = log2_datapath(cfg.log2, stage, x, name=f"{name}_log2")
+    n = stage.delay(n, LOG2_LATENCY, name=f"{name}_n")
+    y = scale_log(cfg, stage, log_x, n, name=name)
+    zero = stage.delay(zero, 2 + EXP2_LATENCY, name=f"{name}_zero")
+    value, _ = exp2_datapath(cfg.exp2, stage, y, name=f"{name}_exp2")
+    return Mux(zero, 0, value)
+
+
+class PowerUnit(StreamPipeline):
+    """x^n in log space, one result per cycle.
+
+    Parameters (keyword-only; see :class:`hshade.formats.PowerConfig`)
+    ----------
+    max_exponent : largest n (sets the width of the n field)
+    log_frac, table_size, mant_frac : the log2 and exp2 precision
+
+    Members
+    -------
+    i : In(stream.Signature(StructLayout({"x": DOT.shape, "n": unsigned(n_width)})))
+    o : Out(stream.Signature(DOT.shape))
+    """
+    def __init__(self, **params):
+        self.cfg = cfg = PowerConfig(**params)
+        super().__init__(StructLayout({"x": DOT.shape, "n": unsigned(cfg.n_width)}), DOT.shape)
+
+    @property
+    def latency(self):
+        return POWER_LATENCY
+
+    def datapath(self, stage, payload):
+        # the output Mux is not registered: it selects between a register and 0
+        return power_datapath(self.cfg, stage, payload.x, payload.n)

@@ -1,0 +1,439 @@
+"""Every number format, unit configuration and table of hshade, defined once.
+
+The RTL (:mod:`hshade.hdl`) and the model (:mod:`hshade.model`) both import
+this module, so the two can only disagree in arithmetic, never in a constant.
+
+Fixed-point convention: a value ``v`` in a format with ``frac_bits`` F is held
+as the integer ``raw = v * 2**F``. Rounding is always *half up*:
+``floor(v * 2**F + 1/2)``.
+"""
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+import math
+
+import numpy as np
+
+
+__all__ = [
+    "Fixed", "NORMAL", "DOT", "INTENSITY",
+    "Log2Config", "Exp2Config", "DividerConfig", "PowerConfig",
+    "InterpTable", "log2_table", "exp2_table", "signed_width",
+]
+
+
+def signed_width(lo, hi):
+    """Width of the narrowest two's complement integer holding ``lo..hi``."""
+    width = 1
+    while not (-(1 << (width - 1)) <= lo and hi < (1 << (width - 1))):
+        width += 1
+    return width
+
+
+def unsigned_width(hi):
+    return max(1, int(hi).bit_length())
+
+
+def _check_int(name, value, lo, hi=None):
+    """Raise a one-line ``TypeError``/``ValueError`` naming the bad parameter."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"{name} must be an integer, not {value!r}")
+    if value < lo or (hi is not None and value > hi):
+        bound = f"at least {lo}" if hi is None else f"from {lo} to {hi}"
+        raise ValueError(f"{name} must be {bound}, not {value}")
+
+
+def _check_pow2(name, value, lo, hi):
+    _check_int(name, value, lo, hi)
+    if value & (value - 1):
+        raise ValueError(f"{name} must be a power of two, not {value}")
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """A fixed-point number format: ``int_bits`` integer bits (not counting the
+    sign) and ``frac_bits`` fractional bits."""
+    name: str
+    signed: bool
+    int_bits: int
+    frac_bits: int
+
+    @property
+    def width(self):
+        return self.int_bits + self.frac_bits + self.signed
+
+    @property
+    def shape(self):
+        from amaranth.hdl import signed, unsigned
+        return (signed if self.signed else unsigned)(self.width)
+
+    @property
+    def one(self):
+        """The raw integer of 1.0."""
+        return 1 << self.frac_bits
+
+    @property
+    def raw_min(self):
+        return -(1 << (self.width - 1)) if self.signed else 0
+
+    @property
+    def raw_max(self):
+        return (1 << (self.width - 1)) - 1 if self.signed else (1 << self.width) - 1
+
+    def quantize(self, x):
+        """Round real values to raw integers (half up), saturating."""
+        raw = np.floor(np.asarray(x, dtype=np.float64) * self.one + 0.5)
+        return np.clip(raw, self.raw_min, self.raw_max).astype(np.int64)
+
+    def to_float(self, raw):
+        return np.asarray(raw, dtype=np.float64) / self.one
+
+
+#: A component of a normal vector (unit length has components in [-1, 1]).
+NORMAL = Fixed("normal", signed=True, int_bits=1, frac_bits=14)
+#: A clamped dot product, N.L or N.H, in [0, 2); also the power unit's in/out.
+DOT = Fixed("dot", signed=False, int_bits=1, frac_bits=15)
+#: One colour channel at the output of the shading module.
+INTENSITY = Fixed("intensity", signed=False, int_bits=0, frac_bits=8)
+
+
+# -- interpolated function tables -------------------------------------------
+
+@dataclass(frozen=True)
+class InterpTable:
+    """A piecewise-linear table of f(t), t in [0, 1), in ``size`` intervals.
+
+    Entry i holds ``base[i]`` (the value at the start of interval i, raised or
+    lowered by half the chord's deviation so the error is balanced, the
+    minimax line of that slope) and ``slope[i]`` (the chord's rise over the
+    interval). Both are integers scaled by ``2**frac_bits``. Interval 0 is not
+    corrected so that f(0) is exact: log2(1) = 0 and 2^0 = 1.
+    """
+    base: tuple
+    slope: tuple
+    frac_bits: int
+
+    @property
+    def size(self):
+        return len(self.base)
+
+    @property
+    def base_width(self):
+        return unsigned_width(max(self.base))
+
+    @property
+    def slope_width(self):
+        return unsigned_width(max(self.slope))
+
+    @property
+    def word_width(self):
+        return self.base_width + self.slope_width
+
+    def words(self):
+        """Memory contents: ``slope`` above ``base`` in one word per entry."""
+        return [(s << self.base_width) | b for b, s in zip(self.base, self.slope)]
+
+
+def _interp_table(func, deriv_inv, size, frac_bits, kind):
+    scale = 1 << frac_bits
+    base, slope = [], []
+    h = 1.0 / size
+    for i in range(size):
+        a, b = i * h, (i + 1) * h
+        if kind == "mitchell":       # log2(1+t) ~ t and 2^t ~ 1+t: the identity
+            fa, m = a, 1.0
+        else:
+            fa, m = func(a), (func(b) - func(a)) / h
+        dev = 0.0
+        if kind == "minimax" and i > 0:
+            t = deriv_inv(m)         # where the curve is parallel to the chord
+            dev = func(t) - (fa + m * (t - a))
+        base.append(int(math.floor((fa + dev / 2) * scale + 0.5)))
+        slope.append(int(math.floor(m * h * scale + 0.5)))
+    if min(base) < 0 or min(slope) < 0:
+        raise AssertionError("interpolation table entries must be non-negative")
+    return InterpTable(tuple(base), tuple(slope), frac_bits)
+
+
+@lru_cache(maxsize=None)
+def log2_table(size, frac_bits, kind="minimax"):
+    """log2(1 + t) for the mantissa t of a normalized number."""
+    return _interp_table(lambda t: math.log2(1.0 + t),
+                         lambda m: 1.0 / (m * math.log(2.0)) - 1.0,
+                         size, frac_bits, kind)
+
+
+@lru_cache(maxsize=None)
+def exp2_table(size, frac_bits, kind="minimax"):
+    """2^t - 1 for the fractional part t of a log value (the leading 1 is
+    implicit)."""
+    return _interp_table(lambda t: 2.0 ** t - 1.0,
+                         lambda m: math.log2(m / math.log(2.0)),
+                         size, frac_bits, kind)
+
+
+# -- unit configurations ----------------------------------------------------
+#
+# Each unit's configuration is validated here, once, and derives every width
+# that the RTL and the model need.
+
+TABLE_KINDS = ("minimax", "mitchell")
+
+
+@dataclass(frozen=True)
+class Log2Config:
+    """log2 of an unsigned ``width``-bit number with ``frac_bits`` fractional bits.
+
+    The result is a signed log value with ``log_frac`` fractional bits. The
+    mantissa table has ``table_size`` intervals and ``guard_bits`` extra
+    fractional bits, rounded off at the end.
+    """
+    width: int = 16
+    frac_bits: int = 15
+    log_frac: int = 16
+    table_size: int = 64
+    guard_bits: int = 2
+    table_kind: str = "minimax"
+
+    def __post_init__(self):
+        _check_int("width", self.width, 2, 32)
+        _check_int("frac_bits", self.frac_bits, 0, self.width)
+        _check_int("log_frac", self.log_frac, 1, 24)
+        _check_pow2("table_size", self.table_size, 2, 1 << (self.width - 1))
+        _check_int("guard_bits", self.guard_bits, 0, 8)
+        if self.table_kind not in TABLE_KINDS:
+            raise ValueError(f"table_kind must be one of {TABLE_KINDS}, not {self.table_kind!r}")
+
+    @property
+    def index_bits(self):
+        return self.table_size.bit_length() - 1
+
+    @property
+    def mant_bits(self):
+        """Bits below the leading one of a normalized input."""
+        return self.width - 1
+
+    @property
+    def rem_bits(self):
+        """Mantissa bits below the table index, used to interpolate."""
+        return self.mant_bits - self.index_bits
+
+    @property
+    def table(self):
+        return log2_table(self.table_size, self.log_frac + self.guard_bits, self.table_kind)
+
+    @property
+    def log_min(self):
+        """The raw log of the smallest non-zero input (1 LSB)."""
+        return -self.frac_bits << self.log_frac
+
+    @property
+    def log_max(self):
+        return ((self.width - self.frac_bits) << self.log_frac) - 1
+
+    @property
+    def log_width(self):
+        # one more negative code for the flagged log2(0)
+        return signed_width(self.log_min - 1, self.log_max)
+
+    @property
+    def log_zero(self):
+        """The value reported (with the ``zero`` flag) for log2(0)."""
+        return -(1 << (self.log_width - 1))
+
+
+@dataclass(frozen=True)
+class Exp2Config:
+    """2^y of a signed log value (``in_width`` bits, ``in_frac`` fractional) to
+    an unsigned ``out_width``-bit number with ``out_frac`` fractional bits.
+
+    The mantissa 2^frac(y) is interpolated from a table of ``table_size``
+    intervals held with ``mant_frac`` fractional bits, then shifted by
+    floor(y). Results above the output range saturate (flagged); results
+    below half an LSB round to 0.
+    """
+    in_width: int = 16
+    in_frac: int = 11
+    out_width: int = 16
+    out_frac: int = 8
+    table_size: int = 64
+    mant_frac: int = 18
+    table_kind: str = "minimax"
+
+    def __post_init__(self):
+        _check_int("in_width", self.in_width, 2, 32)
+        _check_int("in_frac", self.in_frac, 1, self.in_width - 1)
+        _check_int("out_width", self.out_width, 1, 48)
+        _check_int("out_frac", self.out_frac, 0, 40)
+        _check_pow2("table_size", self.table_size, 2, 1 << self.in_frac)
+        _check_int("mant_frac", self.mant_frac, 4, 24)
+        if self.table_kind not in TABLE_KINDS:
+            raise ValueError(f"table_kind must be one of {TABLE_KINDS}, not {self.table_kind!r}")
+
+    @property
+    def index_bits(self):
+        return self.table_size.bit_length() - 1
+
+    @property
+    def rem_bits(self):
+        return self.in_frac - self.index_bits
+
+    @property
+    def table(self):
+        return exp2_table(self.table_size, self.mant_frac, self.table_kind)
+
+    @property
+    def exp_min(self):
+        """Smallest floor(y)."""
+        return -(1 << (self.in_width - 1 - self.in_frac))
+
+    @property
+    def exp_max(self):
+        return (1 << (self.in_width - 1 - self.in_frac)) - 1
+
+    @property
+    def exp_width(self):
+        return self.in_width - self.in_frac
+
+    @property
+    def mant_width(self):
+        return self.mant_frac + 1
+
+    @property
+    def shift_min(self):
+        """Shift that puts the mantissa at the output scale, for floor(y) =
+        ``exp_min``; ``shift_max`` for ``exp_max``."""
+        return self.exp_min + self.out_frac - self.mant_frac
+
+    @property
+    def shift_max(self):
+        return self.exp_max + self.out_frac - self.mant_frac
+
+    @property
+    def out_max(self):
+        return (1 << self.out_width) - 1
+
+
+@dataclass(frozen=True)
+class DividerConfig:
+    """A / B = A * 2^(-log2 B) for integers A (``a_width`` bits, signed or not)
+    and B (unsigned, ``b_width`` bits).
+
+    The quotient is a fixed-point number with ``quot_frac`` fractional bits
+    (default ``b_width + 12``, so that even A/B_max keeps 12 significant bits),
+    signed like A. B = 0 saturates the quotient to the largest magnitude with
+    the sign of A (0 if A = 0) and raises ``div_zero``.
+    """
+    a_width: int = 16
+    b_width: int = 12
+    a_signed: bool = True
+    quot_frac: int = None
+    log_frac: int = 16
+    table_size: int = 64
+    mant_frac: int = 18
+    table_kind: str = "minimax"
+
+    def __post_init__(self):
+        _check_int("a_width", self.a_width, 2, 24)
+        _check_int("b_width", self.b_width, 1, 20)
+        if not isinstance(self.a_signed, bool):
+            raise TypeError(f"a_signed must be a bool, not {self.a_signed!r}")
+        if self.quot_frac is None:
+            object.__setattr__(self, "quot_frac", self.b_width + 12)
+        _check_int("quot_frac", self.quot_frac, 0, 40)
+        if self.quot_width > 62:
+            raise ValueError(f"quotient width {self.quot_width} exceeds 62 bits; "
+                             f"reduce a_width or quot_frac")
+        # the sub-units validate the rest (table_size, log_frac, mant_frac)
+        self.log2, self.exp2
+
+    @property
+    def log2(self):
+        return Log2Config(width=max(2, self.b_width), frac_bits=0, log_frac=self.log_frac,
+                          table_size=self.table_size, table_kind=self.table_kind)
+
+    @property
+    def exp2(self):
+        # -log2 B lies in (-b_width, 0]: floor() needs exponents down to -b_width
+        exp_bits = signed_width(-max(2, self.b_width), 0)
+        return Exp2Config(in_width=exp_bits + self.log_frac, in_frac=self.log_frac,
+                          out_width=self.quot_mag_width, out_frac=self.quot_frac,
+                          table_size=self.table_size, mant_frac=self.mant_frac,
+                          table_kind=self.table_kind)
+
+    @property
+    def a_mag_width(self):
+        """Bits of |A| (for signed A, |-2^(w-1)| still fits in w bits)."""
+        return self.a_width
+
+    @property
+    def quot_mag_width(self):
+        return self.a_mag_width + self.quot_frac
+
+    @property
+    def quot_width(self):
+        return self.quot_mag_width + self.a_signed
+
+    @property
+    def quot_max(self):
+        return (1 << self.quot_mag_width) - 1
+
+    @property
+    def product_shift_min(self):
+        """Shift of |A| * mantissa to the quotient scale, at the smallest and
+        largest exponent."""
+        return self.exp2.exp_min + self.quot_frac - self.mant_frac
+
+    @property
+    def product_shift_max(self):
+        return 0 + self.quot_frac - self.mant_frac
+
+
+@dataclass(frozen=True)
+class PowerConfig:
+    """x^n = 2^(n * log2 x) for x in the :data:`DOT` format and integer n from
+    0 to ``max_exponent`` (the specular exponent; 1..128 in the paper's use).
+
+    Inputs x > 1 are taken as 1; 0^n = 0. The exponent n * log2 x is clamped at
+    ``-exp_clamp`` where the result is 0 anyway.
+    """
+    max_exponent: int = 128
+    log_frac: int = 16
+    table_size: int = 64
+    mant_frac: int = 18
+    table_kind: str = "minimax"
+
+    def __post_init__(self):
+        _check_int("max_exponent", self.max_exponent, 1, 1023)
+        self.log2, self.exp2
+
+    @property
+    def fmt(self):
+        return DOT
+
+    @property
+    def n_width(self):
+        return self.max_exponent.bit_length()
+
+    @property
+    def log2(self):
+        return Log2Config(width=DOT.width, frac_bits=DOT.frac_bits, log_frac=self.log_frac,
+                          table_size=self.table_size, table_kind=self.table_kind)
+
+    @property
+    def exp_clamp(self):
+        """|n log2 x| beyond which the result rounds to 0 (a power of two)."""
+        return 1 << (DOT.frac_bits + 2).bit_length()
+
+    @property
+    def exp2(self):
+        exp_bits = signed_width(-self.exp_clamp, 0)
+        return Exp2Config(in_width=exp_bits + self.log_frac, in_frac=self.log_frac,
+                          out_width=DOT.width, out_frac=DOT.frac_bits,
+                          table_size=self.table_size, mant_frac=self.mant_frac,
+                          table_kind=self.table_kind)
+
+    @property
+    def scaled_width(self):
+        """Width of n * log2 x before clamping."""
+        return self.log2.log_width + self.n_width + 1

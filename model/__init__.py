@@ -1,0 +1,1 @@
+"""The NumPy model of hshade: the RTL's integer arithmetic, block by block."""

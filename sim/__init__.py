@@ -1,0 +1,1 @@
+"""Simulation drivers and the ``hshade`` command line."""

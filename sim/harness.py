@@ -1,0 +1,164 @@
+"""Stream drivers for the Amaranth simulator, shared by every test and command.
+
+:func:`run_stream` feeds a list of payloads into a unit's ``i`` stream, with
+random gaps on ``i.valid`` and random stalls on ``o.ready``, collects every
+``o`` payload, and checks the stream rule on the way: while ``o.valid`` is
+high and ``o.ready`` low, the next cycle still shows ``o.valid`` and the same
+payload. :func:`compare` reports the first mismatch with its input and cycle.
+
+Payloads are plain integers, or dicts of integers for struct layouts.
+Set ``HSHADE_VCD=DIR`` to write a waveform of every run into ``DIR``.
+"""
+
+import contextlib
+import os
+import random
+from dataclasses import dataclass, field
+
+from amaranth.hdl import Shape, Value
+from amaranth.lib import data
+from amaranth.sim import Simulator
+
+
+__all__ = ["pack", "unpack", "StreamRun", "run_stream", "compare", "CosimMismatch"]
+
+
+def _shape(shape):
+    return shape if isinstance(shape, data.Layout) else Shape.cast(shape)
+
+
+def _width(shape):
+    return shape.size if isinstance(shape, data.Layout) else shape.width
+
+
+def pack(shape, payload):
+    """The raw bits of ``payload`` (an int, or a dict for a struct layout)."""
+    shape = _shape(shape)
+    if isinstance(shape, data.Layout):
+        raw = 0
+        for name, fld in shape:
+            bits = pack(fld.shape, payload[name])
+            raw |= bits << fld.offset
+        return raw
+    return int(payload) & ((1 << shape.width) - 1)
+
+
+def unpack(shape, raw):
+    """Inverse of :func:`pack`: signed fields come back negative."""
+    shape = _shape(shape)
+    if isinstance(shape, data.Layout):
+        return {name: unpack(fld.shape, (raw >> fld.offset) & ((1 << _width(_shape(fld.shape))) - 1))
+                for name, fld in shape}
+    if shape.signed and raw >> (shape.width - 1):
+        return raw - (1 << shape.width)
+    return raw
+
+
+@dataclass
+class StreamRun:
+    """What a run of :func:`run_stream` saw."""
+    outputs: list = field(default_factory=list)
+    in_cycles: list = field(default_factory=list)     # cycle each input was taken
+    out_cycles: list = field(default_factory=list)    # cycle each output was taken
+    cycles: int = 0
+
+    @property
+    def latencies(self):
+        return [o - i for i, o in zip(self.in_cycles, self.out_cycles)]
+
+
+class CosimMismatch(AssertionError):
+    pass
+
+
+@contextlib.contextmanager
+def _maybe_vcd(sim, name, vcd):
+    if vcd is None and os.environ.get("HSHADE_VCD"):
+        os.makedirs(os.environ["HSHADE_VCD"], exist_ok=True)
+        vcd = os.path.join(os.environ["HSHADE_VCD"], f"{name}.vcd")
+    if vcd:
+        with sim.write_vcd(vcd):
+            yield
+    else:
+        yield
+
+
+def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
+               name="run", vcd=None, setup=None):
+    """Drive ``items`` through ``dut.i`` and collect ``dut.o``.
+
+    ``gap`` is the probability that the source holds ``i.valid`` low in a
+    cycle, ``stall`` the probability that the sink holds ``o.ready`` low.
+    ``setup(ctx)``, if given, is awaited once before the first item (for
+    configuration ports). Fails if the outputs stop coming for ``max_cycles``
+    (default: 100 plus 20 per item, scaled by the stall rate).
+    """
+    rng = random.Random(seed)
+    in_shape = dut.i.payload.shape()
+    out_shape = dut.o.payload.shape()
+    raws = [pack(in_shape, item) for item in items]
+    if max_cycles is None:
+        max_cycles = int((200 + 20 * len(items)) / max(0.05, (1 - gap) * (1 - stall)))
+    run = StreamRun()
+    i_payload = Value.cast(dut.i.payload)
+    o_payload = Value.cast(dut.o.payload)
+
+    async def bench(ctx):
+        if setup is not None:
+            await setup(ctx)
+        sent = 0
+        held = None   # (raw) of an output offered but not taken
+        cycle = 0
+        while len(run.outputs) < len(raws):
+            if cycle >= max_cycles:
+                raise CosimMismatch(
+                    f"{name}: timeout after {cycle} cycles with {sent} items in and "
+                    f"{len(run.outputs)} out of {len(raws)}")
+            offer = sent < len(raws) and rng.random() >= gap
+            ctx.set(dut.i.valid, offer)
+            if offer:
+                ctx.set(i_payload, raws[sent])
+            ready = rng.random() >= stall
+            ctx.set(dut.o.ready, ready)
+            o_valid = ctx.get(dut.o.valid)
+            if held is not None:
+                raw = ctx.get(o_payload)
+                if not o_valid or raw != held:
+                    raise CosimMismatch(
+                        f"{name}: cycle {cycle}: stalled output changed "
+                        f"(valid={o_valid}, payload {held:#x} -> {raw:#x})")
+            if o_valid:
+                raw = ctx.get(o_payload)
+                if ready:
+                    run.outputs.append(unpack(out_shape, raw))
+                    run.out_cycles.append(cycle)
+                    held = None
+                else:
+                    held = raw
+            if offer and ctx.get(dut.i.ready):
+                run.in_cycles.append(cycle)
+                sent += 1
+            await ctx.tick()
+            cycle += 1
+        run.cycles = cycle
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    with _maybe_vcd(sim, name, vcd):
+        sim.run()
+    return run
+
+
+def compare(name, inputs, expected, run):
+    """Raise :class:`CosimMismatch` at the first output that differs from
+    ``expected``, naming its input and the cycle it left the unit."""
+    got = run.outputs
+    for k, (want, have) in enumerate(zip(expected, got)):
+        if want != have:
+            raise CosimMismatch(
+                f"{name}: item {k} (input {inputs[k]!r}, taken at cycle "
+                f"{run.in_cycles[k]}): RTL gave {have!r} at cycle {run.out_cycles[k]}, "
+                f"model gives {want!r}")
+    if len(got) != len(expected):
+        raise CosimMismatch(f"{name}: RTL gave {len(got)} items, model {len(expected)}")
