@@ -259,6 +259,10 @@ class Exp2Config:
     table_size: int = 64
     mant_frac: int = 18
     table_kind: str = "minimax"
+    #: The largest floor(y) the user of the unit will present; a smaller
+    #: bound than the input format's narrows the output shifter. (The power
+    #: unit and the divider only present y <= 0.)
+    exp_bound: int = None
 
     def __post_init__(self):
         _check_int("in_width", self.in_width, 2, 32)
@@ -267,6 +271,8 @@ class Exp2Config:
         _check_int("out_frac", self.out_frac, 0, 40)
         _check_pow2("table_size", self.table_size, 2, 1 << self.in_frac)
         _check_int("mant_frac", self.mant_frac, 4, 24)
+        if self.exp_bound is not None:
+            _check_int("exp_bound", self.exp_bound, self.exp_min, None)
         if self.table_kind not in TABLE_KINDS:
             raise ValueError(f"table_kind must be one of {TABLE_KINDS}, not {self.table_kind!r}")
 
@@ -289,7 +295,8 @@ class Exp2Config:
 
     @property
     def exp_max(self):
-        return (1 << (self.in_width - 1 - self.in_frac)) - 1
+        top = (1 << (self.in_width - 1 - self.in_frac)) - 1
+        return top if self.exp_bound is None else min(top, self.exp_bound)
 
     @property
     def exp_width(self):
@@ -359,7 +366,7 @@ class DividerConfig:
         return Exp2Config(in_width=exp_bits + self.log_frac, in_frac=self.log_frac,
                           out_width=self.quot_mag_width, out_frac=self.quot_frac,
                           table_size=self.table_size, mant_frac=self.mant_frac,
-                          table_kind=self.table_kind)
+                          table_kind=self.table_kind, exp_bound=0)
 
     @property
     def a_mag_width(self):
@@ -386,7 +393,7 @@ class DividerConfig:
 
     @property
     def product_shift_max(self):
-        return 0 + self.quot_frac - self.mant_frac
+        return self.exp2.exp_max + self.quot_frac - self.mant_frac
 
 
 @dataclass(frozen=True)
@@ -431,7 +438,7 @@ class PowerConfig:
         return Exp2Config(in_width=exp_bits + self.log_frac, in_frac=self.log_frac,
                           out_width=DOT.width, out_frac=DOT.frac_bits,
                           table_size=self.table_size, mant_frac=self.mant_frac,
-                          table_kind=self.table_kind)
+                          table_kind=self.table_kind, exp_bound=0)
 
     @property
     def scaled_width(self):

@@ -30,6 +30,8 @@ def exp2(y, cfg=Exp2Config()):
     if np.any((y < lo) | (y > hi)):
         raise ValueError(f"exp2 input out of the {cfg.in_width}-bit signed range")
     mant, exp = exp2_mantissa(y, cfg)
+    if np.any(exp > cfg.exp_max):
+        raise ValueError(f"exp2 input above the unit's exp_bound {cfg.exp_max}")
     return shift_round(mant, exp + (cfg.out_frac - cfg.mant_frac), out_width=cfg.out_width)
 
 

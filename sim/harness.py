@@ -20,7 +20,8 @@ from amaranth.lib import data
 from amaranth.sim import Simulator
 
 
-__all__ = ["pack", "unpack", "StreamRun", "run_stream", "compare", "CosimMismatch"]
+__all__ = ["pack", "unpack", "StreamRun", "run_stream", "compare", "CosimMismatch",
+           "records", "cosim"]
 
 
 def _shape(shape):
@@ -162,3 +163,18 @@ def compare(name, inputs, expected, run):
                 f"model gives {want!r}")
     if len(got) != len(expected):
         raise CosimMismatch(f"{name}: RTL gave {len(got)} items, model {len(expected)}")
+
+
+def records(**columns):
+    """Columns of equal length (arrays or lists) to a list of dicts of ints,
+    the payload form that :func:`run_stream` takes and returns."""
+    names = list(columns)
+    return [dict(zip(names, map(int, row))) for row in zip(*columns.values())]
+
+
+def cosim(dut, inputs, expected, *, name, gap=0.25, stall=0.25, seed=0):
+    """Run ``inputs`` through ``dut`` with random gaps and stalls and check the
+    outputs against ``expected``, item by item. Returns the run."""
+    run = run_stream(dut, inputs, gap=gap, stall=stall, seed=seed, name=name)
+    compare(name, inputs, expected, run)
+    return run

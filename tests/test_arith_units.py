@@ -1,0 +1,126 @@
+"""The log-space units, RTL against model, bit for bit.
+
+log2 and exp2: every input of the 16-bit domain. Divider and power: a
+fixed-seed random set of 20,000 operand pairs plus the edge cases. All with
+random input gaps and output stalls; the harness also checks that a stalled
+output holds.
+"""
+
+import numpy as np
+import pytest
+
+from hshade.formats import DOT, DividerConfig, PowerConfig
+from hshade.hdl.divider import DividerUnit
+from hshade.hdl.exp2 import Exp2Unit
+from hshade.hdl.log2 import Log2Unit
+from hshade.hdl.power import PowerUnit
+from hshade.model.divider import divide
+from hshade.model.exp2 import exp2
+from hshade.model.log2 import log2
+from hshade.model.power import power
+from hshade.sim.harness import cosim, records, run_stream
+
+
+RANDOM_PAIRS = 20_000
+
+
+def log2_case(xs):
+    value, zero = log2(xs)
+    return Log2Unit(), [int(x) for x in xs], records(value=value, zero=zero)
+
+
+def exp2_case(ys):
+    value, overflow = exp2(ys)
+    return Exp2Unit(), [int(y) for y in ys], records(value=value, overflow=overflow)
+
+
+def divider_case(a, b, **params):
+    quot, div_zero = divide(a, b, DividerConfig(**params))
+    return DividerUnit(**params), records(a=a, b=b), records(quotient=quot, div_zero=div_zero)
+
+
+def power_case(x, n):
+    return PowerUnit(), records(x=x, n=n), [int(p) for p in power(x, n)]
+
+
+def divider_operands(seed=1):
+    cfg = DividerConfig()
+    a_max, b_max = (1 << (cfg.a_width - 1)) - 1, (1 << cfg.b_width) - 1
+    edges_a = [0, 1, -1, a_max, -a_max - 1, 2, -2, 1 << 10, -(1 << 10), 12345, -12345]
+    edges_b = [0, 1, 2, 3, b_max, b_max - 1, 1 << 5, 1 << 11, 100]
+    ea, eb = np.meshgrid(edges_a, edges_b)
+    rng = np.random.default_rng(seed)
+    a = np.concatenate([ea.ravel(), rng.integers(-a_max - 1, a_max + 1, RANDOM_PAIRS)])
+    b = np.concatenate([eb.ravel(), rng.integers(0, b_max + 1, RANDOM_PAIRS)])
+    return a, b
+
+
+def power_operands(seed=2):
+    one = DOT.one
+    edges_x = [0, 1, 2, one // 2, one - 1, one, one + 1, DOT.raw_max, 1 << 10, 31000]
+    edges_n = [0, 1, 2, 3, 64, 127, 128, 255]
+    ex, en = np.meshgrid(edges_x, edges_n)
+    rng = np.random.default_rng(seed)
+    x = np.concatenate([ex.ravel(), rng.integers(0, one + 1, RANDOM_PAIRS)])
+    n = np.concatenate([en.ravel(), rng.integers(1, 129, RANDOM_PAIRS)])
+    return x, n
+
+
+def test_log2_exhaustive():
+    cosim(*log2_case(np.arange(1 << 16)), name="log2", seed=11)
+
+
+def test_exp2_exhaustive():
+    cosim(*exp2_case(np.arange(-(1 << 15), 1 << 15)), name="exp2", seed=12)
+
+
+def test_divider_random_and_edges():
+    cosim(*divider_case(*divider_operands()), name="divider", seed=13)
+
+
+def test_divider_unsigned_narrow():
+    rng = np.random.default_rng(5)
+    a, b = rng.integers(0, 256, 3000), rng.integers(0, 64, 3000)
+    cosim(*divider_case(a, b, a_width=8, b_width=6, a_signed=False, table_size=16),
+          name="divider_u8", seed=14)
+
+
+def test_power_random_and_edges():
+    cosim(*power_case(*power_operands()), name="power", seed=15)
+
+
+UNIT_CASES = {
+    "log2": lambda: log2_case(np.arange(0, 1 << 16, 97)),
+    "exp2": lambda: exp2_case(np.arange(-(1 << 15), 1 << 15, 89)),
+    "divider": lambda: divider_case(*(v[:600] for v in divider_operands())),
+    "power": lambda: power_case(*(v[:600] for v in power_operands())),
+}
+
+
+@pytest.mark.parametrize("unit", UNIT_CASES)
+def test_latency_and_full_rate(unit):
+    """With no gaps and no stalls, one result per cycle after ``latency``."""
+    dut, inputs, expected = UNIT_CASES[unit]()
+    run = cosim(dut, inputs, expected, name=f"{unit}_rate", gap=0, stall=0)
+    assert set(run.latencies) == {dut.latency}
+    assert run.in_cycles == list(range(len(inputs)))
+    assert dut.initiation_interval == 1
+
+
+@pytest.mark.parametrize("unit", UNIT_CASES)
+def test_heavy_stall_loses_and_duplicates_nothing(unit):
+    """Ready low 80% of the time: the same items, in order, none twice.
+
+    The harness fails if a stalled output's payload changes or its valid
+    drops; :func:`cosim` fails on any missing, extra or reordered item.
+    """
+    dut, inputs, expected = UNIT_CASES[unit]()
+    run = cosim(dut, inputs, expected, name=f"{unit}_stall", gap=0.1, stall=0.8, seed=3)
+    assert len(run.outputs) == len(inputs)
+    assert max(run.latencies) > dut.latency   # the stalls did hold items back
+
+
+def test_no_output_without_input():
+    dut = PowerUnit()
+    run = run_stream(dut, [], name="idle")
+    assert run.outputs == []
