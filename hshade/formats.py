@@ -444,3 +444,9 @@ class PowerConfig:
     def scaled_width(self):
         """Width of n * log2 x before clamping."""
         return self.log2.log_width + self.n_width + 1
+
+
+# -- light unit (issue 3): formats and LightConfig ---------------------------
+
+
+# -- triangle setup, rasterizer, depth buffer (issue 4) ----------------------

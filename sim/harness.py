@@ -85,21 +85,26 @@ def _maybe_vcd(sim, name, vcd):
 
 
 def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
-               name="run", vcd=None, setup=None):
+               name="run", vcd=None, setup=None, n_outputs=None, extra_cycles=0):
     """Drive ``items`` through ``dut.i`` and collect ``dut.o``.
 
     ``gap`` is the probability that the source holds ``i.valid`` low in a
     cycle, ``stall`` the probability that the sink holds ``o.ready`` low.
     ``setup(ctx)``, if given, is awaited once before the first item (for
-    configuration ports). Fails if the outputs stop coming for ``max_cycles``
-    (default: 100 plus 20 per item, scaled by the stall rate).
+    configuration ports). The run ends when ``n_outputs`` items (default: one
+    per input) have come out, then goes on ``extra_cycles`` more, collecting
+    anything further (so that a unit that emits too much is caught). Fails if
+    it takes more than ``max_cycles`` (default: 200 plus 20 per item, scaled
+    by the stall rate).
     """
     rng = random.Random(seed)
     in_shape = dut.i.payload.shape()
     out_shape = dut.o.payload.shape()
     raws = [pack(in_shape, item) for item in items]
+    n_outputs = len(raws) if n_outputs is None else n_outputs
     if max_cycles is None:
-        max_cycles = int((200 + 20 * len(items)) / max(0.05, (1 - gap) * (1 - stall)))
+        max_cycles = int((200 + 20 * max(len(items), n_outputs))
+                         / max(0.05, (1 - gap) * (1 - stall)))
     run = StreamRun()
     i_payload = Value.cast(dut.i.payload)
     o_payload = Value.cast(dut.o.payload)
@@ -110,11 +115,12 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
         sent = 0
         held = None   # (raw) of an output offered but not taken
         cycle = 0
-        while len(run.outputs) < len(raws):
+        done_at = None
+        while done_at is None or cycle < done_at + extra_cycles:
             if cycle >= max_cycles:
                 raise CosimMismatch(
-                    f"{name}: timeout after {cycle} cycles with {sent} items in and "
-                    f"{len(run.outputs)} out of {len(raws)}")
+                    f"{name}: timeout after {cycle} cycles with {sent} of {len(raws)} items "
+                    f"in and {len(run.outputs)} of {n_outputs} out")
             offer = sent < len(raws) and rng.random() >= gap
             ctx.set(dut.i.valid, offer)
             if offer:
@@ -141,7 +147,9 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
                 sent += 1
             await ctx.tick()
             cycle += 1
-        run.cycles = cycle
+            if done_at is None and len(run.outputs) >= n_outputs and sent == len(raws):
+                done_at = cycle
+                run.cycles = cycle
 
     sim = Simulator(dut)
     sim.add_clock(1e-8)
@@ -151,16 +159,25 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     return run
 
 
-def compare(name, inputs, expected, run):
+def compare(name, inputs, expected, run, *, describe=None):
     """Raise :class:`CosimMismatch` at the first output that differs from
-    ``expected``, naming its input and the cycle it left the unit."""
+    ``expected``, naming its input and the cycle it left the unit.
+
+    For a unit with one output per input the input is ``inputs[k]``;
+    otherwise pass ``describe(k)``, which names what output ``k`` came from.
+    """
     got = run.outputs
     for k, (want, have) in enumerate(zip(expected, got)):
         if want != have:
+            if describe is not None:
+                source = describe(k)
+            elif len(inputs) == len(expected):
+                source = f"input {inputs[k]!r}, taken at cycle {run.in_cycles[k]}"
+            else:
+                source = f"output {k}"
             raise CosimMismatch(
-                f"{name}: item {k} (input {inputs[k]!r}, taken at cycle "
-                f"{run.in_cycles[k]}): RTL gave {have!r} at cycle {run.out_cycles[k]}, "
-                f"model gives {want!r}")
+                f"{name}: item {k} ({source}): RTL gave {have!r} at cycle "
+                f"{run.out_cycles[k]}, model gives {want!r}")
     if len(got) != len(expected):
         raise CosimMismatch(f"{name}: RTL gave {len(got)} items, model {len(expected)}")
 
@@ -172,9 +189,11 @@ def records(**columns):
     return [dict(zip(names, map(int, row))) for row in zip(*columns.values())]
 
 
-def cosim(dut, inputs, expected, *, name, gap=0.25, stall=0.25, seed=0):
+def cosim(dut, inputs, expected, *, name, gap=0.25, stall=0.25, seed=0, **kwargs):
     """Run ``inputs`` through ``dut`` with random gaps and stalls and check the
-    outputs against ``expected``, item by item. Returns the run."""
-    run = run_stream(dut, inputs, gap=gap, stall=stall, seed=seed, name=name)
-    compare(name, inputs, expected, run)
+    outputs against ``expected``, item by item. Returns the run. Other keyword
+    arguments go to :func:`run_stream`."""
+    describe = kwargs.pop("describe", None)
+    run = run_stream(dut, inputs, gap=gap, stall=stall, seed=seed, name=name, **kwargs)
+    compare(name, inputs, expected, run, describe=describe)
     return run
