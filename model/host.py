@@ -1,0 +1,132 @@
+"""Host side: mesh -> camera -> viewport -> cull -> quantized triangles.
+
+Everything here is float64 geometry up to :func:`quantize`, which rounds to
+the integer formats the hardware takes. The fixed-point model, the RTL and
+the float64 ideal renderer all start from the same :class:`Geometry`, so
+they differ only in arithmetic.
+
+Conventions: view space looks down −z with the viewer at +∞ (orthographic,
+as the paper's lighting assumes: L and H are constants per frame); screen x
+grows to the right and y downwards, pixel (x, y) has its centre at
+(x + 0.5, y + 0.5); depth is 0 at the nearest point of the mesh and grows
+away from the viewer (the depth test keeps the smaller).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..formats import NORMAL, SCREEN_DEPTH
+
+
+__all__ = ["Camera", "Geometry", "orbit_rotation", "face_and_vertex_normals", "project", "cull_back_faces", "quantize",
+           "QuantizedGeometry"]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """An orthographic camera orbiting the mesh's centre.
+
+    ``azimuth`` turns about the vertical axis and ``elevation`` tilts
+    towards the viewer, in degrees; ``fill`` is the fraction of the viewport
+    the mesh's bounding sphere spans.
+    """
+    azimuth: float = 30.0
+    elevation: float = 20.0
+    fill: float = 0.9
+
+
+def orbit_rotation(camera):
+    az, el = np.radians(camera.azimuth), np.radians(camera.elevation)
+    rot_y = np.array([[np.cos(az), 0, np.sin(az)], [0, 1, 0], [-np.sin(az), 0, np.cos(az)]])
+    rot_x = np.array([[1, 0, 0], [0, np.cos(el), -np.sin(el)], [0, np.sin(el), np.cos(el)]])
+    return rot_x @ rot_y
+
+
+@dataclass
+class Geometry:
+    """Screen-space triangles in float64.
+
+    ``xy``: (T, 3, 2) screen coordinates; ``depth``: (T, 3) in [0, 1];
+    ``normals``: (T, 3, 3) unit vertex normals in view space; ``face``:
+    (T, 3) unit face normals in view space.
+    """
+    xy: np.ndarray
+    depth: np.ndarray
+    normals: np.ndarray
+    face: np.ndarray
+
+    def __len__(self):
+        return len(self.xy)
+
+    def select(self, keep):
+        return Geometry(self.xy[keep], self.depth[keep], self.normals[keep], self.face[keep])
+
+
+def _unit(v):
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, norm, out=np.zeros_like(v), where=norm > 0)
+
+
+def face_and_vertex_normals(vertices, faces):
+    """Unit face normals, and vertex normals as the area-weighted mean of the
+    faces around each vertex."""
+    tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])   # length = 2 * area
+    summed = np.zeros_like(vertices)
+    for k in range(3):
+        np.add.at(summed, faces[:, k], cross)
+    return _unit(cross), _unit(summed)
+
+
+def project(mesh, camera, size):
+    """A trimesh mesh seen by ``camera`` on a ``size`` x ``size`` viewport."""
+    rot = orbit_rotation(camera)
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    radius = np.linalg.norm(vertices - centre, axis=1).max()
+    view = (vertices - centre) @ rot.T / radius      # inside the unit sphere
+    scale = camera.fill * size / 2
+    x = size / 2 + view[:, 0] * scale
+    y = size / 2 - view[:, 1] * scale
+    z = (1.0 - view[:, 2]) / 2                                       # 0 nearest
+    faces = np.asarray(mesh.faces)
+    face, normals = face_and_vertex_normals(vertices @ rot.T, faces)
+    xy = np.stack([x, y], axis=-1)[faces]
+    return Geometry(xy=xy, depth=z[faces], normals=normals[faces], face=face)
+
+
+def signed_area(xy):
+    """Twice the signed area in screen space; positive for triangles that
+    face the viewer (counter-clockwise in view space, clockwise on screen
+    with y down)."""
+    a, b, c = xy[:, 0], xy[:, 1], xy[:, 2]
+    return -((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def cull_back_faces(geometry):
+    """Drop triangles that face away from the viewer (or are edge-on)."""
+    return geometry.select(signed_area(geometry.xy) > 0)
+
+
+@dataclass
+class QuantizedGeometry:
+    """The integer triangles the hardware takes (see :func:`quantize`)."""
+    xy: np.ndarray        # (T, 3, 2) int, pixel units
+    z: np.ndarray         # (T, 3) SCREEN_DEPTH raw
+    normals: np.ndarray   # (T, 3, 3) NORMAL raw
+    face: np.ndarray      # (T, 3) NORMAL raw
+
+    def __len__(self):
+        return len(self.xy)
+
+
+def quantize(geometry):
+    """Round screen positions to integer pixels, depth to
+    :data:`~hshade.formats.SCREEN_DEPTH` and normals to
+    :data:`~hshade.formats.NORMAL`."""
+    return QuantizedGeometry(
+        xy=np.floor(geometry.xy + 0.5).astype(np.int64),
+        z=SCREEN_DEPTH.quantize(np.clip(geometry.depth, 0.0, SCREEN_DEPTH.raw_max / SCREEN_DEPTH.one)),
+        normals=NORMAL.quantize(geometry.normals),
+        face=NORMAL.quantize(geometry.face))

@@ -1,0 +1,302 @@
+"""Scenes: the built-in ones and user scene files (JSON or TOML).
+
+A :class:`Scene` is float64 screen-space geometry (:class:`~.host.Geometry`)
+plus the lighting of Eq. 1 with the light colour folded into the material:
+``ambient = Ia·ka``, ``diffuse = Il·kd``, ``specular = Il·ks`` per channel.
+Bad scene files raise :class:`SceneError` with one line naming the file, the
+field and the value.
+"""
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .host import Camera, Geometry, cull_back_faces, project
+
+
+__all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
+           "MAX_VIEWPORT"]
+
+#: The largest viewport the command format can address.
+MAX_VIEWPORT = 1024
+
+
+class SceneError(ValueError):
+    """A scene that cannot be built: one line, naming the problem."""
+
+
+def _unit(v):
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Lighting:
+    """One directional light and a viewer at infinity (view space), and a
+    material. Colours are per channel in [0, 1]."""
+    light: tuple = (0.35, 0.45, 0.82)       # towards the light
+    viewer: tuple = (0.0, 0.0, 1.0)         # towards the viewer
+    ambient: tuple = (0.08, 0.06, 0.05)     # Ia * ka
+    diffuse: tuple = (0.70, 0.45, 0.30)     # Il * kd
+    specular: tuple = (0.60, 0.60, 0.60)    # Il * ks
+    shininess: int = 32                     # n
+    threshold: float = None                 # H-test T; None: derived from the material
+
+    @property
+    def L(self):
+        return _unit(self.light)
+
+    @property
+    def H(self):
+        return _unit(_unit(self.light) + _unit(self.viewer))
+
+
+@dataclass
+class Scene:
+    name: str
+    size: int
+    geometry: Geometry
+    lighting: Lighting = field(default_factory=Lighting)
+
+
+# -- built-in scenes --------------------------------------------------------
+
+def _tilted_normals(h, tilt, count):
+    """``count`` unit normals at angle ``tilt`` (radians) from ``h``, spread
+    around it."""
+    h = _unit(h)
+    a = _unit(np.cross(h, [0.0, 1.0, 0.0]))
+    b = np.cross(h, a)
+    angles = np.arange(count) * 2 * np.pi / count + 0.4
+    return np.array([_unit(np.cos(tilt) * h + np.sin(tilt) * (np.cos(t) * a + np.sin(t) * b))
+                     for t in angles])
+
+
+def _square_triangles(x0, y0, side):
+    """An axis-aligned square as two triangles, vertex indices into its
+    corners (top-left, top-right, bottom-right, bottom-left)."""
+    corners = np.array([[x0, y0], [x0 + side, y0], [x0 + side, y0 + side], [x0, y0 + side]],
+                       dtype=np.float64)
+    return corners, [(0, 1, 2), (0, 2, 3)]
+
+
+def scene_square10(size=64, lighting=None):
+    """16 non-overlapping 10x10-pixel squares, two triangles each (the
+    paper's 10x10 polygons). The squares' vertex normals lean away from H by
+    a different angle each, so some carry a highlight and some do not."""
+    lighting = lighting or Lighting()
+    pitch = size / 4
+    xy, depth, normals, face = [], [], [], []
+    for k in range(16):
+        row, col = divmod(k, 4)
+        x0 = math.floor(col * pitch + (pitch - 10) / 2)
+        y0 = math.floor(row * pitch + (pitch - 10) / 2)
+        corners, tris = _square_triangles(x0, y0, 10)
+        corner_normals = _tilted_normals(lighting.H, np.radians(2 + 5 * k), 4)
+        for tri in tris:
+            xy.append(corners[list(tri)])
+            depth.append(np.full(3, 0.25 + 0.03 * k))
+            normals.append(corner_normals[list(tri)])
+            face.append(_unit(corner_normals[list(tri)].sum(axis=0)))
+    return Scene("square10", size, Geometry(np.array(xy), np.array(depth), np.array(normals),
+                                            np.array(face)), lighting)
+
+
+def scene_fill(size=64, lighting=None):
+    """One triangle covering half of the viewport, with a highlight."""
+    lighting = lighting or Lighting()
+    xy = np.array([[[0.0, 0.0], [size, 0.0], [0.0, size]]])
+    n = _tilted_normals(lighting.H, np.radians(25), 3)
+    return Scene("fill", size, Geometry(xy, np.array([[0.1, 0.5, 0.9]]), n[None],
+                                        _unit(n.sum(axis=0))[None]), lighting)
+
+
+def _mesh_scene(name, mesh, size, lighting, camera=Camera()):
+    geometry = cull_back_faces(project(mesh, camera, size))
+    return Scene(name, size, geometry, lighting or Lighting())
+
+
+def scene_sphere(size=64, lighting=None):
+    import trimesh
+    return _mesh_scene("sphere", trimesh.creation.icosphere(subdivisions=2), size, lighting)
+
+
+def scene_torus(size=64, lighting=None):
+    import trimesh
+    mesh = trimesh.creation.torus(major_radius=1.0, minor_radius=0.4,
+                                  major_sections=24, minor_sections=12)
+    return _mesh_scene("torus", mesh, size, lighting, Camera(azimuth=20, elevation=50))
+
+
+def scene_cube(size=64, lighting=None):
+    """A cube: flat faces, meant for flat shading (its vertex normals are
+    the averages trimesh gives)."""
+    import trimesh
+    return _mesh_scene("cube", trimesh.creation.box(), size, lighting,
+                       Camera(azimuth=35, elevation=25, fill=0.8))
+
+
+BUILTIN_SCENES = {
+    "square10": scene_square10,
+    "fill": scene_fill,
+    "sphere": scene_sphere,
+    "torus": scene_torus,
+    "cube": scene_cube,
+}
+
+
+def check_size(size):
+    if isinstance(size, bool) or not isinstance(size, int):
+        raise SceneError(f"size must be an integer, not {size!r}")
+    if not 16 <= size <= MAX_VIEWPORT:
+        raise SceneError(f"size {size} is outside 16..{MAX_VIEWPORT}, the viewport the "
+                         f"hardware can address")
+    return size
+
+
+def builtin_scene(name, size=64, lighting=None):
+    if name not in BUILTIN_SCENES:
+        raise SceneError(f"unknown scene {name!r}; built-in scenes: {', '.join(BUILTIN_SCENES)}, "
+                         f"or a .json/.toml scene file")
+    return BUILTIN_SCENES[name](check_size(size), lighting)
+
+
+# -- scene files --------------------------------------------------------------
+
+_PRIMITIVES = {
+    "sphere": lambda tm: tm.creation.icosphere(subdivisions=2),
+    "torus": lambda tm: tm.creation.torus(major_radius=1.0, minor_radius=0.4,
+                                          major_sections=24, minor_sections=12),
+    "cube": lambda tm: tm.creation.box(),
+    "cylinder": lambda tm: tm.creation.cylinder(radius=0.6, height=1.5, sections=24),
+    "capsule": lambda tm: tm.creation.capsule(radius=0.5, height=1.0),
+}
+
+
+class _Fields:
+    """Reads one table of a scene file, naming ``file: table.key`` in errors."""
+    def __init__(self, path, table, data):
+        self.path, self.table = path, table
+        if not isinstance(data, dict):
+            self.fail(None, f"must be a table, not {data!r}")
+        self.data = data
+
+    def fail(self, key, message):
+        where = f"{self.table}.{key}" if key and self.table else (key or self.table)
+        raise SceneError(f"{self.path}: {where} {message}")
+
+    def known(self, keys):
+        for key in self.data:
+            if key not in keys:
+                self.fail(key, f"is not a known field (known: {', '.join(keys)})")
+
+    def number(self, key, default, lo, hi):
+        value = self.data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+            self.fail(key, f"must be a number from {lo} to {hi}, not {value!r}")
+        return float(value)
+
+    def integer(self, key, default, lo, hi):
+        value = self.data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+            self.fail(key, f"must be an integer from {lo} to {hi}, not {value!r}")
+        return value
+
+    def vector(self, key, default, lo, hi, nonzero=False):
+        value = self.data.get(key, default)
+        if (not isinstance(value, (list, tuple)) or len(value) != 3
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi
+                       for v in value)):
+            self.fail(key, f"must be three numbers from {lo} to {hi}, not {value!r}")
+        if nonzero and not any(value):
+            self.fail(key, "must not be the zero vector")
+        return tuple(float(v) for v in value)
+
+
+def _read_file(path):
+    ext = os.path.splitext(path)[1].lower()
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as exc:
+        raise SceneError(f"cannot read scene file {path}: {exc.strerror}") from None
+    try:
+        if ext == ".json":
+            return json.loads(raw)
+        if ext == ".toml":
+            import tomllib
+            return tomllib.loads(raw.decode())
+    except (ValueError, UnicodeDecodeError) as exc:
+        first = str(exc).splitlines()[0]
+        raise SceneError(f"{path}: not valid {ext[1:].upper()}: {first}") from None
+    raise SceneError(f"{path}: a scene file must end in .json or .toml")
+
+
+def load_scene(path, size=None):
+    """Build a scene from a JSON or TOML file.
+
+    Fields: ``mesh`` (a path to OBJ/PLY/STL, relative to the scene file) or
+    ``primitive`` (sphere, torus, cube, cylinder, capsule); ``size``;
+    ``[camera]`` azimuth, elevation, fill; ``[light]`` direction, color,
+    ambient; ``[material]`` ambient, diffuse, specular (ka, kd, ks), shininess,
+    threshold.
+    """
+    import trimesh
+    top = _Fields(path, "", _read_file(path))
+    top.known(["mesh", "primitive", "size", "camera", "light", "material"])
+    if ("mesh" in top.data) == ("primitive" in top.data):
+        top.fail("mesh", "or primitive: give exactly one")
+    if "mesh" in top.data:
+        mesh_path = top.data["mesh"]
+        if not isinstance(mesh_path, str):
+            top.fail("mesh", f"must be a path, not {mesh_path!r}")
+        full = os.path.join(os.path.dirname(os.path.abspath(path)), mesh_path)
+        if not os.path.isfile(full):
+            top.fail("mesh", f"file not found: {mesh_path}")
+        try:
+            mesh = trimesh.load(full, force="mesh")
+        except Exception as exc:       # trimesh raises many kinds on a bad file
+            top.fail("mesh", f"cannot be read as a mesh ({type(exc).__name__}: {exc})")
+        if not hasattr(mesh, "faces") or len(mesh.faces) == 0:
+            top.fail("mesh", f"has no triangles: {mesh_path}")
+    else:
+        name = top.data["primitive"]
+        if name not in _PRIMITIVES:
+            top.fail("primitive", f"must be one of {', '.join(_PRIMITIVES)}, not {name!r}")
+        mesh = _PRIMITIVES[name](trimesh)
+    if size is None:
+        size = top.integer("size", 64, 16, MAX_VIEWPORT)
+    size = check_size(size)
+    cam = _Fields(path, "camera", top.data.get("camera", {}))
+    cam.known(["azimuth", "elevation", "fill"])
+    camera = Camera(azimuth=cam.number("azimuth", 30.0, -360, 360),
+                    elevation=cam.number("elevation", 20.0, -90, 90),
+                    fill=cam.number("fill", 0.9, 0.05, 4.0))
+    lit = _Fields(path, "light", top.data.get("light", {}))
+    lit.known(["direction", "color", "ambient"])
+    mat = _Fields(path, "material", top.data.get("material", {}))
+    mat.known(["ambient", "diffuse", "specular", "shininess", "threshold"])
+    color = np.array(lit.vector("color", (1.0, 1.0, 1.0), 0.0, 1.0))
+    ambient_light = np.array(lit.vector("ambient", (0.1, 0.1, 0.1), 0.0, 1.0))
+    threshold = mat.data.get("threshold")
+    if threshold is not None:
+        threshold = mat.number("threshold", None, 0.0, 1.0)
+    lighting = Lighting(
+        light=lit.vector("direction", Lighting.light, -1e6, 1e6, nonzero=True),
+        ambient=tuple(ambient_light * mat.vector("ambient", (0.8, 0.6, 0.5), 0.0, 1.0)),
+        diffuse=tuple(color * mat.vector("diffuse", (0.7, 0.45, 0.3), 0.0, 1.0)),
+        specular=tuple(color * mat.vector("specular", (0.6, 0.6, 0.6), 0.0, 1.0)),
+        shininess=mat.integer("shininess", 32, 1, 128),
+        threshold=threshold)
+    name = os.path.splitext(os.path.basename(path))[0]
+    return _mesh_scene(name, mesh, size, lighting, camera)
+
+
+def get_scene(spec, size=None):
+    """A built-in scene by name, or a scene file by path."""
+    if spec.endswith((".json", ".toml")) or os.sep in spec:
+        return load_scene(spec, size)
+    return builtin_scene(spec, 64 if size is None else size)

@@ -1,0 +1,48 @@
+"""PNG output: single frames and the labelled four-panel figure."""
+
+import numpy as np
+
+
+__all__ = ["save_png", "figure"]
+
+
+def _image(rgb, scale):
+    from PIL import Image
+    rgb = np.asarray(rgb, dtype=np.uint8)
+    img = Image.fromarray(rgb, "RGB")
+    if scale > 1:
+        img = img.resize((img.width * scale, img.height * scale), Image.NEAREST)
+    return img
+
+
+def save_png(rgb, path, *, scale=1):
+    """Write an (H, W, 3) uint8 frame as PNG, each pixel ``scale`` x ``scale``."""
+    _image(rgb, scale).save(path, format="PNG")
+
+
+def figure(panels, path, *, title=None, min_width=256):
+    """Panels side by side, each over its label: ``[(label, rgb), ...]``.
+
+    Small frames are enlarged by a whole factor (nearest neighbour) so that
+    each panel is at least ``min_width`` pixels wide.
+    """
+    from PIL import Image, ImageDraw, ImageFont
+    font = ImageFont.load_default()
+    images = []
+    for _, rgb in panels:
+        width = np.asarray(rgb).shape[1]
+        images.append(_image(rgb, max(1, -(-min_width // width))))
+    pad, label_h = 8, 18
+    title_h = label_h if title else 0
+    width = sum(im.width for im in images) + pad * (len(images) + 1)
+    height = max(im.height for im in images) + label_h + title_h + 2 * pad
+    canvas = Image.new("RGB", (width, height), (255, 255, 255))
+    draw = ImageDraw.Draw(canvas)
+    if title:
+        draw.text((pad, pad // 2), title, fill=(0, 0, 0), font=font)
+    x = pad
+    for (label, _), im in zip(panels, images):
+        canvas.paste(im, (x, pad + title_h))
+        draw.text((x, pad + title_h + im.height + 3), label, fill=(0, 0, 0), font=font)
+        x += im.width + pad
+    canvas.save(path, format="PNG")
