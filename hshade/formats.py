@@ -16,7 +16,7 @@ import numpy as np
 
 
 __all__ = [
-    "Fixed", "NORMAL", "DOT", "INTENSITY",
+    "Fixed", "NORMAL", "DOT", "INTENSITY", "SCREEN_DEPTH",
     "Log2Config", "Exp2Config", "DividerConfig", "PowerConfig",
     "InterpTable", "log2_table", "exp2_table", "signed_width",
 ]
@@ -95,6 +95,8 @@ NORMAL = Fixed("normal", signed=True, int_bits=1, frac_bits=14)
 DOT = Fixed("dot", signed=False, int_bits=1, frac_bits=15)
 #: One colour channel at the output of the shading module.
 INTENSITY = Fixed("intensity", signed=False, int_bits=0, frac_bits=8)
+#: Screen depth from the host, [0, 1): 0 is nearest.
+SCREEN_DEPTH = Fixed("screen_depth", signed=False, int_bits=0, frac_bits=16)
 
 
 # -- interpolated function tables -------------------------------------------
