@@ -7,7 +7,7 @@ that computes the same integers with NumPy.
 from amaranth.hdl import Value, Mux
 
 
-__all__ = ["leading_one", "round_shift_right", "shift_round"]
+__all__ = ["leading_one", "round_shift_right", "shift_amounts", "shift_round"]
 
 
 def leading_one(x):
@@ -28,22 +28,32 @@ def round_shift_right(value, bits):
 
 
 
-def shift_round(value, shift, *, shift_min, shift_max, out_width):
-    """``floor(value * 2**shift + 1/2)`` saturated to ``out_width`` bits.
+def shift_amounts(shift, *, shift_min, shift_max):
+    """Split a signed ``shift`` in ``shift_min..shift_max`` into unsigned
+    ``(right, left)`` amounts, one of them 0, for :func:`shift_round`.
 
-    ``value`` is unsigned and ``shift`` a signed Value in
-    ``shift_min..shift_max``. Returns ``(result, overflow)``.
+    Callers register these a step ahead of the shift, so that the negation
+    does not sit in front of the barrel shifter.
+    """
+    shift = Value.cast(shift)
+    right = Mux(shift < 0, -shift, 0)[:max(1, (-min(shift_min, 0)).bit_length())]
+    left = Mux(shift > 0, shift, 0)[:max(1, max(shift_max, 0).bit_length())]
+    return right, left
+
+
+def shift_round(stage, value, right, left, *, out_width, name):
+    """``floor(value * 2**(left - right) + 1/2)`` saturated to ``out_width``
+    bits, for unsigned ``value`` and amounts from :func:`shift_amounts`.
+
+    The barrel shift is registered (one pipeline step of ``stage``); the
+    rounding and saturation after it are combinational, for the caller to
+    register. Returns ``(result, overflow)``. A right shift by k rounds as
+    ``((2 * value >> k) + 1) >> 1``, so the adder is only as wide as the
+    shifted value, not the shifter's span.
     """
     value = Value.cast(value)
-    span = shift_max - shift_min
-    # left by shift - shift_min (never negative), then a fixed rounded right
-    # shift by -shift_min: one barrel shifter, no sign case
-    offset = (shift - shift_min).as_unsigned()[:max(1, span.bit_length())]
-    wide = (value << offset)[:value.shape().width + span]
-    if shift_min < 0:
-        scaled = round_shift_right(wide, -shift_min)
-    else:
-        scaled = wide << shift_min
+    shifted = stage.reg(((value << 1) >> right) << left, name=f"{name}_shifted")
+    result = (shifted + 1) >> 1
     out_max = (1 << out_width) - 1
-    overflow = scaled > out_max
-    return Mux(overflow, out_max, scaled[:out_width]), overflow
+    overflow = result > out_max
+    return Mux(overflow, out_max, result[:out_width]), overflow

@@ -5,15 +5,15 @@ from amaranth.lib.data import StructLayout
 
 from ..formats import DividerConfig
 from .arith import shift_round
-from .exp2 import EXP2_MANTISSA_LATENCY, exp2_mantissa_datapath
+from .exp2 import EXP2_MANTISSA_LATENCY, exp2_mantissa_datapath, output_shift
 from .log2 import LOG2_LATENCY, log2_datapath
 from .pipeline import StreamPipeline
 
 
 __all__ = ["DIVIDER_LATENCY", "divider_datapath", "DividerUnit"]
 
-#: log2 B, negate, 2^(-log2 B), |A| times the mantissa, shift, sign.
-DIVIDER_LATENCY = LOG2_LATENCY + 1 + EXP2_MANTISSA_LATENCY + 1 + 1 + 1
+#: log2 B, negate, 2^(-log2 B), |A| times the mantissa, shift (2), sign.
+DIVIDER_LATENCY = LOG2_LATENCY + 1 + EXP2_MANTISSA_LATENCY + 1 + 2 + 1
 
 
 def divider_datapath(cfg, stage, a, b, *, name="div"):
@@ -35,15 +35,15 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
     a_mag, a_neg = (stage.delay(a_mag, steps, name=f"{name}_amag_r"),
                     stage.delay(a_neg, steps, name=f"{name}_aneg_r"))
     b_zero = stage.delay(b_zero, steps, name=f"{name}_bzero")
-    mant, exp = exp2_mantissa_datapath(cfg.exp2, stage, neg_log, name=f"{name}_exp2")
-    # |A| * reciprocal
+    mant, exp, _ = exp2_mantissa_datapath(cfg.exp2, stage, neg_log, name=f"{name}_exp2")
+    # |A| * reciprocal, and the shift that puts the product at the quotient's scale
     prod = stage.reg(a_mag * mant, name=f"{name}_prod")
-    exp = stage.reg(exp, name=f"{name}_exp")
-    a_neg, b_zero = stage.delay(a_neg, 1, name=f"{name}_aneg_p"), stage.delay(b_zero, 1, name=f"{name}_bzero_p")
-    a_zero = stage.delay(a_mag == 0, 1, name=f"{name}_azero_p")
-    mag, _ = shift_round(prod, exp + (cfg.quot_frac - cfg.mant_frac),
-                         shift_min=cfg.product_shift_min, shift_max=cfg.product_shift_max,
-                         out_width=cfg.quot_mag_width)
+    right, left = output_shift(cfg.exp2, stage, exp, bias=cfg.quot_frac - cfg.mant_frac,
+                               shift_min=cfg.product_shift_min,
+                               shift_max=cfg.product_shift_max, name=name)
+    a_neg, b_zero = stage.delay(a_neg, 2, name=f"{name}_aneg_p"), stage.delay(b_zero, 2, name=f"{name}_bzero_p")
+    a_zero = stage.delay(a_mag == 0, 2, name=f"{name}_azero_p")
+    mag, _ = shift_round(stage, prod, right, left, out_width=cfg.quot_mag_width, name=name)
     # B = 0 saturates to the largest magnitude, with the sign of A
     mag = Mux(b_zero, Mux(a_zero, 0, cfg.quot_max), mag)
     mag = stage.reg(mag, name=f"{name}_qmag")

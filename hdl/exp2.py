@@ -4,23 +4,25 @@ from amaranth.hdl import signed, unsigned
 from amaranth.lib.data import StructLayout
 
 from ..formats import Exp2Config
-from .arith import round_shift_right, shift_round
+from .arith import round_shift_right, shift_amounts, shift_round
 from .pipeline import StreamPipeline
 
 
 __all__ = ["EXP2_MANTISSA_LATENCY", "EXP2_LATENCY", "exp2_mantissa_datapath",
-           "exp2_datapath", "Exp2Unit"]
+           "output_shift", "exp2_datapath", "Exp2Unit"]
 
 #: Pipeline steps of :func:`exp2_mantissa_datapath` and :func:`exp2_datapath`.
 EXP2_MANTISSA_LATENCY = 3
-EXP2_LATENCY = EXP2_MANTISSA_LATENCY + 1
+EXP2_LATENCY = EXP2_MANTISSA_LATENCY + 2
 
 
 def exp2_mantissa_datapath(cfg, stage, y, *, name="exp2"):
     """2^y as a mantissa and an exponent, ``EXP2_MANTISSA_LATENCY`` steps later.
 
-    Returns ``(mant, exp)`` with 2^y ~ mant * 2^(exp - mant_frac), mant in
-    [1, 2) (``mant_width`` bits), exp = floor(y) (signed).
+    Returns ``(mant, exp, exp_early)`` with 2^y ~ mant * 2^(exp - mant_frac),
+    mant in [1, 2) (``mant_width`` bits), exp = floor(y) (signed), and
+    ``exp_early`` the same exponent one step earlier, for
+    :func:`output_shift`.
 
     1. table read at the top bits of frac(y);
     2. slope times the remaining fraction bits;
@@ -42,17 +44,24 @@ def exp2_mantissa_datapath(cfg, stage, y, *, name="exp2"):
     mant = (1 << cfg.mant_frac) + base2 + round_shift_right(prod2, cfg.rem_bits)
     mant3 = stage.reg(mant, name=f"{name}_mant3", shape=unsigned(cfg.mant_width))
     exp3 = stage.reg(exp2, name=f"{name}_exp3")
-    return mant3, exp3
+    return mant3, exp3, exp2
+
+
+def output_shift(cfg, stage, exp, *, bias, shift_min, shift_max, name):
+    """The right and left shift amounts for ``exp + bias``, registered one
+    step (callers pass the exponent one step before it is needed)."""
+    right, left = shift_amounts(exp + bias, shift_min=shift_min, shift_max=shift_max)
+    return stage.reg(right, name=f"{name}_right"), stage.reg(left, name=f"{name}_left")
 
 
 def exp2_datapath(cfg, stage, y, *, name="exp2"):
     """2^y in the output format, ``EXP2_LATENCY`` steps later:
     ``(value, overflow)``."""
-    mant, exp = exp2_mantissa_datapath(cfg, stage, y, name=name)
-    # 4: place the mantissa at the output scale
-    value, overflow = shift_round(mant, exp + (cfg.out_frac - cfg.mant_frac),
-                                  shift_min=cfg.shift_min, shift_max=cfg.shift_max,
-                                  out_width=cfg.out_width)
+    mant, _, exp_early = exp2_mantissa_datapath(cfg, stage, y, name=name)
+    right, left = output_shift(cfg, stage, exp_early, bias=cfg.out_frac - cfg.mant_frac,
+                               shift_min=cfg.shift_min, shift_max=cfg.shift_max, name=name)
+    # 4, 5: place the mantissa at the output scale
+    value, overflow = shift_round(stage, mant, right, left, out_width=cfg.out_width, name=name)
     return (stage.reg(value, name=f"{name}_value"),
             stage.reg(overflow, name=f"{name}_overflow"))
 
