@@ -12,8 +12,8 @@ from .pipeline import StreamPipeline
 
 __all__ = ["DIVIDER_LATENCY", "divider_datapath", "DividerUnit"]
 
-#: log2 B, negate, 2^(-log2 B), |A| times the mantissa, shift (2), sign.
-DIVIDER_LATENCY = LOG2_LATENCY + 1 + EXP2_MANTISSA_LATENCY + 1 + 2 + 1
+#: log2 B, negate, 2^(-log2 B), |A| times the mantissa (2), shift (2), sign.
+DIVIDER_LATENCY = LOG2_LATENCY + 1 + EXP2_MANTISSA_LATENCY + 2 + 2 + 1
 
 
 def divider_datapath(cfg, stage, a, b, *, name="div"):
@@ -36,13 +36,19 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
                     stage.delay(a_neg, steps, name=f"{name}_aneg_r"))
     b_zero = stage.delay(b_zero, steps, name=f"{name}_bzero")
     mant, exp, _ = exp2_mantissa_datapath(cfg.exp2, stage, neg_log, name=f"{name}_exp2")
-    # |A| * reciprocal, and the shift that puts the product at the quotient's scale
-    prod = stage.reg(a_mag * mant, name=f"{name}_prod")
+    # |A| * reciprocal as |A| * 2^mant_frac + |A| * (mantissa - 1): the
+    # multiplier is |A| by mant_frac bits, one DSP block, and the sum is the
+    # next step
+    low = stage.reg(a_mag * mant[:cfg.mant_frac], name=f"{name}_prodlow")
+    a_mag_p = stage.reg(a_mag, name=f"{name}_amag_p")
+    prod = stage.reg((a_mag_p << cfg.mant_frac) + low, name=f"{name}_prod")
+    exp = stage.reg(exp, name=f"{name}_exp_p")
+    # the shift that puts the product at the quotient's scale
     right, left = output_shift(cfg.exp2, stage, exp, bias=cfg.quot_frac - cfg.mant_frac,
                                shift_min=cfg.product_shift_min,
                                shift_max=cfg.product_shift_max, name=name)
-    a_neg, b_zero = stage.delay(a_neg, 2, name=f"{name}_aneg_p"), stage.delay(b_zero, 2, name=f"{name}_bzero_p")
-    a_zero = stage.delay(a_mag == 0, 2, name=f"{name}_azero_p")
+    a_neg, b_zero = stage.delay(a_neg, 3, name=f"{name}_aneg_p"), stage.delay(b_zero, 3, name=f"{name}_bzero_p")
+    a_zero = stage.delay(a_mag == 0, 3, name=f"{name}_azero_p")
     mag, _ = shift_round(stage, prod, right, left, out_width=cfg.quot_mag_width, name=name)
     # B = 0 saturates to the largest magnitude, with the sign of A
     mag = Mux(b_zero, Mux(a_zero, 0, cfg.quot_max), mag)

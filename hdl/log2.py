@@ -10,7 +10,7 @@ from .pipeline import StreamPipeline
 __all__ = ["LOG2_LATENCY", "log2_datapath", "Log2Unit"]
 
 #: Pipeline steps of :func:`log2_datapath`.
-LOG2_LATENCY = 4
+LOG2_LATENCY = 5
 
 
 def log2_datapath(cfg, stage, x, *, name="log2"):
@@ -20,9 +20,11 @@ def log2_datapath(cfg, stage, x, *, name="log2"):
        leading one);
     2. table read at the mantissa's top bits;
     3. slope times the remaining mantissa bits;
-    4. base plus the rounded product, rounded off the guard bits, plus
-       ``e - frac_bits`` as the integer part. log2(0) gives ``zero`` and
-       the value ``cfg.log_zero``.
+    4. base plus the rounded product;
+    5. that rounded off the guard bits, plus ``e - frac_bits`` as the integer
+       part. log2(0) gives ``zero`` and the value ``cfg.log_zero``.
+
+    Steps 4 and 5 are apart so that no two carry chains are in series.
     """
     table = cfg.table
     # 1
@@ -44,11 +46,14 @@ def log2_datapath(cfg, stage, x, *, name="log2"):
     e3 = stage.reg(e2, name=f"{name}_exp3")
     zero3 = stage.reg(zero2, name=f"{name}_zero3")
     # 4
-    frac = round_shift_right(base3 + round_shift_right(prod3, cfg.rem_bits), cfg.guard_bits)
-    value = ((e3 - cfg.frac_bits) << cfg.log_frac) + frac
-    value4 = stage.reg(Mux(zero3, cfg.log_zero, value), name=f"{name}_value",
+    frac4 = stage.reg(base3 + round_shift_right(prod3, cfg.rem_bits), name=f"{name}_frac4")
+    e4 = stage.reg(e3, name=f"{name}_exp4")
+    zero4 = stage.reg(zero3, name=f"{name}_zero4")
+    # 5
+    value = ((e4 - cfg.frac_bits) << cfg.log_frac) + round_shift_right(frac4, cfg.guard_bits)
+    value5 = stage.reg(Mux(zero4, cfg.log_zero, value), name=f"{name}_value",
                        shape=signed(cfg.log_width))
-    return value4, stage.reg(zero3, name=f"{name}_zero")
+    return value5, stage.reg(zero4, name=f"{name}_zero")
 
 
 class Log2Unit(StreamPipeline):

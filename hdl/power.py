@@ -1,6 +1,6 @@
 """Log-space power: x^n = 2^(n * log2 x), for the specular term."""
 
-from amaranth.hdl import Mux, signed, unsigned
+from amaranth.hdl import Mux, Value, signed, unsigned
 from amaranth.lib.data import StructLayout
 
 from ..formats import PowerConfig, DOT
@@ -9,23 +9,34 @@ from .log2 import LOG2_LATENCY, log2_datapath
 from .pipeline import StreamPipeline
 
 
-__all__ = ["POWER_LATENCY", "power_datapath", "scale_log", "PowerUnit"]
+__all__ = ["POWER_LATENCY", "SCALE_LOG_LATENCY", "power_datapath", "scale_log", "PowerUnit"]
 
-#: log2 x, times n, clamp, exp2.
-POWER_LATENCY = LOG2_LATENCY + 2 + EXP2_LATENCY
+
+
+#: Pipeline steps of :func:`scale_log`.
+SCALE_LOG_LATENCY = 2
+#: The low part of log2 x that meets n in one 18 x 18 DSP block.
+_LOW_BITS = 17
+#: log2 x, times n and clamp, exp2.
+POWER_LATENCY = LOG2_LATENCY + SCALE_LOG_LATENCY + EXP2_LATENCY
 
 
 def scale_log(cfg, stage, log_x, n, *, name):
-    """``max(n * min(log_x, 0), -exp_clamp)``, two steps later.
+    """``max(n * min(log_x, 0), -exp_clamp)``, ``SCALE_LOG_LATENCY`` steps later.
 
-    The product n * log2 x is this unit's own small multiplier
-    (``n_width`` by ``log_width`` bits), separate from the light unit's six.
+    The product n * log2 x is this unit's own small multiplier, split as
+    n * low + (n * high) << 17 (low: the 17 low bits of log2 x, unsigned;
+    high: the rest, signed) so that the wide part fits one DSP block and
+    nothing sits between the log2 register and the multiplier.
     """
-    log_x = Mux(log_x > 0, 0, log_x)          # x > 1 is taken as 1
-    scaled = stage.reg(n * log_x, name=f"{name}_scaled", shape=signed(cfg.scaled_width))
+    log_x = Value.cast(log_x)
+    positive = stage.reg(~log_x[-1] & (log_x != 0), name=f"{name}_gt1")   # x > 1 is taken as 1
+    low = stage.reg(n * log_x[:_LOW_BITS], name=f"{name}_scaled_low")
+    high = stage.reg(n * log_x[_LOW_BITS:].as_signed(), name=f"{name}_scaled_high")
+    scaled = (high << _LOW_BITS) + low
     floor = -cfg.exp_clamp << cfg.log_frac
-    return stage.reg(Mux(scaled < floor, floor, scaled), name=f"{name}_clamped",
-                     shape=signed(cfg.exp2.in_width))
+    clamped = Mux(positive, 0, Mux(scaled < floor, floor, scaled))
+    return stage.reg(clamped, name=f"{name}_clamped", shape=signed(cfg.exp2.in_width))
 
 
 def power_datapath(cfg, stage, x, n, *, name="pow"):
@@ -33,7 +44,7 @@ def power_datapath(cfg, stage, x, n, *, name="pow"):
     log_x, zero = log2_datapath(cfg.log2, stage, x, name=f"{name}_log2")
     n = stage.delay(n, LOG2_LATENCY, name=f"{name}_n")
     y = scale_log(cfg, stage, log_x, n, name=name)
-    zero = stage.delay(zero, 2 + EXP2_LATENCY, name=f"{name}_zero")
+    zero = stage.delay(zero, SCALE_LOG_LATENCY + EXP2_LATENCY, name=f"{name}_zero")
     value, _ = exp2_datapath(cfg.exp2, stage, y, name=f"{name}_exp2")
     return Mux(zero, 0, value)
 

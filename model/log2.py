@@ -24,7 +24,7 @@ def log2(x, cfg=Log2Config()):
     # 2: table read
     index = mant >> cfg.rem_bits
     rem = mant & ((1 << cfg.rem_bits) - 1)
-    # 3, 4: interpolation, rounding, integer part
+    # 3-5: interpolation, rounding, integer part
     prod = slope_t[index] * rem
     frac = round_shift_right(base_t[index] + round_shift_right(prod, cfg.rem_bits),
                              cfg.guard_bits)
