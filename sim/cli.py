@@ -69,6 +69,23 @@ def _cmd_accuracy(args):
               f"n = {figures['power']['worst_n']}; {figures['power']['max_abs_err'] * 512:.2f}/512")
 
 
+def _cmd_synth(args):
+    from .synth import synthesize, SynthError
+    from .units import build_unit, parse_params
+    unit = build_unit(args.unit, parse_params(args.param))
+    try:
+        figures = synthesize(unit, device=args.device, freq_mhz=args.freq, seed=args.seed)
+    except SynthError as exc:
+        raise UsageError(str(exc).splitlines()[0]) from None
+    figures["unit"] = args.unit
+    if args.json:
+        print(json.dumps(figures, indent=2))
+    else:
+        print(f"{args.unit} on {figures['device']}: Fmax {figures['fmax_mhz']:.1f} MHz, "
+              f"{figures['lut4']} LUT4, {figures['ff']} FF, {figures['dsp']} DSP, "
+              f"{figures['bram']} BRAM (registered I/O, seed {args.seed})")
+
+
 def build_parser():
     parser = _Parser(prog="hshade", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -83,6 +100,15 @@ def build_parser():
                      help="a constructor parameter of the unit (repeatable)")
     gen.add_argument("--name", help="Verilog module name (default: the output file's stem)")
     gen.set_defaults(func=_cmd_generate)
+
+    syn = sub.add_parser("synth", help="synthesize, place and route: Fmax and resources")
+    syn.add_argument("--unit", default="divider", choices=list(UNITS), metavar="NAME")
+    syn.add_argument("--device", default="ecp5-25k", choices=["ecp5-25k", "ice40-up5k"])
+    syn.add_argument("--param", action="append", metavar="KEY=VALUE")
+    syn.add_argument("--freq", type=float, default=100.0, help="target MHz (default 100)")
+    syn.add_argument("--seed", type=int, default=1, help="placer seed (default 1)")
+    syn.add_argument("--json", action="store_true", help="print JSON")
+    syn.set_defaults(func=_cmd_synth)
 
     acc = sub.add_parser("accuracy", help="measure the arithmetic units against float64")
     acc.add_argument("--json", action="store_true", help="print JSON")

@@ -109,8 +109,8 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None):
     figures = {"device": device, "fmax_mhz": round(fmax, 2)}
     for key, cell in cells.items():
         figures[key] = used.get(cell, 0) if cell else None
-    if figures["ff"] is None:       # iCE40 logic cells carry the flip-flops
-        figures["ff"] = used.get("ICESTORM_LC", 0)
+    # iCE40: a logic cell is a LUT4 and a flip-flop, and nextpnr counts cells,
+    # so "ff" stays None rather than repeat the LUT count
     if keep is None:
         shutil.rmtree(work, ignore_errors=True)
     return figures
