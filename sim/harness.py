@@ -33,7 +33,8 @@ def _width(shape):
 
 
 def pack(shape, payload):
-    """The raw bits of ``payload`` (an int, or a dict for a struct layout)."""
+    """The raw bits of ``payload``: an int, a dict for a struct layout, a list
+    (or a dict by index) for an array layout."""
     shape = _shape(shape)
     if isinstance(shape, data.Layout):
         raw = 0
@@ -45,11 +46,13 @@ def pack(shape, payload):
 
 
 def unpack(shape, raw):
-    """Inverse of :func:`pack`: signed fields come back negative."""
+    """Inverse of :func:`pack`: signed fields come back negative, arrays as
+    lists, structs as dicts."""
     shape = _shape(shape)
     if isinstance(shape, data.Layout):
-        return {name: unpack(fld.shape, (raw >> fld.offset) & ((1 << _width(_shape(fld.shape))) - 1))
-                for name, fld in shape}
+        fields = {name: unpack(fld.shape, (raw >> fld.offset) & ((1 << _width(_shape(fld.shape))) - 1))
+                  for name, fld in shape}
+        return list(fields.values()) if isinstance(shape, data.ArrayLayout) else fields
     if shape.signed and raw >> (shape.width - 1):
         return raw - (1 << shape.width)
     return raw
