@@ -3,7 +3,7 @@ VENV   ?= .venv
 PY     := $(VENV)/bin/python
 PYTEST := PYTHONWARNINGS=error $(PY) -m pytest
 
-.PHONY: install test test-slow accuracy verilog clean
+.PHONY: install test test-slow formal accuracy verilog clean
 
 install: $(VENV)/.installed
 
@@ -18,6 +18,9 @@ test: install
 
 test-slow: install
 	$(PYTEST) -m slow
+
+formal: install
+	$(PY) -m hshade.sim.formal
 
 accuracy: install
 	$(VENV)/bin/hshade accuracy
