@@ -449,6 +449,331 @@ class PowerConfig:
 
 
 # -- light unit (issue 3): formats and LightConfig ---------------------------
+#
+# The light unit (hdl/light.py) evaluates the paper's Eq. 1 for one normal N:
+#   I_c = ambient_c + diffuse_c * max(L.N, 0) + specular_c * max(N.H, 0)^n
+# with ambient = Ia*ka, diffuse = Il*kd, specular = Il*ks per channel c: the
+# host folds the light's colour into the material coefficients.
+
+__all__ += ["COEF", "DOT_SUM", "NORM_DOT", "COLOR_SUM", "LIGHT_MAX_EXPONENT",
+            "LightConfig"]
+
+#: A colour coefficient of the light unit (one channel of Ia*ka, Il*kd or
+#: Il*ks), in [0, 2).
+COEF = Fixed("coef", signed=False, int_bits=1, frac_bits=15)
+#: An exact inner product of two NORMAL vectors (L.N, N.H, N.N): the sum of
+#: three 16 x 16-bit products, never rounded. |value| <= 3 * 2^2 = 12.
+DOT_SUM = Fixed("dot_sum", signed=True, int_bits=4, frac_bits=2 * NORMAL.frac_bits)
+#: An inner product at the input of the normalization's log2 units, rounded
+#: from DOT_SUM and clamped to [0, 4): 24 bits, so that the log2's
+#: interpolation multiplier fits an 18 x 18 DSP.
+NORM_DOT = Fixed("norm_dot", signed=False, int_bits=2, frac_bits=22)
+#: The exact sum ambient + diffuse * d + specular * s of one channel
+#: (COEF << 15 plus two COEF x DOT products): the guard bits below the 8-bit
+#: output, rounded once. Below 2 + 4 + 2 = 8.
+COLOR_SUM = Fixed("color_sum", signed=False, int_bits=3,
+                  frac_bits=COEF.frac_bits + DOT.frac_bits)
+#: The largest specular exponent n the light unit is specified for; the
+#: configuration field holds 0..255 (``max_exponent.bit_length()`` bits).
+LIGHT_MAX_EXPONENT = 128
+
+
+def _check_bool(name, value):
+    if not isinstance(value, bool):
+        raise TypeError(f"{name} must be a bool, not {value!r}")
+
+
+@dataclass(frozen=True)
+class LightConfig:
+    """The light unit's parameters, and the configurations of the log-space
+    units it embeds.
+
+    ``per_cycle``: twelve multipliers and one normal per cycle, instead of six
+    shared over two cycles. ``normalize``: divide the dot products by |N| in
+    log space (for interpolated normals). ``tag_width``: bits of the tag
+    carried from input to output untouched (0: no tag field).
+    ``table_size``, ``log_frac``, ``mant_frac``: the log2 and exp2 precision.
+    """
+    per_cycle: bool = False
+    normalize: bool = False
+    tag_width: int = 0
+    table_size: int = 64
+    log_frac: int = 16
+    mant_frac: int = 18
+
+    def __post_init__(self):
+        _check_bool("per_cycle", self.per_cycle)
+        _check_bool("normalize", self.normalize)
+        _check_int("tag_width", self.tag_width, 0, 256)
+        # from 13: hdl.power.scale_log splits a log value at bit 17, and
+        # needs a bit above it (the plain power unit's log is 5 + log_frac)
+        _check_int("log_frac", self.log_frac, 13, 20)
+        # the sub-units validate table_size and mant_frac
+        self.power, self.norm_log2, self.norm_exp2
+
+    @property
+    def n_width(self):
+        return self.power.n_width
+
+    @property
+    def power(self):
+        """The power unit of the specular term, without normalization."""
+        return PowerConfig(max_exponent=LIGHT_MAX_EXPONENT, log_frac=self.log_frac,
+                           table_size=self.table_size, mant_frac=self.mant_frac)
+
+    @property
+    def norm_log2(self):
+        """log2 of a NORM_DOT value (L.N, N.H or N.N), for normalization."""
+        return Log2Config(width=NORM_DOT.width, frac_bits=NORM_DOT.frac_bits,
+                          log_frac=self.log_frac, table_size=self.table_size)
+
+    @property
+    def norm_power(self):
+        """Scaling and exp2 of the normalized specular term.
+
+        Its input is ``2 log2(N.H) - log2(N.N)`` = 2 log2(N.H / |N|): a log
+        value with ``log_frac + 1`` fractional bits, so that halving it is
+        exact. (Only ``scale_log`` and ``exp2`` of this config are used.)
+        """
+        return PowerConfig(max_exponent=LIGHT_MAX_EXPONENT, log_frac=self.log_frac + 1,
+                           table_size=self.table_size, mant_frac=self.mant_frac)
+
+    @property
+    def norm_exp2(self):
+        """2^y of a normalized log value (the diffuse and specular terms) to
+        DOT; y in [-exp_clamp, 0] with ``log_frac + 1`` fractional bits."""
+        return self.norm_power.exp2
+
+    @property
+    def norm_floor(self):
+        """The raw lower clamp of a normalized log value, -exp_clamp: below
+        it 2^y, and (2^y)^n for every n >= 1, round to 0."""
+        return -self.norm_power.exp_clamp << (self.log_frac + 1)
+
+    @property
+    def product_width(self):
+        """Width of a shared multiplier's operands: signed, so that it takes
+        a NORMAL component (signed) and a COEF or DOT value (unsigned)."""
+        return max(NORMAL.width, COEF.width + 1, DOT.width + 1)
+
+    @property
+    def dot_round_bits(self):
+        """DOT_SUM to DOT: the fractional bits rounded off."""
+        return DOT_SUM.frac_bits - DOT.frac_bits
+
+    @property
+    def norm_round_bits(self):
+        """DOT_SUM to NORM_DOT: the fractional bits rounded off."""
+        return DOT_SUM.frac_bits - NORM_DOT.frac_bits
+
+    @property
+    def out_round_bits(self):
+        """COLOR_SUM to INTENSITY: the guard bits rounded off."""
+        return COLOR_SUM.frac_bits - INTENSITY.frac_bits
+
 
 
 # -- triangle setup, rasterizer, depth buffer (issue 4) ----------------------
+#
+# Triangles come in with integer screen vertices; the rasterizer emits the
+# pixels whose centres (x + 0.5, y + 0.5) the top-left rule gives them, with
+# depth and three attributes interpolated at the centre. Edges are walked
+# exactly (an integer DDA with an error term, the Bresenham form), so shared
+# edges are watertight and the coverage is that of exact edge functions.
+# Depth and attributes use plane equations, a(x, y) = a0 + Gx (x - x0) +
+# Gy (y - y0), whose gradients N / area take the reciprocal of the area from
+# the log-space divider; they are accumulated modulo 2^interp.width (see
+# RasterConfig.interp). docs/raster.md has the derivations and ranges.
+
+__all__ += ["SCREEN", "ATTR", "EDGE_X", "EDGE_TERM", "EDGE_STEP", "RASTER_ATTRS",
+            "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig", "DepthConfig"]
+
+#: A vertex coordinate in whole pixels, -2048..2047 (x grows right, y down).
+SCREEN = Fixed("screen", signed=True, int_bits=11, frac_bits=0)
+#: A generic vertex attribute, an integer: an RGB intensity 0..255
+#: (Gouraud), a NORMAL component (Phong) or 0 (flat). Depth is SCREEN_DEPTH.
+ATTR = Fixed("attr", signed=True, int_bits=15, frac_bits=0)
+#: An edge's pixel column: the first covered pixel of a left edge, the first
+#: uncovered one of a right edge, before clipping to the viewport. Its range is
+#: -2048..2047 on the edge's rows; the extra bits hold one step beyond them.
+EDGE_X = Fixed("edge_x", signed=True, int_bits=13, frac_bits=0)
+#: An edge's error term, its increment per row (2 (dx mod dy)) and its
+#: denominator (2 dy): 0..8190, in units of 1 / (2 dy) pixel.
+EDGE_TERM = Fixed("edge_term", signed=False, int_bits=13, frac_bits=0)
+#: An edge's whole pixels per row, floor(dx / dy): -4095..4095.
+EDGE_STEP = Fixed("edge_step", signed=True, int_bits=12, frac_bits=0)
+#: Attributes per vertex and interpolated channels (depth first).
+RASTER_ATTRS = 3
+RASTER_CHANNELS = 1 + RASTER_ATTRS
+#: The set-up takes a triangle every RASTER_LANES cycles, one lane a cycle
+#: through one divider and one set of multipliers: lane 2c + a computes
+#: channel c's gradient along axis a (x, y); on the divider, lane 0 takes
+#: the area's reciprocal, lanes 1..3 each edge's dx / dy, lanes 4..6 each
+#: edge's start.
+RASTER_LANES = 8
+
+#: |dx|, |dy| of an edge, and the largest doubled area.
+_SCREEN_SPAN = SCREEN.raw_max - SCREEN.raw_min
+_AREA_MAX = 2 * _SCREEN_SPAN * _SCREEN_SPAN
+
+
+@dataclass(frozen=True)
+class RasterConfig:
+    """The rasterizer's parameters (viewport, tag, interpolation precision)
+    and every width derived from them.
+
+    ``width`` x ``height``: the viewport, 1..1024 each; pixels outside it are
+    never emitted. ``tag_width``: bits of the per-triangle tag copied to each
+    of its fragments. ``attr_frac``: fractional bits of the interpolators.
+    ``table_size``, ``log_frac``, ``mant_frac``: the precision of the two
+    log-space dividers of the set-up.
+    """
+    width: int = 64
+    height: int = 64
+    tag_width: int = 8
+    attr_frac: int = 16
+    table_size: int = 256
+    log_frac: int = 20
+    mant_frac: int = 18
+
+    #: The area's magnitude is normalized to this many bits (leading one on
+    #: top) before its reciprocal is taken.
+    AREA_NORM_BITS = 20
+    #: The reciprocal's dividend 2^RECIP_DIVIDEND and the divider's
+    #: fractional bits: the quotient 2^(23 + 14) / area_n lies in
+    #: (2^17, 2^18].
+    RECIP_DIVIDEND = 23
+    RECIP_QUOT_FRAC = 14
+    RECIP_WIDTH = 18
+
+    def __post_init__(self):
+        _check_int("width", self.width, 1, 1024)
+        _check_int("height", self.height, 1, 1024)
+        _check_int("tag_width", self.tag_width, 1, 64)
+        _check_int("attr_frac", self.attr_frac, 8, 16)
+        # the divider validates table_size, log_frac and mant_frac
+        self.divider
+
+    # -- fragment fields
+
+    @property
+    def x_width(self):
+        return unsigned_width(self.width - 1)
+
+    @property
+    def y_width(self):
+        return unsigned_width(self.height - 1)
+
+    @property
+    def row_width(self):
+        """A row number or bound, 0..height."""
+        return unsigned_width(self.height)
+
+    @property
+    def column_width(self):
+        """A span bound, 0..width."""
+        return unsigned_width(self.width)
+
+    # -- set-up arithmetic
+
+    @property
+    def delta_width(self):
+        """A coordinate difference, -4095..4095."""
+        return signed_width(-_SCREEN_SPAN, _SCREEN_SPAN)
+
+    @property
+    def area_width(self):
+        """Twice the signed area, dx1 dy2 - dx2 dy1."""
+        return signed_width(-_AREA_MAX, _AREA_MAX)
+
+    @property
+    def channel_delta_width(self):
+        """A difference of two channel values (depth or attribute)."""
+        span = max(SCREEN_DEPTH.raw_max - SCREEN_DEPTH.raw_min, ATTR.raw_max - ATTR.raw_min)
+        return signed_width(-span, span)
+
+    @property
+    def channel_width(self):
+        """A channel value, signed: depth (unsigned 16) or an attribute."""
+        return signed_width(min(SCREEN_DEPTH.raw_min, ATTR.raw_min),
+                            max(SCREEN_DEPTH.raw_max, ATTR.raw_max))
+
+    @property
+    def numer_width(self):
+        """A gradient's numerator, e.g. da1 dy2 - da2 dy1."""
+        span = (1 << (self.channel_delta_width - 1)) - 1
+        return signed_width(-2 * span * _SCREEN_SPAN, 2 * span * _SCREEN_SPAN)
+
+    @property
+    def divider(self):
+        """The set-up's one divider, shared by the lanes: 2^23 / area_n (the
+        reciprocal), |dx| / dy and |m| / dy (an edge's step and start;
+        |m| < 2^24), unsigned, 14 fractional bits (the signs are applied
+        outside)."""
+        return DividerConfig(a_width=24, b_width=self.AREA_NORM_BITS, a_signed=False,
+                             quot_frac=self.RECIP_QUOT_FRAC, log_frac=self.log_frac,
+                             table_size=self.table_size, mant_frac=self.mant_frac)
+
+    @property
+    def grad_shift_base(self):
+        """Right shift of numerator * reciprocal to a gradient with
+        ``attr_frac`` fractional bits, before the area's normalization shift
+        sA (-20..area_width - 21) is added: 23 + 14 - attr_frac."""
+        return self.RECIP_DIVIDEND + self.RECIP_QUOT_FRAC - self.attr_frac
+
+    @property
+    def grad_shift_min(self):
+        return self.grad_shift_base - self.AREA_NORM_BITS
+
+    @property
+    def grad_shift_max(self):
+        return self.grad_shift_base + self.area_width - 1 - self.AREA_NORM_BITS
+
+    @property
+    def interp(self):
+        """An interpolated value (and a gradient, per pixel), ``attr_frac``
+        fractional bits. The set-up and the walker compute modulo
+        2^interp.width: the true value at a covered pixel lies within the
+        channel's range (the vertices' convex hull) plus the gradient error,
+        so it is recovered exactly, while the extrapolated intermediates
+        (the value at column 0, a gradient of a sliver) may wrap."""
+        return Fixed("interp", signed=True, int_bits=self.channel_width, frac_bits=self.attr_frac)
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    """The depth unit's buffers: ``width`` x ``height`` pixels (1..1024
+    each), depth cleared to the farthest value, colour to ``clear_rgb``
+    (0xRRGGBB), and a ``count_width``-bit counter of written fragments."""
+    width: int = 64
+    height: int = 64
+    clear_rgb: int = 0
+    count_width: int = 32
+
+    def __post_init__(self):
+        _check_int("width", self.width, 1, 1024)
+        _check_int("height", self.height, 1, 1024)
+        _check_int("clear_rgb", self.clear_rgb, 0, (1 << 24) - 1)
+        _check_int("count_width", self.count_width, 1, 64)
+
+    @property
+    def x_width(self):
+        return unsigned_width(self.width - 1)
+
+    @property
+    def y_width(self):
+        return unsigned_width(self.height - 1)
+
+    @property
+    def size(self):
+        return self.width * self.height
+
+    @property
+    def addr_width(self):
+        return unsigned_width(self.size - 1)
+
+    @property
+    def clear_depth(self):
+        """The farthest depth: with the strict less-than test, nothing at
+        this depth is ever written after a clear."""
+        return SCREEN_DEPTH.raw_max

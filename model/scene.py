@@ -18,7 +18,7 @@ from .host import Camera, Geometry, cull_back_faces, project
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "MAX_VIEWPORT"]
+           "get_scene", "auto_threshold", "MAX_VIEWPORT"]
 
 #: The largest viewport the command format can address.
 MAX_VIEWPORT = 1024
@@ -60,6 +60,18 @@ class Scene:
     size: int
     geometry: Geometry
     lighting: Lighting = field(default_factory=Lighting)
+
+
+def auto_threshold(lighting):
+    """The H-test threshold T derived from the material: the N.H below which
+    the largest channel's specular term, specular_c * (N.H)^n, is under one
+    8-bit LSB, T = (1 / (255 * max_c specular_c))^(1/n). A polygon whose
+    vertices all fail N.H > T loses at most about one LSB of specular at its
+    vertices by going Gouraud. (0 when there is no specular term to lose.)"""
+    peak = max(lighting.specular) * 255.0
+    if peak <= 1.0:
+        return 0.0
+    return float((1.0 / peak) ** (1.0 / lighting.shininess))
 
 
 # -- built-in scenes --------------------------------------------------------

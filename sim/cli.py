@@ -40,7 +40,9 @@ def _cmd_generate(args):
             f.write(text)
     except OSError as exc:
         raise UsageError(f"cannot write {args.output}: {exc.strerror}") from None
-    print(f"wrote {args.output} ({args.unit}, latency {unit.latency} cycles)")
+    latency = getattr(unit, "latency", None)
+    print(f"wrote {args.output} ({args.unit}" + (f", latency {latency} cycles)" if latency
+                                                   is not None else ")"))
 
 
 def _format_accuracy(figures):
@@ -86,15 +88,91 @@ def _cmd_synth(args):
               f"{figures['bram']} BRAM (registered I/O, seed {args.seed})")
 
 
+def _save(path, write):
+    try:
+        write(path)
+    except (OSError, ValueError, KeyError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        raise UsageError(f"cannot write {path}: {reason}") from None
+
+
+def _cmd_render(args):
+    from .images import save_png
+    from .render import run_frame
+    frame = run_frame(args.scene, args.mode, args.engine, size=args.size, vcd=args.vcd,
+                      progress=True)
+    _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
+    phong = sum(frame.phong)
+    print(f"wrote {args.output}: {args.scene}, {args.mode}, {args.engine}; "
+          f"{len(frame.fragments)} fragments, {phong} of {len(frame.phong)} polygons Phong")
+
+
+def _cmd_figure(args):
+    from .images import figure
+    from .render import run_frame
+    panels = []
+    for letter, mode in zip("abcd", ("flat", "gouraud", "phong", "htest")):
+        frame = run_frame(args.scene, mode, args.engine, size=args.size, progress=True)
+        label = f"({letter}) {'H-test' if mode == 'htest' else mode.capitalize()}"
+        if mode == "htest":
+            label += f": {sum(frame.phong)}/{len(frame.phong)} Phong"
+        panels.append((label, frame.rgb))
+    title = f"Figure 1: {args.scene}, {args.engine} engine"
+    _save(args.output, lambda p: figure(panels, p, title=title))
+    print(f"wrote {args.output}")
+
+
+def _format_report(rep):
+    lines = [f"{'id':>5} {'mode':8} {'pixels':>6} {'setup':>6} {'cycles':>7}"]
+    for row in rep["polygons"]:
+        setup = "-" if row["setup_cycles"] is None else str(row["setup_cycles"])
+        lines.append(f"{row['id']:>5} {row['mode']:8} {row['pixels']:>6} {setup:>6} "
+                     f"{row['cycles']:>7}")
+    cpp = rep["cycles_per_pixel"]
+    lines += [
+        "",
+        f"scene {rep['scene']} ({rep['size']}x{rep['size']}), mode {rep['mode']}, "
+        f"engine {rep['engine']}",
+        f"total cycles      {rep['total_cycles']}",
+        f"pixels            {rep['pixels']}",
+        f"cycles per pixel  {cpp:.3f}" if cpp else "cycles per pixel  -",
+        f"Phong polygons    {rep['phong_polygons']} of {len(rep['polygons'])}",
+    ]
+    if "cycles_per_square" in rep:
+        lines.append(f"cycles per square {rep['cycles_per_square']:.1f}  "
+                     f"(paper: ~310 Gouraud, ~400 Phong)")
+    if rep["polygons_per_s"]:
+        lines.append(f"at {rep['clock_mhz']} MHz: {rep['polygons_per_s'] / 1e3:.1f} K polygons/s, "
+                     f"{rep['pixels_per_s'] / 1e6:.2f} M pixels/s")
+    return "\n".join(lines)
+
+
+def _cmd_report(args):
+    from .render import report
+    rep = report(args.scene, args.mode, args.engine, size=args.size, clock_mhz=args.clock,
+                 progress=not args.json)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        print(_format_report(rep))
+
+
+def _scene_args(p, engines):
+    p.add_argument("--scene", required=True,
+                   help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
+    p.add_argument("--size", type=int, help="viewport N x N (default 64, at most 1024)")
+    p.add_argument("--engine", default=engines[0], choices=engines)
+
+
 def build_parser():
     parser = _Parser(prog="hshade", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
     gen = sub.add_parser("generate", help="write the Verilog of a unit")
-    from .units import UNITS
-    gen.add_argument("--unit", required=True, choices=list(UNITS), metavar="NAME",
-                     help=f"one of: {', '.join(UNITS)}")
+    from .units import UNITS, DEFAULT_UNIT
+    gen.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME",
+                     help=f"one of: {', '.join(UNITS)} (default {DEFAULT_UNIT}, the whole module)")
     gen.add_argument("-o", "--output", required=True, metavar="FILE")
     gen.add_argument("--param", action="append", metavar="KEY=VALUE",
                      help="a constructor parameter of the unit (repeatable)")
@@ -109,6 +187,30 @@ def build_parser():
     syn.add_argument("--seed", type=int, default=1, help="placer seed (default 1)")
     syn.add_argument("--json", action="store_true", help="print JSON")
     syn.set_defaults(func=_cmd_synth)
+
+    modes = ["flat", "gouraud", "phong", "htest"]
+    ren = sub.add_parser("render", help="render a scene to PNG")
+    _scene_args(ren, ["model", "rtl", "verilator"])
+    ren.add_argument("--mode", required=True, choices=modes)
+    ren.add_argument("-o", "--output", required=True, metavar="FILE")
+    ren.add_argument("--vcd", metavar="FILE", help="waveform of the RTL run (engine rtl)")
+    ren.add_argument("--scale", type=int, default=1, help="pixels per frame pixel in the PNG")
+    ren.set_defaults(func=_cmd_render)
+
+    fig = sub.add_parser("figure", help="the paper's Figure 1: flat, Gouraud, Phong, H-test")
+    fig.add_argument("--scene", default="sphere")
+    fig.add_argument("--size", type=int)
+    fig.add_argument("--engine", default="model", choices=["model", "rtl", "verilator"])
+    fig.add_argument("-o", "--output", required=True, metavar="FILE")
+    fig.set_defaults(func=_cmd_figure)
+
+    rep = sub.add_parser("report", help="cycles per polygon, from a cycle-accurate run")
+    _scene_args(rep, ["rtl", "verilator"])
+    rep.add_argument("--mode", required=True, choices=modes)
+    rep.add_argument("--clock", type=float, default=68.9, metavar="MHZ",
+                     help="clock for the rates (default 68.9, the paper's)")
+    rep.add_argument("--json", action="store_true")
+    rep.set_defaults(func=_cmd_report)
 
     acc = sub.add_parser("accuracy", help="measure the arithmetic units against float64")
     acc.add_argument("--json", action="store_true", help="print JSON")

@@ -21,7 +21,7 @@ from amaranth.sim import Simulator
 
 
 __all__ = ["pack", "unpack", "StreamRun", "run_stream", "compare", "CosimMismatch",
-           "records", "cosim"]
+           "records", "cosim", "send", "receive"]
 
 
 def _shape(shape):
@@ -36,6 +36,13 @@ def pack(shape, payload):
     """The raw bits of ``payload``: an int, a dict for a struct layout, a list
     (or a dict by index) for an array layout."""
     shape = _shape(shape)
+    if isinstance(shape, data.UnionLayout):
+        # a union takes the one member given (none: all zeros)
+        raw = 0
+        for name, fld in shape:
+            if name in payload:
+                raw |= pack(fld.shape, payload[name])
+        return raw
     if isinstance(shape, data.Layout):
         raw = 0
         for name, fld in shape:
@@ -65,6 +72,7 @@ class StreamRun:
     in_cycles: list = field(default_factory=list)     # cycle each input was taken
     out_cycles: list = field(default_factory=list)    # cycle each output was taken
     cycles: int = 0
+    finish: object = None                             # what ``finish(ctx)`` returned
 
     @property
     def latencies(self):
@@ -88,7 +96,8 @@ def _maybe_vcd(sim, name, vcd):
 
 
 def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
-               name="run", vcd=None, setup=None, n_outputs=None, extra_cycles=0):
+               name="run", vcd=None, setup=None, n_outputs=None, extra_cycles=0,
+               ready_every=None, finish=None):
     """Drive ``items`` through ``dut.i`` and collect ``dut.o``.
 
     ``gap`` is the probability that the source holds ``i.valid`` low in a
@@ -99,6 +108,11 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     anything further (so that a unit that emits too much is caught). Fails if
     it takes more than ``max_cycles`` (default: 200 plus 20 per item, scaled
     by the stall rate).
+
+    ``ready_every=n`` replaces the random stalls by a consumer that takes one
+    item every ``n`` cycles (``o.ready`` high one cycle in ``n``), e.g. the
+    light unit. ``finish(ctx)``, if given, is awaited once after the run (for
+    read-out ports); what it returns is the run's ``finish``.
     """
     rng = random.Random(seed)
     in_shape = dut.i.payload.shape()
@@ -128,7 +142,8 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
             ctx.set(dut.i.valid, offer)
             if offer:
                 ctx.set(i_payload, raws[sent])
-            ready = rng.random() >= stall
+            ready = rng.random() >= stall if ready_every is None else \
+                cycle % ready_every == ready_every - 1
             ctx.set(dut.o.ready, ready)
             o_valid = ctx.get(dut.o.valid)
             if held is not None:
@@ -153,6 +168,8 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
             if done_at is None and len(run.outputs) >= n_outputs and sent == len(raws):
                 done_at = cycle
                 run.cycles = cycle
+        if finish is not None:
+            run.finish = await finish(ctx)
 
     sim = Simulator(dut)
     sim.add_clock(1e-8)
@@ -160,6 +177,49 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     with _maybe_vcd(sim, name, vcd):
         sim.run()
     return run
+
+
+async def send(ctx, port, payload, *, max_cycles=10_000, name="send"):
+    """In a testbench: offer one ``payload`` on a unit's input stream
+    ``port`` (a command port, say) until it is taken."""
+    ctx.set(Value.cast(port.payload), pack(port.payload.shape(), payload))
+    ctx.set(port.valid, 1)
+    for _ in range(max_cycles):
+        ready = ctx.get(port.ready)
+        await ctx.tick()
+        if ready:
+            ctx.set(port.valid, 0)
+            return
+    raise CosimMismatch(f"{name}: not taken in {max_cycles} cycles")
+
+
+async def receive(ctx, port, count, *, stall=0.0, seed=0, max_cycles=None, name="receive"):
+    """In a testbench: take ``count`` items from a unit's output stream
+    ``port`` (a read-out port, say), holding ``ready`` low with probability
+    ``stall``, checking the stream rule as :func:`run_stream` does. Returns
+    the items, unpacked."""
+    rng = random.Random(seed)
+    shape = port.payload.shape()
+    payload = Value.cast(port.payload)
+    max_cycles = max_cycles or int((100 + 2 * count) / max(0.05, 1 - stall))
+    items, held = [], None
+    for cycle in range(max_cycles):
+        if len(items) == count:
+            ctx.set(port.ready, 0)
+            return items
+        ready = rng.random() >= stall
+        ctx.set(port.ready, ready)
+        valid = ctx.get(port.valid)
+        if held is not None and (not valid or ctx.get(payload) != held):
+            raise CosimMismatch(f"{name}: cycle {cycle}: stalled output changed")
+        held = None
+        if valid:
+            if ready:
+                items.append(unpack(shape, ctx.get(payload)))
+            else:
+                held = ctx.get(payload)
+        await ctx.tick()
+    raise CosimMismatch(f"{name}: {len(items)} of {count} items in {max_cycles} cycles")
 
 
 def compare(name, inputs, expected, run, *, describe=None):

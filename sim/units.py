@@ -3,7 +3,7 @@
 import importlib
 
 
-__all__ = ["UNITS", "build_unit", "parse_params"]
+__all__ = ["UNITS", "DEFAULT_UNIT", "build_unit", "parse_params"]
 
 #: name -> (module, class, Verilog top name)
 UNITS = {
@@ -11,7 +11,14 @@ UNITS = {
     "exp2": ("hshade.hdl.exp2", "Exp2Unit"),
     "divider": ("hshade.hdl.divider", "DividerUnit"),
     "power": ("hshade.hdl.power", "PowerUnit"),
+    "light": ("hshade.hdl.light", "LightUnit"),
+    "raster": ("hshade.hdl.raster", "Rasterizer"),
+    "depth": ("hshade.hdl.depth", "DepthUnit"),
+    "shader": ("hshade.hdl.shader", "ShadingModule"),
 }
+
+#: What ``hshade generate`` writes without ``--unit``: the whole module.
+DEFAULT_UNIT = "shader"
 
 
 def build_unit(name, params=None):

@@ -21,15 +21,22 @@ from .harness import StreamRun, pack, unpack
 from .verilog import verilator_command
 
 
-__all__ = ["ports", "build", "run_verilated"]
+__all__ = ["ports", "build", "compile_cached", "harness_source", "run_verilated"]
 
 _PORT = re.compile(r"^\s*(input|output)\s+(?:signed\s+)?(?:\[(\d+):0\]\s+)?(\w+)\s*;", re.M)
 _STREAM_PORTS = {"clk", "rst", "i__valid", "i__ready", "i__payload",
                  "o__valid", "o__ready", "o__payload"}
 
 
-def ports(verilog_text):
-    """``{name: (direction, width)}`` of the top module's ports."""
+def ports(verilog_text, top=None):
+    """``{name: (direction, width)}`` of module ``top``'s ports (the first
+    module if None)."""
+    if top is not None:
+        start = re.search(rf"^module \\?{re.escape(top)}\s*\(", verilog_text, re.M)
+        if start is None:
+            raise ValueError(f"no module {top} in the Verilog")
+        verilog_text = verilog_text[start.start():]
+    verilog_text = verilog_text[:verilog_text.find("endmodule")]
     return {name: (d, int(msb) + 1 if msb else 1)
             for d, msb, name in _PORT.findall(verilog_text)}
 
@@ -60,7 +67,11 @@ def _getter(name, width):
     return f'    std::printf("%016llx", (unsigned long long)top->{name});\n'
 
 
-def _harness(port_map):
+def harness_source(port_map):
+    """The C++ driver of a unit with streams ``i`` and ``o``."""
+    missing = _STREAM_PORTS - set(port_map)
+    if missing:
+        raise ValueError(f"the module lacks stream ports: {', '.join(sorted(missing))}")
     in_width = port_map["i__payload"][1]
     out_width = port_map["o__payload"][1]
     extra = sorted(n for n, (d, _) in port_map.items() if d == "input" and n not in _STREAM_PORTS)
@@ -143,6 +154,14 @@ int main(int argc, char** argv) {{
 """
 
 
+#: Verilator's options for the engines (part of the build cache's key).
+_BUILD_FLAGS = ["--cc", "--exe", "--build", "-j", "2", "-O2", "--x-assign", "fast",
+                "--x-initial", "fast", "--noassert", "-Wno-fatal", "-Wno-lint", "-Wno-style",
+                "-CFLAGS", "-O2 -std=c++17",
+                # the PyPI build leaves the precompiled-header flag empty
+                "-MAKEFLAGS", "CFG_CXXFLAGS_PCH_I=-include"]
+
+
 def _build_root():
     return (pathlib.Path(os.environ.get("HSHADE_BUILD", "build")) / "verilator").resolve()
 
@@ -150,25 +169,27 @@ def _build_root():
 def build(verilog_text, *, top):
     """Compile ``verilog_text`` (module ``top``) with its harness; returns the
     executable and the port map. Cached by content hash."""
-    port_map = ports(verilog_text)
-    missing = _STREAM_PORTS - set(port_map)
-    if missing:
-        raise ValueError(f"module {top} lacks stream ports: {', '.join(sorted(missing))}")
-    harness = _harness(port_map)
-    key = hashlib.sha256((verilog_text + harness + top).encode()).hexdigest()[:16]
+    port_map = ports(verilog_text, top)
+    harness = harness_source(port_map)
+    return compile_cached(verilog_text, harness, top=top), port_map
+
+
+def compile_cached(verilog_text, harness, *, top):
+    """Compile ``verilog_text`` with the C++ ``harness``; returns the
+    executable. Cached by content hash under :func:`_build_root`."""
+    key = hashlib.sha256("\0".join([verilog_text, harness, top] + _BUILD_FLAGS).encode()
+                         ).hexdigest()[:16]
     out_dir = _build_root() / key
     exe = out_dir / "Vtop"
     if exe.exists():
-        return exe, port_map
+        return exe
     tmp = pathlib.Path(tempfile.mkdtemp(prefix=f"{key}.", dir=_ensure(_build_root())))
     (tmp / f"{top}.v").write_text(verilog_text)
     (tmp / "harness.cpp").write_text(harness)
     cmd, env = verilator_command()
     proc = subprocess.run(
-        cmd + ["--cc", "--exe", "--build", "-j", "2", "-O2", "--x-assign", "fast",
-               "--x-initial", "fast", "--noassert", "-Wno-fatal", "-Wno-lint", "-Wno-style",
-               "--top-module", top, "--prefix", "Vtop", "-Mdir", str(tmp / "obj"),
-               "-CFLAGS", "-O1 -std=c++17", f"{top}.v", "harness.cpp"],
+        cmd + _BUILD_FLAGS + ["--top-module", top, "--prefix", "Vtop", "-Mdir", str(tmp / "obj"),
+                              f"{top}.v", "harness.cpp"],
         cwd=tmp, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"verilator build of {top} failed:\n{proc.stdout}\n{proc.stderr}")
@@ -177,7 +198,7 @@ def build(verilog_text, *, top):
         tmp.rename(out_dir)
     except OSError:          # another process built the same key first
         pass
-    return exe, port_map
+    return exe
 
 
 def _ensure(path):

@@ -1,0 +1,356 @@
+"""The light unit: Eq. 1 of the paper for one normal, with six multipliers
+shared over two cycles.
+
+Per channel c, with the light colour folded into the material by the host::
+
+    I_c = ambient_c + diffuse_c * max(L.N, 0) + specular_c * max(N.H, 0)^n
+
+The unit is a global-stall pipeline: every register loads on one enable,
+``advance = ~o.valid | o.ready``. Depths below count the steps of
+``advance`` after a normal is accepted (``docs/light.md`` has the full
+schedule):
+
+- depth 0: six multiplications N_k * L_k and N_k * H_k (the *dot phase*);
+- depth 1: two 3-input additions, the exact L.N and N.H;
+- depth 2: rounding and clamping to DOT; the flags back-facing (L.N <= 0)
+  and highlight (N.H > T);
+- depth 3 on: the power unit, (N.H)^n = 2^(n log2 N.H); with ``normalize``
+  the logs of L.N, N.H and N.N, 2 log2(x / |N|) = 2 log2 x - log2 N.N, the
+  scaling by n and two antilogs;
+- depth C (odd): six multiplications diffuse_c * d and specular_c * s (the
+  *colour phase*);
+- depth C + 1: three 3-input additions ambient + diffuse + specular;
+- depth C + 2: rounding off the guard bits, saturation; C + 3: the output.
+
+Sharing: a phase bit toggles on every step and a normal is accepted only on
+phase 0, so every item in flight sits at a depth of the parity of the phase.
+The item at depth 0 (dot phase) and the item at depth C (colour phase, C
+odd) are then never there on the same step: the six multipliers take the
+dot operands on phase 0 and the colour operands on phase 1, and one product
+register serves both consumers (depths 1 and C + 1). With ``normalize`` the
+same parity rule lets one log2 take N.H and, a step later, N.N; one exp2
+the diffuse and then the specular log; one squarer y^2 and then z^2.
+"""
+
+from amaranth.hdl import Module, Signal, Mux, Value, signed, unsigned
+from amaranth.lib import wiring, stream
+from amaranth.lib.data import ArrayLayout, StructLayout
+from amaranth.lib.wiring import In, Out
+
+from ..formats import (NORMAL, DOT, COEF, DOT_SUM, NORM_DOT, COLOR_SUM, INTENSITY,
+                       LIGHT_MAX_EXPONENT, LightConfig)
+from .arith import round_shift_right
+from .exp2 import EXP2_LATENCY, exp2_datapath
+from .log2 import LOG2_LATENCY, log2_datapath
+from .pipeline import Stage
+from .power import POWER_LATENCY, SCALE_LOG_LATENCY, power_datapath, scale_log
+
+
+__all__ = ["CONFIG_LAYOUT", "DOT_STEPS", "terms_depth", "colour_depth", "LightUnit"]
+
+#: The ``config`` port: L and H (NORMAL, unit length), the per-channel
+#: coefficients ambient = Ia*ka, diffuse = Il*kd, specular = Il*ks (COEF),
+#: the specular exponent n and the H-test threshold T (DOT).
+CONFIG_LAYOUT = StructLayout({
+    "light": ArrayLayout(NORMAL.shape, 3),
+    "half": ArrayLayout(NORMAL.shape, 3),
+    "ambient": ArrayLayout(COEF.shape, 3),
+    "diffuse": ArrayLayout(COEF.shape, 3),
+    "specular": ArrayLayout(COEF.shape, 3),
+    "exponent": unsigned(LIGHT_MAX_EXPONENT.bit_length()),
+    "threshold": DOT.shape,
+})
+
+#: Depth of the clamped dot products: products, sums, round and clamp.
+DOT_STEPS = 3
+
+
+def terms_depth(*, normalize, shared):
+    """Depth at which the diffuse and specular terms are ready.
+
+    Plain: the power unit after the clamped dot products. Normalized: log2
+    (shared: N.N enters the shared log2 a step after N.H, and is a step
+    late anyway, from the squarer that takes z^2 after y^2), the subtraction
+    of log2 N.N, the scaling by n, exp2 (shared: the specular log enters a
+    step after the diffuse one, which waits for it).
+    """
+    if not normalize:
+        return DOT_STEPS + POWER_LATENCY
+    return DOT_STEPS + LOG2_LATENCY + shared + 1 + SCALE_LOG_LATENCY + EXP2_LATENCY
+
+
+def colour_depth(normalize):
+    """Depth C of the colour phase: the first odd depth at which the terms
+    are ready in both builds (odd, so that it never meets the dot phase at
+    depth 0; the same for both, so that ``per_cycle`` keeps the latency)."""
+    return max(terms_depth(normalize=normalize, shared=s) for s in (False, True)) | 1
+
+
+def _round_clamp(value, bits, hi):
+    """``floor(value / 2**bits + 1/2)`` limited to ``0..hi``.
+
+    The limits are compared on ``value`` itself, beside the rounding adder
+    rather than after it (one carry chain deep, not two); no comparison
+    with 0 for an unsigned ``value`` (it would be constant).
+    """
+    value = Value.cast(value)
+    half = 1 << (bits - 1)
+    result = Mux(value >= ((hi + 1) << bits) - half, hi, round_shift_right(value, bits))
+    if value.shape().signed:
+        result = Mux(value < -half, 0, result)
+    return result
+
+
+class LightUnit(wiring.Component):
+    """The light unit: Eq. 1 and the H-test flag for one normal per two
+    cycles (six multipliers), or per cycle (twelve).
+
+    Parameters (keyword-only; see :class:`hshade.formats.LightConfig`)
+    ----------
+    per_cycle : bool
+        Twelve multipliers and one normal per cycle instead of six shared
+        over two cycles. The results and the latency are the same.
+    normalize : bool
+        Divide L.N and N.H by |N| in log space (for interpolated normals).
+    tag_width : int
+        Width of the ``tag`` carried from ``i`` to ``o`` untouched; 0 leaves
+        the field out of both payloads.
+    table_size, log_frac, mant_frac : the log2 and exp2 precision.
+
+    Members
+    -------
+    i : In(stream.Signature(StructLayout({"normal": ArrayLayout(NORMAL.shape, 3),
+                                          "tag": unsigned(tag_width)})))
+    o : Out(stream.Signature(StructLayout({"rgb": ArrayLayout(unsigned(8), 3),
+                                           "highlight": 1, "tag": unsigned(tag_width)})))
+        ``highlight`` is the H-test flag N.H > T (Eq. 2) of the exact,
+        unnormalized N.H.
+    config : In(CONFIG_LAYOUT)
+        Held stable by the user from the first input that uses it until its
+        last output.
+    """
+    def __init__(self, *, per_cycle=False, normalize=False, tag_width=0, table_size=64,
+                 log_frac=16, mant_frac=18):
+        self.cfg = cfg = LightConfig(per_cycle=per_cycle, normalize=normalize,
+                                     tag_width=tag_width, table_size=table_size,
+                                     log_frac=log_frac, mant_frac=mant_frac)
+        super().__init__({
+            "i": In(stream.Signature(self.in_layout(cfg))),
+            "o": Out(stream.Signature(self.out_layout(cfg))),
+            "config": In(CONFIG_LAYOUT),
+        })
+
+    @staticmethod
+    def in_layout(cfg):
+        fields = {"normal": ArrayLayout(NORMAL.shape, 3)}
+        if cfg.tag_width:
+            fields["tag"] = unsigned(cfg.tag_width)
+        return StructLayout(fields)
+
+    @staticmethod
+    def out_layout(cfg):
+        fields = {"rgb": ArrayLayout(INTENSITY.shape, 3), "highlight": 1}
+        if cfg.tag_width:
+            fields["tag"] = unsigned(cfg.tag_width)
+        return StructLayout(fields)
+
+    @property
+    def latency(self):
+        """Cycles from an accepted normal to its output, with no stall."""
+        return colour_depth(self.cfg.normalize) + 3
+
+    @property
+    def initiation_interval(self):
+        """Cycles between accepted normals at full rate."""
+        return 1 if self.cfg.per_cycle else 2
+
+    # -- the blocks ---------------------------------------------------------
+
+    def _multipliers(self, m, stage, phase, dot_ops, colour_ops):
+        """The products of ``dot_ops`` and of ``colour_ops`` (lists of six
+        operand pairs), one step later: ``(dot_products, colour_products)``.
+
+        Shared: six multipliers whose operands are selected by ``phase``
+        (0: dot, 1: colour) and one product register for both. Per cycle:
+        six of each.
+        """
+        if self.cfg.per_cycle:
+            dot = [stage.reg(a * b, name=f"dot_prod{k}") for k, (a, b) in enumerate(dot_ops)]
+            col = [stage.reg(a * b, name=f"colour_prod{k}")
+                   for k, (a, b) in enumerate(colour_ops)]
+            return dot, col
+        width = self.cfg.product_width
+        shared = []
+        for k, ((da, db), (ca, cb)) in enumerate(zip(dot_ops, colour_ops)):
+            a = Signal(signed(width), name=f"mul{k}_a")
+            b = Signal(signed(width), name=f"mul{k}_b")
+            m.d.comb += [a.eq(Mux(phase, ca, da)), b.eq(Mux(phase, cb, db))]
+            shared.append(stage.reg(a * b, name=f"mul{k}_prod"))
+        return shared, shared
+
+    def _plain_terms(self, stage, ln, nh):
+        """From the sums at depth 2: the diffuse and specular terms (DOT) at
+        ``terms_depth``."""
+        cfg = self.cfg
+        ln_dot = stage.reg(_round_clamp(ln, cfg.dot_round_bits, DOT.raw_max), name="ln_dot",
+                           shape=DOT.shape)
+        nh_dot = stage.reg(_round_clamp(nh, cfg.dot_round_bits, DOT.raw_max), name="nh_dot",
+                           shape=DOT.shape)
+        # depth 3: the power unit
+        spec = power_datapath(cfg.power, stage, nh_dot, self.config.exponent, name="pow")
+        return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
+
+    def _norm_dot(self, value):
+        return _round_clamp(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
+
+    def _normalized_terms(self, m, stage, phase, normal, ln, nh):
+        """From the normal (depth 0) and the sums (depth 2): the normalized
+        diffuse and specular terms (DOT) at ``terms_depth``.
+
+        ``lane(a, b, depth_a)`` selects ``a`` on the steps where the item at
+        ``depth_a`` is there, and ``b`` (one step deeper) on the others.
+        """
+        cfg = self.cfg
+        shared = not cfg.per_cycle
+
+        def lane(a, b, depth_a, name, shape):
+            sel = Signal(shape, name=name)
+            m.d.comb += sel.eq(Mux(phase if depth_a % 2 else ~phase, a, b))
+            return sel
+
+        # N.N: three squarers, or two: x^2, and y^2 then z^2 a step later
+        if shared:
+            z1 = stage.reg(normal[2], name="normal_z1")
+            yz = lane(normal[1], z1, 0, "square_yz_in", NORMAL.shape)
+            sq_x = stage.delay(normal[0] * normal[0], 2, name="square_x")
+            sq_yz = stage.reg(yz * yz, name="square_yz")                   # y^2 at depth 1
+            sq_y = stage.reg(sq_yz, name="square_y2")
+            squares = [sq_x, sq_y, sq_yz]                                  # all at depth 2
+        else:
+            squares = [stage.reg(normal[k] * normal[k], name=f"square{k}") for k in range(3)]
+        nn = stage.reg(squares[0] + squares[1] + squares[2], name="nn_sum",
+                       shape=unsigned(DOT_SUM.width - 1))                 # depth 2 + shared
+        # log2 of L.N, N.H (depth 3) and N.N (depth 3 + shared)
+        w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
+        log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
+        if shared:
+            # one register takes N.H, then N.N: the selection sits before it,
+            # not in front of the log2's leading-one detector
+            x = lane(self._norm_dot(nh), self._norm_dot(nn), DOT_STEPS - 1, "nh_nn_norm_in",
+                     NORM_DOT.shape)
+            x = stage.reg(x, name="nh_nn_norm")
+            log_x, zero_x = log2_datapath(cfg.norm_log2, stage, x, name="nh_nn_log2")
+            # N.H's log a step after it left, N.N's as it leaves; L.N's waits
+            log_nh, zero_nh = (stage.reg(log_x, name="nh_log_d"),
+                               stage.reg(zero_x, name="nh_zero_d"))
+            log_nn, zero_nn = log_x, zero_x
+            log_ln, zero_ln = (stage.reg(log_ln, name="ln_log_d"),
+                               stage.reg(zero_ln, name="ln_zero_d"))
+        else:
+            w_nh = stage.reg(self._norm_dot(nh), name="nh_norm", shape=NORM_DOT.shape)
+            w_nn = stage.reg(self._norm_dot(nn), name="nn_norm", shape=NORM_DOT.shape)
+            log_nh, zero_nh = log2_datapath(cfg.norm_log2, stage, w_nh, name="nh_log2")
+            log_nn, zero_nn = log2_datapath(cfg.norm_log2, stage, w_nn, name="nn_log2")
+        # 2 log2(x / |N|) = 2 log2 x - log2 N.N, log_frac + 1 fraction bits,
+        # clamped where the antilog is 0 anyway
+        shape = signed(cfg.norm_exp2.in_width)
+        d_l = (log_ln << 1) - log_nn
+        d_h = (log_nh << 1) - log_nn
+        y_d = stage.reg(Mux(d_l > 0, 0, Mux(d_l < cfg.norm_floor, cfg.norm_floor, d_l)),
+                        name="diffuse_log", shape=shape)
+        d_h = stage.reg(Mux(d_h < cfg.norm_floor, cfg.norm_floor, d_h),
+                        name="specular_log_x", shape=shape)
+        zero_d = stage.reg(zero_ln | zero_nn, name="diffuse_zero")
+        zero_s = stage.reg(zero_nh | zero_nn, name="specular_zero")
+        # n times (the power unit's scaling), then the antilogs
+        y_s = scale_log(cfg.norm_power, stage, d_h, self.config.exponent, name="specular")
+        spec_in = DOT_STEPS + LOG2_LATENCY + shared + 1 + SCALE_LOG_LATENCY   # depth of y_s
+        zero_d = stage.delay(zero_d, SCALE_LOG_LATENCY + EXP2_LATENCY, name="diffuse_zero")
+        zero_s = stage.delay(zero_s, SCALE_LOG_LATENCY + EXP2_LATENCY, name="specular_zero")
+        if shared:
+            y_d = stage.delay(y_d, SCALE_LOG_LATENCY - 1, name="diffuse_log")
+            y = lane(y_d, y_s, spec_in - 1, "exp2_in", shape)
+            value, _ = exp2_datapath(cfg.norm_exp2, stage, y, name="exp2")
+            d_value, s_value = stage.reg(value, name="diffuse_value"), value
+        else:
+            y_d = stage.delay(y_d, SCALE_LOG_LATENCY, name="diffuse_log")
+            d_value, _ = exp2_datapath(cfg.norm_exp2, stage, y_d, name="diffuse_exp2")
+            s_value, _ = exp2_datapath(cfg.norm_exp2, stage, y_s, name="specular_exp2")
+        return Mux(zero_d, 0, d_value), Mux(zero_s, 0, s_value)
+
+    def elaborate(self, platform):
+        cfg = self.cfg
+        m = Module()
+        advance = Signal()
+        m.d.comb += advance.eq(~self.o.valid | self.o.ready)
+        stage = Stage(m, advance)
+        config = self.config
+
+        # the phase: 0 on the steps where a normal may enter (the dot phase)
+        if cfg.per_cycle:
+            phase = 0
+            accept = advance
+        else:
+            phase = Signal()
+            with m.If(advance):
+                m.d.sync += phase.eq(~phase)
+            accept = advance & ~phase
+        m.d.comb += self.i.ready.eq(accept)
+
+        # the colour phase's operands, driven below, once they exist
+        c_depth = colour_depth(cfg.normalize)
+        coef = [Signal(COEF.shape, name=f"colour{k}_coef") for k in range(6)]
+        term = [Signal(DOT.shape, name=f"colour{k}_term") for k in range(6)]
+
+        # depth 0: the six multiplications of the inner products
+        normal = self.i.payload.normal
+        dot_ops = ([(normal[k], config.light[k]) for k in range(3)]
+                   + [(normal[k], config.half[k]) for k in range(3)])
+        dot_p, col_p = self._multipliers(m, stage, phase, dot_ops, list(zip(coef, term)))
+
+        # depth 1: two 3-input additions, exact
+        ln = stage.reg(dot_p[0] + dot_p[1] + dot_p[2], name="ln_sum", shape=DOT_SUM.shape)
+        nh = stage.reg(dot_p[3] + dot_p[4] + dot_p[5], name="nh_sum", shape=DOT_SUM.shape)
+
+        # depth 2: the flags, and the diffuse and specular terms from there
+        back = stage.reg(ln <= 0, name="back")
+        highlight = stage.reg(nh > (config.threshold << cfg.dot_round_bits), name="highlight")
+        if cfg.normalize:
+            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh)
+        else:
+            diffuse, spec = self._plain_terms(stage, ln, nh)
+        # to the colour phase
+        pad = c_depth - terms_depth(normalize=cfg.normalize, shared=not cfg.per_cycle)
+        diffuse = stage.delay(diffuse, pad, name="diffuse_pad")
+        spec = stage.delay(spec, pad, name="specular_pad")
+        back = stage.delay(back, c_depth - DOT_STEPS, name="back")
+        spec = Mux(back, 0, spec)        # back-facing: no specular term
+
+        # depth C: the colour phase's six multiplications
+        for k in range(3):
+            m.d.comb += [coef[k].eq(config.diffuse[k]), term[k].eq(diffuse),
+                         coef[3 + k].eq(config.specular[k]), term[3 + k].eq(spec)]
+
+        # depth C + 1: three 3-input additions, exact
+        width = COEF.width + DOT.width
+        amb_shift = COLOR_SUM.frac_bits - COEF.frac_bits
+        sums = [stage.reg((config.ambient[k] << amb_shift) + col_p[k][:width]
+                          + col_p[3 + k][:width], name=f"colour{k}_sum", shape=COLOR_SUM.shape)
+                for k in range(3)]
+        # depth C + 2: round off the guard bits, saturate
+        rgb = []
+        for k, total in enumerate(sums):
+            rgb.append(stage.reg(_round_clamp(total, cfg.out_round_bits, INTENSITY.raw_max),
+                                 name=f"rgb{k}", shape=INTENSITY.shape))
+
+        # the outputs, the flag, the tag and the valid bits
+        latency = self.latency
+        for k in range(3):
+            m.d.comb += self.o.payload.rgb[k].eq(rgb[k])
+        m.d.comb += self.o.payload.highlight.eq(
+            stage.delay(highlight, latency - DOT_STEPS, name="highlight"))
+        if cfg.tag_width:
+            m.d.comb += self.o.payload.tag.eq(stage.delay(self.i.payload.tag, latency, name="tag"))
+        taken = self.i.valid if cfg.per_cycle else self.i.valid & ~phase
+        m.d.comb += self.o.valid.eq(stage.delay(taken, latency, name="valid"))
+        return m

@@ -1,0 +1,257 @@
+"""Scanline DDA rasterizer: triangles in, fragments out, one per cycle.
+
+:class:`Rasterizer` is the set-up (:class:`hshade.hdl.setup.TriangleSetup`)
+feeding the span walker (:class:`SpanWalker`). The walker takes a record,
+walks its rows by DDA and each row's span pixel by pixel, and emits a
+fragment (x, y, z, attr[3], tag) per cycle while the consumer takes them. Its
+model twin is :mod:`hshade.model.raster`.
+
+Walker pipeline, each step with its own valid/ready so that bubbles close up:
+
+1. *row*: the current triangle's two active edges (the long one and the
+   short one of this half) give the row's span, clipped to the viewport;
+   each cycle the edges step one row (the error-term DDA), each channel's
+   column-0 value adds its ``dy``. A row with no pixel costs this step a
+   cycle and the later steps nothing. The next record is loaded in the
+   cycle the last row is done.
+2. *multiply*: ``xs * dx`` for each channel (modulo 2^interp.width), as
+   partial sums of a shift-and-add multiplier in logic (no DSP block).
+3. *start*: the span's start values, the column-0 value plus those sums.
+4. *pixel*: steps x and adds ``dx`` per pixel; takes the next span in the
+   cycle it emits the last pixel of the current one, so spans, rows and
+   triangles follow each other with no idle cycle.
+5. *output*: the values rounded half up to integers and clamped to the
+   vertices' range.
+"""
+
+from amaranth.hdl import Module, Signal, Mux, signed, unsigned
+from amaranth.lib import wiring, stream
+from amaranth.lib.data import StructLayout, ArrayLayout
+from amaranth.lib.wiring import In, Out
+
+from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
+from .setup import (EDGE, SETUP_LATENCY, groups, mul_terms, record_layout, setup_logic,
+                    sum_mod, triangle_layout)
+
+
+__all__ = ["fragment_layout", "WALKER_LATENCY", "walker_logic", "SpanWalker", "Rasterizer"]
+
+#: Cycles from a record taken by an idle walker to its first fragment valid
+#: (load, row, multiply, start, pixel).
+WALKER_LATENCY = 5
+
+
+def fragment_layout(cfg):
+    return StructLayout({
+        "x": unsigned(cfg.x_width), "y": unsigned(cfg.y_width), "z": SCREEN_DEPTH.shape,
+        "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS), "tag": unsigned(cfg.tag_width),
+    })
+
+
+def _step(m, dst, src):
+    """``dst`` = ``src`` one row down (the error-term DDA)."""
+    err = src.err - src.inc
+    carry = err < 0
+    m.d.sync += [
+        dst.x.eq(src.x + src.step + carry),
+        dst.err.eq(Mux(carry, err + src.den, err)),
+        dst.step.eq(src.step), dst.inc.eq(src.inc), dst.den.eq(src.den),
+    ]
+
+
+class SpanWalker(wiring.Component):
+    """Walks set-up records into fragments.
+
+    Parameters
+    ----------
+    cfg : RasterConfig
+
+    Members
+    -------
+    i : In(stream.Signature(record_layout(cfg)))
+    o : Out(stream.Signature(fragment_layout(cfg)))
+    busy : Out(1)
+        A record is being walked or a fragment is on its way.
+    """
+    def __init__(self, cfg):
+        self.cfg = cfg
+        super().__init__({
+            "i": In(stream.Signature(record_layout(cfg))),
+            "o": Out(stream.Signature(fragment_layout(cfg))),
+            "busy": Out(1),
+        })
+
+    latency = WALKER_LATENCY
+
+    def elaborate(self, platform):
+        m = Module()
+        m.d.comb += self.busy.eq(walker_logic(m, self.cfg, self.i, self.o))
+        return m
+
+
+def walker_logic(m, cfg, rec_in, frag_out):
+    """Build the walker into module ``m`` between streams ``rec_in``
+    (records) and ``frag_out`` (fragments); returns its busy signal."""
+    k = cfg.interp.width
+    rec = rec_in.payload
+
+    span_layout = StructLayout({
+        "y": unsigned(cfg.y_width), "xs": unsigned(cfg.x_width),
+        "xe": unsigned(cfg.column_width),
+        "v": ArrayLayout(unsigned(k), RASTER_CHANNELS),
+        "dx": ArrayLayout(unsigned(k), RASTER_CHANNELS),
+        "lo": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
+        "hi": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
+        "tag": unsigned(cfg.tag_width),
+    })
+
+    # -- 1: row ---------------------------------------------------------
+    active = Signal(name="row_active")
+    y = Signal(cfg.row_width, name="row_y")
+    cur = Signal(record_layout(cfg), name="row_rec")      # the record's constants
+    long, short = Signal(EDGE, name="row_long"), Signal(EDGE, name="row_short")
+    v0 = [Signal(k, name=f"row_v{c}") for c in range(RASTER_CHANNELS)]
+
+    left = Mux(cur.left_long, long.as_value(), short.as_value())
+    right = Mux(cur.left_long, short.as_value(), long.as_value())
+    left, right = EDGE(left), EDGE(right)
+    def clip(x):
+        return Mux(x < 0, 0, Mux(x > cfg.width, cfg.width, x))
+    xs = Signal(cfg.column_width, name="row_xs")
+    xe = Signal(cfg.column_width, name="row_xe")
+    m.d.comb += [xs.eq(clip(left.x)), xe.eq(clip(right.x))]
+    has_pixels = xs < xe
+
+    m1 = Signal(span_layout, name="mul_span")
+    m1_valid = Signal(name="mul_valid")
+    m2 = Signal(span_layout, name="start_span")
+    # xs * dx, a multiplier in logic: partial sums of up to 4 partial
+    # products at step 2, their sum with the column-0 value at step 3
+    n_parts = len(groups(list(range(cfg.x_width)), 4))
+    m2_parts = [[Signal(k, name=f"start_part{c}_{j}") for j in range(n_parts)]
+                for c in range(RASTER_CHANNELS)]
+    m2_valid = Signal(name="start_valid")
+    pvalid = Signal(name="pix_valid")
+    out_free = ~frag_out.valid | frag_out.ready
+    px = Signal(cfg.x_width, name="pix_x")
+    pspan = Signal(span_layout, name="pix_span")      # y, xe and constants
+    pv = [Signal(k, name=f"pix_v{c}") for c in range(RASTER_CHANNELS)]
+    emit = pvalid & out_free
+    last_px = px + 1 == pspan.xe
+    pix_take = ~pvalid | (emit & last_px)
+    m2_free = ~m2_valid | pix_take
+    m1_free = ~m1_valid | m2_free
+
+    row_go = active & (~has_pixels | m1_free)
+    last_row = y + 1 == cur.y_end
+    load = ~active | (row_go & last_row)
+    m.d.comb += rec_in.ready.eq(load)
+
+    with m.If(load & rec_in.valid):
+        m.d.sync += [
+            active.eq(1), y.eq(rec.y_start), cur.eq(rec), long.eq(rec.edge[0]),
+            short.eq(Mux(rec.y_start < rec.y_switch, rec.edge[1].as_value(),
+                         rec.edge[2].as_value())),
+        ] + [v0[c].eq(rec.chan[c].start) for c in range(RASTER_CHANNELS)]
+    with m.Elif(row_go):
+        _step(m, long, long)
+        with m.If(y + 1 == cur.y_switch):
+            m.d.sync += short.eq(cur.edge[2])
+        with m.Else():
+            _step(m, short, short)
+        m.d.sync += [v0[c].eq(v0[c] + cur.chan[c].dy) for c in range(RASTER_CHANNELS)]
+        m.d.sync += y.eq(y + 1)
+        with m.If(last_row):
+            m.d.sync += active.eq(0)
+
+    # -- 2: multiply ----------------------------------------------------
+    with m.If(m1_free):
+        m.d.sync += [
+            m1_valid.eq(row_go & has_pixels),
+            m1.y.eq(y), m1.xs.eq(xs), m1.xe.eq(xe), m1.tag.eq(cur.tag),
+        ] + [m1.v[c].eq(v0[c]) for c in range(RASTER_CHANNELS)] + [
+            m1[f][c].eq(cur.chan[c][f]) for f in ("dx", "lo", "hi")
+            for c in range(RASTER_CHANNELS)]
+
+    # -- 3: start -------------------------------------------------------
+    with m.If(m2_free):
+        m.d.sync += [m2_valid.eq(m1_valid), m2.eq(m1)]
+        for c in range(RASTER_CHANNELS):
+            terms = mul_terms(m1.xs, m1.dx[c], k, a_signed=False)
+            m.d.sync += [part.eq(sum_mod(grp, k))
+                         for part, grp in zip(m2_parts[c], groups(terms, 4))]
+
+    # -- 4: pixel -------------------------------------------------------
+    with m.If(pix_take):
+        m.d.sync += [pvalid.eq(m2_valid), px.eq(m2.xs), pspan.eq(m2)]
+        m.d.sync += [pv[c].eq(sum_mod([m2.v[c]] + m2_parts[c], k)) for c in range(RASTER_CHANNELS)]
+    with m.Elif(emit):
+        m.d.sync += px.eq(px + 1)
+        m.d.sync += [pv[c].eq(pv[c] + pspan.dx[c]) for c in range(RASTER_CHANNELS)]
+
+    # -- 5: output ------------------------------------------------------
+    frag = frag_out.payload
+    outs = []
+    for c in range(RASTER_CHANNELS):
+        value = pv[c].as_signed()
+        rounded = (value + (1 << (cfg.attr_frac - 1))) >> cfg.attr_frac
+        lo, hi = pspan.lo[c], pspan.hi[c]
+        outs.append(Mux(rounded < lo, lo, Mux(rounded > hi, hi, rounded)))
+    with m.If(emit):
+        m.d.sync += [frag_out.valid.eq(1), frag.x.eq(px), frag.y.eq(pspan.y),
+                     frag.tag.eq(pspan.tag), frag.z.eq(outs[0])]
+        m.d.sync += [frag.attr[a].eq(outs[1 + a]) for a in range(RASTER_ATTRS)]
+    with m.Elif(frag_out.ready):
+        m.d.sync += frag_out.valid.eq(0)
+
+    return active | m1_valid | m2_valid | pvalid | frag_out.valid
+
+
+class Rasterizer(wiring.Component):
+    """Triangle set-up and scanline DDA walker: triangles in, the fragments
+    the top-left rule gives them out, in order (triangle by triangle, rows
+    top down, pixels left to right), one per cycle at most.
+
+    Parameters (keyword-only; see :class:`hshade.formats.RasterConfig`)
+    ----------
+    width, height : the viewport, 1..1024 (default 64 x 64)
+    tag_width : bits of the tag copied from a triangle to its fragments
+    attr_frac : fractional bits of the interpolators (16)
+    table_size, log_frac, mant_frac : the set-up dividers' precision
+
+    Members
+    -------
+    i : In(stream.Signature(triangle_layout(cfg)))
+        ``v[3]`` of ``x``, ``y`` (SCREEN, -2048..2047), ``z`` (SCREEN_DEPTH),
+        ``attr[3]`` (ATTR); ``tag``.
+    o : Out(stream.Signature(fragment_layout(cfg)))
+        ``x`` (0..width-1), ``y`` (0..height-1), ``z``, ``attr[3]``, ``tag``.
+    busy : Out(1)
+        A triangle is in the set-up or being walked, or a fragment is on its
+        way out.
+    """
+    def __init__(self, **params):
+        self.cfg = cfg = RasterConfig(**params)
+        super().__init__({
+            "i": In(stream.Signature(triangle_layout(cfg))),
+            "o": Out(stream.Signature(fragment_layout(cfg))),
+            "busy": Out(1),
+        })
+
+    #: Cycles from a triangle taken to its record ready for the walker.
+    setup_latency = SETUP_LATENCY
+
+    #: Cycles from a triangle taken by an idle rasterizer to its first
+    #: fragment valid, when its first row has a pixel.
+    latency = SETUP_LATENCY + WALKER_LATENCY
+
+    #: Triangles are taken every ``RASTER_LANES`` cycles at most.
+    initiation_interval = RASTER_LANES
+
+    def elaborate(self, platform):
+        m = Module()
+        records = stream.Signature(record_layout(self.cfg)).create(path=("rec",))
+        setup_busy = setup_logic(m, self.cfg, self.i, records)
+        walker_busy = walker_logic(m, self.cfg, records, self.o)
+        m.d.comb += self.busy.eq(setup_busy | walker_busy)
+        return m

@@ -1,0 +1,518 @@
+"""Triangle set-up: a triangle to the record the span walker takes.
+
+The set-up sorts the vertices by y, computes the three edges' exact DDA
+states at their first visible row and each channel's plane equation (depth
+and three attributes), with every division in the log-space divider
+(:mod:`hshade.hdl.divider`). Its model twin is :mod:`hshade.model.setup`,
+which documents the arithmetic; ``docs/raster.md`` derives it.
+
+Structure: a triangle pipeline (sort, differences, area, normalization) holds
+each triangle for ``RASTER_LANES`` = 4 cycles while it issues four *lanes*
+into a lane pipeline, one per cycle. Lane k interpolates channel k, and takes
+the area's reciprocal (lane 0) or edge k - 1 (lanes 1..3) through the two
+dividers, so one pair of dividers and one set of multipliers serve the whole
+triangle. Lane 0's reciprocal is caught in a register at the step after the
+divider and used by lanes 1..3, which follow it. At the end the four lanes
+are gathered into one record. Both pipelines are global-stall: the lanes
+advance when the output record is free or taken.
+"""
+
+from amaranth.hdl import Module, Signal, Mux, Cat, Const, Value, signed, unsigned
+from amaranth.lib import wiring, stream
+from amaranth.lib.data import StructLayout, ArrayLayout, UnionLayout
+from amaranth.lib.wiring import In, Out
+
+from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
+                       RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
+from .arith import leading_one
+from .divider import DIVIDER_LATENCY, divider_datapath
+from .pipeline import Stage
+
+
+__all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
+           "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_logic", "TriangleSetup"]
+
+#: A vertex of the triangle stream.
+VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.shape,
+                       "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS)})
+#: An edge's DDA state (see :class:`hshade.model.setup.Edge`).
+EDGE = StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape, "step": EDGE_STEP.shape,
+                     "inc": EDGE_TERM.shape, "den": EDGE_TERM.shape})
+
+#: Triangle pipeline: sort; differences; products; area; leading one; normalize.
+TRIANGLE_STAGES = 6
+#: Lane pipeline after its first register: the divider's operands (m, the
+#: differences), then the divider (the numerators alongside); the
+#: correction's product; the correction and the gradient's product; the edge
+#: result and the rounding; the gradient; three steps of the start value's
+#: product and sum.
+LANE_STAGES = 1 + DIVIDER_LATENCY + 7
+#: Cycles from a triangle taken to its record valid, with no stall: the
+#: triangle pipeline, the lanes (the last issued seven cycles after the
+#: first), the record register.
+SETUP_LATENCY = TRIANGLE_STAGES + 1 + LANE_STAGES + (RASTER_LANES - 1) + 1
+
+
+def triangle_layout(cfg):
+    return StructLayout({"v": ArrayLayout(VERTEX, 3), "tag": unsigned(cfg.tag_width)})
+
+
+def channel_layout(cfg):
+    k = cfg.interp.width
+    return StructLayout({"start": unsigned(k), "dx": unsigned(k), "dy": unsigned(k),
+                         "lo": signed(cfg.channel_width), "hi": signed(cfg.channel_width)})
+
+
+def record_layout(cfg):
+    row = unsigned(cfg.row_width)
+    return StructLayout({
+        "y_start": row, "y_switch": row, "y_end": row, "left_long": 1,
+        "edge": ArrayLayout(EDGE, 3),
+        "chan": ArrayLayout(channel_layout(cfg), RASTER_CHANNELS),
+        "tag": unsigned(cfg.tag_width),
+    })
+
+
+def _carry(stage, view, cycles, *, name):
+    """A struct view delayed by ``cycles`` steps, still a view."""
+    return view.shape()(stage.delay(view.as_value(), cycles, name=name))
+
+
+def _bundle(stage, layout, fields, *, name):
+    """Register ``fields`` (a dict) as one struct of ``layout``."""
+    sig = Signal(layout, name=name)
+    with stage.m.If(stage.advance):
+        stage.m.d.sync += [sig[k].eq(v) for k, v in fields.items()]
+    return sig
+
+
+def _fix(approx, rem, den):
+    """One step of correction of an approximate integer quotient to the
+    floor: ``(quotient, remainder)`` with 0 <= remainder < den."""
+    low, high = rem < 0, rem >= den
+    quot = Mux(low, approx - 1, Mux(high, approx + 1, approx))
+    rem = Mux(low, rem + den, Mux(high, rem - den, rem))
+    return quot, rem
+
+
+def mul_terms(a, b, width, *, a_signed):
+    """The partial products of ``a * b`` modulo 2^width, for a multiplier in
+    logic (shift and add, no DSP block): ``a`` narrow (signed or not),
+    ``b`` wide (only its low ``width`` bits matter)."""
+    a, b = Value.cast(a), Value.cast(b)[:width]
+    n = a.shape().width
+    terms = []
+    for k in range(n):
+        term = Mux(a[k], (b << k)[:width], 0)
+        if a_signed and k == n - 1:
+            term = (-term)[:width]           # the sign bit weighs -2^(n-1)
+        terms.append(term)
+    return terms
+
+
+def sum_mod(terms, width):
+    """A balanced adder tree, modulo 2^width."""
+    terms = [Value.cast(t) for t in terms] or [Const(0, width)]
+    while len(terms) > 1:
+        terms = [(terms[k] + terms[k + 1])[:width] if k + 1 < len(terms) else terms[k]
+                 for k in range(0, len(terms), 2)]
+    return terms[0][:width]
+
+
+def groups(terms, size):
+    return [terms[k:k + size] for k in range(0, len(terms), size)]
+
+
+class TriangleSetup(wiring.Component):
+    """Triangle set-up for the scanline rasterizer: a triangle in, its
+    record out (none for a triangle with no pixel to walk).
+
+    Parameters (keyword-only; see :class:`hshade.formats.RasterConfig`)
+    ----------
+    width, height : the viewport
+    tag_width : bits of the triangle's tag
+    attr_frac : fractional bits of the interpolators
+    table_size, log_frac, mant_frac : the dividers' precision
+
+    Members
+    -------
+    i : In(stream.Signature(triangle_layout(cfg)))
+        Three vertices (x, y, z, attr[3]) and a tag.
+    o : Out(stream.Signature(record_layout(cfg)))
+        The record, as :func:`hshade.model.setup.setup` computes it.
+    busy : Out(1)
+        A triangle is in the set-up.
+    """
+    def __init__(self, cfg=None, **params):
+        self.cfg = cfg = RasterConfig(**params) if cfg is None else cfg
+        super().__init__({
+            "i": In(stream.Signature(triangle_layout(cfg))),
+            "o": Out(stream.Signature(record_layout(cfg))),
+            "busy": Out(1),
+        })
+
+    #: A triangle is taken every RASTER_LANES cycles at most.
+    initiation_interval = RASTER_LANES
+
+    #: Cycles from a triangle taken to its record valid, with no stall.
+    latency = SETUP_LATENCY
+
+    def elaborate(self, platform):
+        m = Module()
+        m.d.comb += self.busy.eq(setup_logic(m, self.cfg, self.i, self.o))
+        return m
+
+
+def setup_logic(m, cfg, tri_in, rec_out):
+    """Build the set-up into module ``m`` between streams ``tri_in``
+    (triangles) and ``rec_out`` (records); returns its busy signal. (A
+    function, so that the rasterizer holds the set-up and the walker in one
+    Verilog module.)"""
+    k_width = cfg.interp.width
+    row = unsigned(cfg.row_width)
+    delta = signed(cfg.delta_width)
+    chan_s = signed(cfg.channel_width)
+    dchan_s = signed(cfg.channel_delta_width)
+    div = cfg.divider
+
+    t_adv, l_adv = Signal(name="tri_adv"), Signal(name="lane_adv")
+    tstage, lstage = Stage(m, t_adv), Stage(m, l_adv)
+
+    # -- triangle pipeline ------------------------------------------------
+    tri = tri_in.payload
+    verts = [tri.v[k] for k in range(3)]
+    ys = [v.y for v in verts]
+
+    # 1: sort by y, ties by input position
+    def before(j, k):
+        return (ys[j] <= ys[k]) if j < k else (ys[j] < ys[k])
+    ranks = [sum(before(j, k) for j in range(3) if j != k) for k in range(3)]
+    raw = [v.as_value() for v in verts]
+    srt = []
+    for k in range(3):
+        pick = Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2]))
+        srt.append(tstage.reg(pick, name=f"t1_v{k}", shape=VERTEX))
+    tag1 = tstage.reg(tri.tag, name="t1_tag")
+    valid = tstage.reg(tri_in.valid, name="t1_valid")
+    v0, v1, v2 = srt
+
+    # 2: differences, rows, bounding box; each vertex's channel values
+    # (depth, widened to signed, then the attributes)
+    x0, y0, x1, y1, x2, y2 = v0.x, v0.y, v1.x, v1.y, v2.x, v2.y
+    geo2 = _bundle(tstage, StructLayout({
+        "x0": SCREEN.shape, "y0": SCREEN.shape, "x1": SCREEN.shape, "y1": SCREEN.shape,
+        "dx1": delta, "dy1": delta, "dx2": delta, "dy2": delta, "dx12": delta, "dy12": delta,
+        "y_start": signed(SCREEN.width), "y_end": signed(SCREEN.width), "off_x": 1,
+    }), {
+        "x0": x0, "y0": y0, "x1": x1, "y1": y1,
+        "dx1": x1 - x0, "dy1": y1 - y0, "dx2": x2 - x0, "dy2": y2 - y0,
+        "dx12": x2 - x1, "dy12": y2 - y1,
+        "y_start": Mux(y0 < 0, 0, y0), "y_end": Mux(y2 > cfg.height, cfg.height, y2),
+        # the bounding box misses the viewport's pixel centres
+        "off_x": ((x0 <= 0) & (x1 <= 0) & (x2 <= 0))
+                 | ((x0 >= cfg.width) & (x1 >= cfg.width) & (x2 >= cfg.width)),
+    }, name="t2_geo")
+    vals_layout = ArrayLayout(ArrayLayout(chan_s, 3), RASTER_CHANNELS)
+    vals2 = Signal(vals_layout, name="t2_vals")
+    with m.If(t_adv):
+        for k, v in enumerate(srt):
+            m.d.sync += vals2[0][k].eq(Cat(v.z, Const(0, 1)).as_signed())
+            m.d.sync += [vals2[1 + a][k].eq(v.attr[a]) for a in range(RASTER_ATTRS)]
+    tag2 = tstage.reg(tag1, name="t2_tag")
+    valid = tstage.reg(valid, name="t2_valid")
+
+    # 3: area products; the switch row; the edges' visibility and the rows
+    # they skip above the viewport
+    g = geo2
+    edge_tops = [(g.y0, g.dy2), (g.y0, g.dy1), (g.y1, g.dy12)]
+    edge_layout3 = StructLayout({"vis": 1, "skip": unsigned(SCREEN.width)})
+    edges3 = []
+    for e, (yt, dy) in enumerate(edge_tops):
+        first = Mux(yt < 0, 0, yt)
+        bottom = yt + dy
+        edges3.append(_bundle(tstage, edge_layout3, {
+            "vis": (dy > 0) & (first < Mux(bottom > cfg.height, cfg.height, bottom)),
+            "skip": first - yt,
+        }, name=f"t3_edge{e}"))
+    p1 = tstage.reg(g.dx1 * g.dy2, name="t3_p1")
+    p2 = tstage.reg(g.dx2 * g.dy1, name="t3_p2")
+    y_sw = Mux(g.y1 < g.y_start, g.y_start, Mux(g.y1 > g.y_end, g.y_end, g.y1))
+    y_switch3 = tstage.reg(y_sw, name="t3_yswitch", shape=signed(SCREEN.width))
+    empty3 = tstage.reg(g.off_x | (g.y_start >= g.y_end), name="t3_empty")
+
+    def carry_t(n, views):
+        return [_carry(tstage, v, 1, name=f"t{n}_{k}") for k, v in enumerate(views)]
+    geo3, vals3 = carry_t(3, [geo2, vals2])
+    tag3 = tstage.reg(tag2, name="t3_tag")
+    valid = tstage.reg(valid, name="t3_valid")
+
+    # 4: the area, its sign
+    area = p1 - p2
+    area4 = tstage.reg(area, name="t4_area", shape=signed(cfg.area_width))
+    empty4 = tstage.reg(empty3 | (area == 0), name="t4_empty")
+    mag_width = cfg.area_width - 1
+    geo4, vals4, *edges4 = carry_t(4, [geo3, vals3] + edges3)
+    y_switch4 = tstage.reg(y_switch3, name="t4_yswitch")
+    tag4 = tstage.reg(tag3, name="t4_tag")
+    valid = tstage.reg(valid, name="t4_valid")
+
+    # 5: the leading one of |area|
+    mag = Mux(area4 < 0, -area4, area4)[:mag_width]
+    msb5 = tstage.reg(leading_one(mag), name="t5_msb", shape=range(mag_width))
+    mag5 = tstage.reg(mag, name="t5_mag")
+    neg5 = tstage.reg(area4 < 0, name="t5_neg")
+    empty5 = tstage.reg(empty4, name="t5_empty")
+    geo5, vals5, *edges5 = carry_t(5, [geo4, vals4] + edges4)
+    y_switch5 = tstage.reg(y_switch4, name="t5_yswitch")
+    tag5 = tstage.reg(tag4, name="t5_tag")
+    valid = tstage.reg(valid, name="t5_valid")
+
+    # 6: |area| normalized to AREA_NORM_BITS bits (truncated), and its shift
+    top = mag_width - 1
+    norm = (mag5 << (top - msb5)[:unsigned_width(top)])[:mag_width]
+    area_n6 = tstage.reg(norm[mag_width - cfg.AREA_NORM_BITS:], name="t6_arean")
+    shift6 = tstage.reg(msb5 - (cfg.AREA_NORM_BITS - 1), name="t6_ashift", shape=signed(6))
+    neg6 = tstage.reg(neg5, name="t6_neg")
+    empty6 = tstage.reg(empty5, name="t6_empty")
+    geo6, vals6, *edges6 = carry_t(6, [geo5, vals5] + edges5)
+    y_switch6 = tstage.reg(y_switch5, name="t6_yswitch")
+    tag6 = tstage.reg(tag5, name="t6_tag")
+    valid6 = tstage.reg(valid, name="t6_valid")
+
+    # -- the serializer: RASTER_LANES lanes per triangle ------------------
+    lane = Signal(range(RASTER_LANES), name="lane")
+    last_lane = lane == RASTER_LANES - 1
+    issue = valid6 & ~empty6 & l_adv
+    taken = valid6 & (empty6 | (last_lane & l_adv))
+    m.d.comb += [t_adv.eq(~valid6 | taken), tri_in.ready.eq(t_adv)]
+    with m.If(issue):
+        m.d.sync += lane.eq(Mux(last_lane, 0, lane + 1))
+
+    g = geo6
+    # an edge on the divider: lanes 1..3 its step, lanes 4..6 its start
+    edge_ops = [(g.x0, g.dx2, g.dy2), (g.x0, g.dx1, g.dy1), (g.x1, g.dx12, g.dy12)]
+    edge_sel = Mux(lane >= 4, lane - 4, lane - 1)[:2]
+    is_edge = (lane >= 1) & (lane <= 6)
+
+    def by_edge(values):
+        out = 0
+        for k, v in enumerate(values):
+            out = Mux(edge_sel == k, v, out)
+        return Mux(is_edge, out, 0)
+
+    channel, axis = lane[1:], lane[0]
+
+    def by_channel(values):
+        out = values[0]
+        for k, v in enumerate(values[1:], 1):
+            out = Mux(channel == k, v, out)
+        return out
+
+    # lanes 0 and 7 have no edge: their side fields carry the triangle's own
+    tri0_layout = StructLayout({"x0": SCREEN.shape, "w": unsigned(SCREEN.width),
+                                "ashift": signed(6), "left_long": 1,
+                                "tag": unsigned(cfg.tag_width)})
+    tri7_layout = StructLayout({"y_start": row, "y_switch": row, "y_end": row})
+    edge_side = StructLayout({"num": signed(26), "dy": unsigned(SCREEN.width),
+                              "xt": SCREEN.shape, "vis": 1, "even": 1})
+    side_layout = UnionLayout({"edge": edge_side, "tri0": tri0_layout, "tri7": tri7_layout})
+    lane_layout = StructLayout({"valid": 1, "lane": range(RASTER_LANES)})
+
+    lane0 = _bundle(lstage, lane_layout, {"valid": issue, "lane": lane}, name="l0_lane")
+    op0 = _bundle(lstage, StructLayout({
+        "xt": SCREEN.shape, "dx": delta, "dy": unsigned(SCREEN.width), "vis": 1,
+        "skip": unsigned(SCREEN.width), "jump": 1, "area_n": unsigned(cfg.AREA_NORM_BITS),
+    }), {
+        "xt": by_edge([op[0] for op in edge_ops]), "dx": by_edge([op[1] for op in edge_ops]),
+        "dy": by_edge([op[2] for op in edge_ops]), "vis": by_edge([e.vis for e in edges6]),
+        "skip": by_edge([e.skip for e in edges6]), "jump": lane >= 4, "area_n": area_n6,
+    }, name="l0_op")
+    tri0 = _bundle(lstage, tri0_layout, {
+        "x0": g.x0, "w": (g.y_start - g.y0)[:SCREEN.width], "ashift": shift6,
+        "left_long": ~neg6, "tag": tag6,
+    }, name="l0_tri0")
+    tri7 = _bundle(lstage, tri7_layout, {"y_start": g.y_start, "y_switch": y_switch6,
+                                         "y_end": g.y_end}, name="l0_tri7")
+    ch0 = _bundle(lstage, StructLayout({
+        "a": ArrayLayout(chan_s, 3), "u": delta, "v": delta, "axis": 1, "flip": 1,
+    }), {
+        "a": by_channel([vals6[c].as_value() for c in range(RASTER_CHANNELS)]),
+        # x gradient: da1 dy2 - da2 dy1; y gradient: -(da1 dx2 - da2 dx1);
+        # both negated for a negative area (|area| is divided)
+        "u": Mux(axis, g.dx2, g.dy2), "v": Mux(axis, g.dx1, g.dy1), "axis": axis,
+        "flip": neg6 ^ axis,
+    }, name="l0_chan")
+
+    # -- lane pipeline --------------------------------------------------------
+    # 1: the divider's operands (m = skip dx + floor((dx - dy - 1) / 2), 0 for
+    # an edge with no visible row); the channel's differences and range end
+    e = op0
+    m_val = Mux(e.vis, e.skip * e.dx + ((e.dx - e.dy - 1) >> 1), 0)
+    side1 = Signal(side_layout, name="l1_side")
+    with m.If(l_adv):
+        with m.Switch(lane0.lane):
+            with m.Case(0):
+                m.d.sync += side1.tri0.eq(tri0)
+            with m.Case(RASTER_LANES - 1):
+                m.d.sync += side1.tri7.eq(tri7)
+            with m.Default():
+                m.d.sync += [side1.edge.num.eq(Mux(e.jump, m_val, e.dx)),
+                             side1.edge.dy.eq(e.dy), side1.edge.xt.eq(e.xt),
+                             side1.edge.vis.eq(e.vis), side1.edge.even.eq(~(e.dx - e.dy)[0])]
+    area_n1 = lstage.reg(e.area_n, name="l1_arean")
+    c0 = ch0
+    a0, a1, a2 = c0.a[0], c0.a[1], c0.a[2]
+    lo01, hi01 = Mux(a0 < a1, a0, a1), Mux(a0 < a1, a1, a0)
+    ext = Mux(c0.axis, Mux(a2 > hi01, a2, hi01), Mux(a2 < lo01, a2, lo01))
+    chan1 = _bundle(lstage, StructLayout({
+        "a0": chan_s, "da1": dchan_s, "da2": dchan_s, "ext": chan_s, "u": delta, "v": delta,
+        "axis": 1, "flip": 1,
+    }), {"a0": a0, "da1": a1 - a0, "da2": a2 - a0, "ext": ext, "u": c0.u, "v": c0.v,
+         "axis": c0.axis, "flip": c0.flip}, name="l1_chan")
+    lane1 = _carry(lstage, lane0, 1, name="l1_lane")
+
+    # the divider, from step 1 to step 1 + DIVIDER_LATENCY: 2^23 / area_n
+    # (lane 0), |dx| / dy or |m| / dy (lanes 1..6)
+    num1 = side1.edge.num
+    div_a = Mux(lane1.lane == 0, 1 << cfg.RECIP_DIVIDEND, Mux(num1 < 0, -num1, num1)[:div.a_width])
+    div_b = Mux(lane1.lane == 0, area_n1, side1.edge.dy)
+    quot, _ = divider_datapath(div, lstage, div_a, div_b, name="div")
+    dl = DIVIDER_LATENCY
+
+    # alongside: 2, 3: the gradient's numerator
+    pa = lstage.reg(chan1.da1 * chan1.u, name="l2_pa")
+    pb = lstage.reg(chan1.da2 * chan1.v, name="l2_pb")
+    flip2 = lstage.reg(chan1.flip, name="l2_flip")
+    numer = lstage.reg(Mux(flip2, pb - pa, pa - pb), name="l3_numer",
+                       shape=signed(cfg.numer_width))
+    numer = lstage.delay(numer, dl - 2, name="l_numer")
+    chan_keep = StructLayout({"a0": chan_s, "ext": chan_s, "axis": 1})
+    keep1 = _bundle(lstage, chan_keep, {"a0": chan1.a0, "ext": chan1.ext, "axis": chan1.axis},
+                    name="l2_keep")
+    keep = _carry(lstage, keep1, dl - 1, name="l_keep")
+    side = _carry(lstage, side1, dl, name="l_side")
+    lanes = _carry(lstage, lane1, dl, name="l_lane")
+
+    # S + 1: the correction's product; lane 0's reciprocal caught for the
+    # lanes that follow (2^18 held as 2^17 with one more shift)
+    qf = cfg.RECIP_QUOT_FRAC
+    rounded_q = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
+    edge = side.edge
+    approx = Mux(edge.num < 0, -rounded_q, rounded_q)[:EDGE_X.width].as_signed()
+    corr = signed(EDGE_X.width + 1)
+    approx_s1 = lstage.reg(approx, name="s1_approx", shape=signed(EDGE_X.width))
+    rem_s1 = lstage.reg(edge.num - approx * edge.dy, name="s1_rem", shape=corr)
+    recip = Signal(cfg.RECIP_WIDTH, name="s1_recip")
+    gshift = Signal(range(cfg.grad_shift_min, cfg.grad_shift_max + 1), name="s1_gshift")
+    over = quot[cfg.RECIP_WIDTH]
+    with m.If(l_adv & lanes.valid & (lanes.lane == 0)):
+        m.d.sync += [
+            recip.eq(Mux(over, quot[1:cfg.RECIP_WIDTH + 1], quot[:cfg.RECIP_WIDTH])),
+            gshift.eq(cfg.grad_shift_base + side.tri0.ashift - over),
+        ]
+    numer_s1 = lstage.reg(numer, name="s1_numer")
+    lane_s1, side_s1, keep_s1 = (_carry(lstage, v, 1, name=f"s1_{n}") for v, n in
+                                 ((lanes, "lane"), (side, "side"), (keep, "keep")))
+
+    # S + 2: the correction; the gradient's product
+    qq, rr = _fix(approx_s1, rem_s1, side_s1.edge.dy)
+    quot_s2 = lstage.reg(qq, name="s2_quot", shape=signed(EDGE_X.width))
+    rem_s2 = lstage.reg(rr, name="s2_rem", shape=unsigned(SCREEN.width))
+    prod_s2 = lstage.reg(numer_s1 * recip, name="s2_prod")
+    gshift_s2 = lstage.reg(gshift, name="s2_gshift")
+    lane_s2, side_s2, keep_s2 = (_carry(lstage, v, 1, name=f"s2_{n}") for v, n in
+                                 ((lane_s1, "lane"), (side_s1, "side"), (keep_s1, "keep")))
+
+    # S + 3: the edge's step (lanes 1..3) or start (lanes 4..6); rounding
+    ed = side_s2.edge
+    eres_layout = UnionLayout({
+        "step": StructLayout({"step": EDGE_STEP.shape, "inc": EDGE_TERM.shape,
+                              "den": EDGE_TERM.shape}),
+        "start": StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape}),
+    })
+    eres_s3 = Signal(eres_layout, name="s3_edge")
+    with m.If(l_adv):
+        with m.If(~ed.vis):
+            m.d.sync += eres_s3.eq(0)
+        with m.Elif(lane_s2.lane >= 4):
+            m.d.sync += [eres_s3.start.x.eq(ed.xt + quot_s2 + 1),
+                         eres_s3.start.err.eq(((ed.dy - rem_s2) << 1) - 1 - ed.even)]
+        with m.Else():
+            m.d.sync += [eres_s3.step.step.eq(quot_s2), eres_s3.step.inc.eq(rem_s2 << 1),
+                         eres_s3.step.den.eq(ed.dy << 1)]
+    half = Const(1) << (gshift_s2 - 1)[:unsigned_width(cfg.grad_shift_max)]
+    round_s3 = lstage.reg(prod_s2 + half, name="s3_round")
+    gshift_s3 = lstage.reg(gshift_s2, name="s3_gshift")
+    lane_s3, side_s3, keep_s3 = (_carry(lstage, v, 1, name=f"s3_{n}") for v, n in
+                                 ((lane_s2, "lane"), (side_s2, "side"), (keep_s2, "keep")))
+
+    # S + 4: the gradient, modulo 2^(K + 1); lane 0's x0 and w caught
+    grad_s4 = lstage.reg((round_s3 >> gshift_s3)[:k_width + 1], name="s4_grad")
+    xw = Signal(tri0_layout, name="s4_xw")
+    with m.If(l_adv & lane_s3.valid & (lane_s3.lane == 0)):
+        m.d.sync += xw.eq(side_s3.tri0)
+    lane_s4, side_s4, keep_s4 = (_carry(lstage, v, 1, name=f"s4_{n}") for v, n in
+                                 ((lane_s3, "lane"), (side_s3, "side"), (keep_s3, "keep")))
+    eres_s4 = _carry(lstage, eres_s3, 1, name="s4_edge")
+
+    # S + 5..7: the start value's share, modulo 2^K:
+    #   x gradient: (a0 << frac) + Gx / 2 - x0 Gx; y gradient: Gy / 2 + w Gy
+    # (their sum, with the carry of the two halves, is the value at column 0
+    # of the first visible row), the product in logic in three steps
+    factor = Mux(keep_s4.axis, xw.w, -xw.x0)[:SCREEN.width + 1]
+    terms = mul_terms(factor, grad_s4, k_width, a_signed=True)
+    parts = [lstage.reg(sum_mod(grp, k_width), name=f"s5_part{k}")
+             for k, grp in enumerate(groups(terms, 4))]
+    base = (Mux(keep_s4.axis, 0, keep_s4.a0 << cfg.attr_frac) + grad_s4[1:])[:k_width]
+    base_s5 = lstage.reg(base, name="s5_base", shape=unsigned(k_width))
+    pairs = [lstage.reg(sum_mod(grp, k_width), name=f"s6_pair{k}")
+             for k, grp in enumerate(groups(parts, 2))]
+    base_s6 = lstage.reg(base_s5, name="s6_base")
+    share_s7 = lstage.reg(sum_mod([base_s6] + pairs, k_width), name="s7_share")
+    grad_s7 = lstage.delay(grad_s4, 3, name="s7_grad")
+    lane_s7, side_s7, keep_s7, eres_s7 = (_carry(lstage, v, 3, name=f"s7_{n}") for v, n in
+                                          ((lane_s4, "lane"), (side_s4, "side"),
+                                           (keep_s4, "keep"), (eres_s4, "edge")))
+
+    # -- gather the lanes into the record register ----------------------
+    # The record register is written lane by lane; the lanes advance only
+    # when it is free or being taken, so a waiting record never changes.
+    rec = rec_out.payload
+    m.d.comb += l_adv.eq(~rec_out.valid | rec_out.ready)
+    gx_low = Signal(RASTER_CHANNELS, name="rec_gxlow")     # bit 0 of each x gradient
+    arrive = l_adv & lane_s7.valid
+    ln = lane_s7.lane
+    with m.If(arrive):
+        for c in range(RASTER_CHANNELS):
+            ch = rec.chan[c]
+            with m.If(ln == 2 * c):
+                m.d.sync += [ch.dx.eq(grad_s7[:k_width]), ch.start.eq(share_s7),
+                             ch.lo.eq(keep_s7.ext), gx_low[c].eq(grad_s7[0])]
+            with m.If(ln == 2 * c + 1):
+                m.d.sync += [ch.dy.eq(grad_s7[:k_width]), ch.hi.eq(keep_s7.ext),
+                             ch.start.eq(ch.start + share_s7 + (gx_low[c] & grad_s7[0]))]
+        for k in range(3):
+            with m.If(ln == 1 + k):
+                m.d.sync += [rec.edge[k].step.eq(eres_s7.step.step),
+                             rec.edge[k].inc.eq(eres_s7.step.inc),
+                             rec.edge[k].den.eq(eres_s7.step.den)]
+            with m.If(ln == 4 + k):
+                m.d.sync += [rec.edge[k].x.eq(eres_s7.start.x),
+                             rec.edge[k].err.eq(eres_s7.start.err)]
+        with m.If(ln == 0):
+            m.d.sync += [rec.tag.eq(side_s7.tri0.tag), rec.left_long.eq(side_s7.tri0.left_long)]
+    done = arrive & (ln == RASTER_LANES - 1)
+    with m.If(done):
+        m.d.sync += [rec_out.valid.eq(1), rec.y_start.eq(side_s7.tri7.y_start),
+                     rec.y_switch.eq(side_s7.tri7.y_switch), rec.y_end.eq(side_s7.tri7.y_end)]
+    with m.Elif(rec_out.ready):
+        m.d.sync += rec_out.valid.eq(0)
+
+    # triangles in flight: taken, and not yet dropped or delivered
+    depth = TRIANGLE_STAGES + LANE_STAGES // RASTER_LANES + 3
+    inflight = Signal(range(depth + 1), name="inflight")
+    came = tri_in.valid & tri_in.ready
+    dropped = taken & empty6
+    delivered = rec_out.valid & rec_out.ready
+    m.d.sync += inflight.eq(inflight + came - dropped - delivered)
+    return inflight != 0

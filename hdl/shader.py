@@ -1,0 +1,251 @@
+"""The shading module: commands in, shaded, depth-tested fragments out.
+
+::
+
+    cmd ─► decoder ─► vertex stage ─► rasterizer ─► pixel light unit ─► depth unit ─► frag
+           (config,   (light passes,  (set-up with   (Phong: lit;        (z-buffer,
+            clear,     H-test, mode)   the log-space  Gouraud/flat: the   colour buffer)
+            read-out)                  divider, DDA)  colour passes)         └─► frame
+
+Every pixel goes through the pixel light unit, which takes one every two
+cycles: Phong pixels are lit there, Gouraud and flat pixels carry their
+interpolated colour past it in its tag, so the order of fragments is the
+order of the commands in every mode, and a pixel costs two cycles in every
+mode. The vertex stage, the rasterizer's set-up and the walker work on
+different polygons at once, so polygon boundaries cost no idle cycles while
+the pixel stage is busy.
+
+Configuration, clear and read-out wait until everything before them has left
+the pipeline (``status.busy`` low); triangles stream.
+"""
+
+from amaranth.hdl import Cat, Module, Signal, Mux, unsigned
+from amaranth.lib import enum, stream, wiring
+from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
+from amaranth.lib.fifo import SyncFIFO
+from amaranth.lib.wiring import In, Out
+
+from ..formats import INTENSITY, NORMAL, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
+from .depth import DepthCommand, DepthUnit, frame_layout
+from .layouts import Mode, POLY_ID_WIDTH, TRIANGLE_CMD_LAYOUT
+from .light import CONFIG_LAYOUT, LightUnit
+from .raster import Rasterizer
+from .vertex import VertexStage
+
+
+__all__ = ["Op", "COMMAND_LAYOUT", "STATUS_LAYOUT", "fragment_out_layout", "ShadingModule"]
+
+
+class Op(enum.Enum, shape=2):
+    """What a command does."""
+    CONFIG = 0      # load the light, the halfway vector and the material
+    TRIANGLE = 1    # shade a triangle
+    CLEAR = 2       # clear the depth and colour buffers
+    READ_OUT = 3    # stream the buffers out on ``frame``
+
+
+#: A command: ``op`` and its body.
+COMMAND_LAYOUT = StructLayout({
+    "op": Op,
+    "body": UnionLayout({"config": CONFIG_LAYOUT, "triangle": TRIANGLE_CMD_LAYOUT}),
+})
+
+#: Counters (32 bits, wrapping) and the busy flag.
+STATUS_LAYOUT = StructLayout({
+    "busy": 1,
+    "polygons": 32,          # triangles taken
+    "phong_polygons": 32,    # of which shaded Phong
+    "fragments": 32,         # fragments written (passed the depth test) since a clear
+    "cycles": 32,            # cycles with something in the pipeline
+})
+
+
+def fragment_out_layout(width, height):
+    return StructLayout({
+        "x": unsigned(max(1, (width - 1).bit_length())),
+        "y": unsigned(max(1, (height - 1).bit_length())),
+        "z": SCREEN_DEPTH.shape,
+        "rgb": ArrayLayout(INTENSITY.shape, 3),
+        "passed": 1,
+        "phong": 1,
+        "poly": unsigned(POLY_ID_WIDTH),
+    })
+
+
+def _raster_tag():
+    return StructLayout({"phong": 1, "poly": unsigned(POLY_ID_WIDTH)})
+
+
+def _pixel_tag(raster_cfg):
+    return StructLayout({
+        "x": unsigned(raster_cfg.x_width), "y": unsigned(raster_cfg.y_width),
+        "z": SCREEN_DEPTH.shape, "rgb": ArrayLayout(INTENSITY.shape, 3),
+        "phong": 1, "poly": unsigned(POLY_ID_WIDTH),
+    })
+
+
+class ShadingModule(wiring.Component):
+    """Flat, Gouraud, Phong and H-test shading with a Z-buffer.
+
+    Parameters (keyword-only)
+    ----------
+    width, height : int
+        Viewport and buffer size, 1..1024 (64 x 64).
+    normalize : bool
+        Renormalize interpolated normals in the pixel light unit (True).
+    vertex_fifo : int
+        Triangles that may wait in the vertex stage (16).
+
+    Members
+    -------
+    cmd : In(stream.Signature(COMMAND_LAYOUT))
+    frag : Out(stream.Signature(fragment_out_layout(width, height)))
+        Every fragment, in command order, with ``passed`` set if the depth
+        test wrote it, ``phong`` if it was lit per pixel, and the id of its
+        polygon (its index since reset, wrapping at 16 bits).
+    frame : Out(stream.Signature(frame_layout))
+        The buffers in raster order after a READ_OUT command.
+    status : Out(STATUS_LAYOUT)
+    """
+    def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16):
+        if not isinstance(normalize, bool):
+            raise TypeError(f"normalize must be a bool, not {normalize!r}")
+        self.raster_cfg = RasterConfig(width=width, height=height,
+                                       tag_width=_raster_tag().size)
+        self.depth_cfg = DepthConfig(width=width, height=height)
+        self.width, self.height, self.normalize = width, height, normalize
+        self.vertex = VertexStage(fifo_depth=vertex_fifo)
+        self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size)
+        self.pixel_light = LightUnit(normalize=normalize,
+                                     tag_width=_pixel_tag(self.raster_cfg).size)
+        self.depth = DepthUnit(width=width, height=height)
+        super().__init__({
+            "cmd": In(stream.Signature(COMMAND_LAYOUT)),
+            "frag": Out(stream.Signature(fragment_out_layout(width, height))),
+            "frame": Out(stream.Signature(frame_layout(self.depth_cfg))),
+            "status": Out(STATUS_LAYOUT),
+        })
+
+    @property
+    def pixel_interval(self):
+        """Cycles per pixel at steady state: the pixel light unit's rate."""
+        return self.pixel_light.initiation_interval
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.vertex = vertex = self.vertex
+        m.submodules.raster = raster = self.raster
+        m.submodules.pixel_light = light = self.pixel_light
+        m.submodules.depth = depth = self.depth
+        # the polygon ids and Phong bits of the fragments inside the depth
+        # unit (it keeps their order and emits one result per fragment)
+        m.submodules.poly_fifo = poly_fifo = SyncFIFO(width=1 + POLY_ID_WIDTH, depth=4)
+
+        config = Signal(CONFIG_LAYOUT, name="config")
+        m.d.comb += [vertex.config.eq(config), light.config.eq(config)]
+        status = self.status
+
+        # -- the pipeline's occupancy
+        light_inside = Signal(range(light.latency + 2), name="pixel_light_inside")
+        m.d.sync += light_inside.eq(light_inside + (light.i.valid & light.i.ready)
+                                    - (light.o.valid & light.o.ready))
+        busy = Signal(name="pipeline_busy")
+        m.d.comb += busy.eq(vertex.busy | raster.busy | (light_inside != 0) | poly_fifo.r_rdy
+                            | depth.busy | self.frame.valid)
+        m.d.comb += status.busy.eq(busy)
+        with m.If(busy):
+            m.d.sync += status.cycles.eq(status.cycles + 1)
+
+        # -- command decoder
+        cmd = self.cmd.payload
+        tri = cmd.body.triangle
+        poly = Signal(POLY_ID_WIDTH, name="next_poly")
+        is_tri = cmd.op == Op.TRIANGLE
+        is_buffer_op = (cmd.op == Op.CLEAR) | (cmd.op == Op.READ_OUT)
+        m.d.comb += [
+            vertex.i.payload.v.eq(tri.v),
+            vertex.i.payload.face.eq(tri.face),
+            vertex.i.payload.mode.eq(tri.mode),
+            vertex.i.payload.poly.eq(poly),
+            vertex.i.valid.eq(self.cmd.valid & is_tri),
+            depth.cmd.valid.eq(self.cmd.valid & is_buffer_op & ~busy),
+            depth.cmd.payload.eq(Mux(cmd.op == Op.CLEAR, DepthCommand.CLEAR,
+                                     DepthCommand.READ_OUT)),
+        ]
+        with m.Switch(cmd.op):
+            with m.Case(Op.TRIANGLE):
+                m.d.comb += self.cmd.ready.eq(vertex.i.ready)
+            with m.Case(Op.CONFIG):
+                m.d.comb += self.cmd.ready.eq(~busy)
+            with m.Default():
+                m.d.comb += self.cmd.ready.eq(depth.cmd.ready & ~busy)
+        with m.If(self.cmd.valid & self.cmd.ready):
+            with m.If(is_tri):
+                m.d.sync += [poly.eq(poly + 1), status.polygons.eq(status.polygons + 1)]
+            with m.If(cmd.op == Op.CONFIG):
+                m.d.sync += config.eq(cmd.body.config)
+
+        # -- vertex stage to rasterizer: normals for Phong, colours otherwise
+        done = vertex.o.payload
+        tag = Signal(_raster_tag(), name="raster_tag")
+        m.d.comb += [
+            raster.i.valid.eq(vertex.o.valid),
+            vertex.o.ready.eq(raster.i.ready),
+            tag.phong.eq(done.phong), tag.poly.eq(done.tri.poly),
+            raster.i.payload.tag.eq(tag.as_value()),
+        ]
+        for k in range(3):
+            v = raster.i.payload.v[k]
+            m.d.comb += [v.x.eq(done.tri.v[k].x), v.y.eq(done.tri.v[k].y),
+                         v.z.eq(done.tri.v[k].z)]
+            for c in range(RASTER_ATTRS):
+                m.d.comb += v.attr[c].eq(Mux(done.phong, done.tri.v[k].normal[c],
+                                             done.rgb[k][c]))
+        with m.If(vertex.o.valid & vertex.o.ready & done.phong):
+            m.d.sync += status.phong_polygons.eq(status.phong_polygons + 1)
+
+        # -- rasterizer to the pixel light unit
+        frag = raster.o.payload
+        frag_tag = Signal(_raster_tag(), name="frag_tag")
+        pixel = Signal(_pixel_tag(self.raster_cfg), name="pixel_tag")
+        m.d.comb += [frag_tag.as_value().eq(frag.tag),
+                     pixel.x.eq(frag.x), pixel.y.eq(frag.y), pixel.z.eq(frag.z),
+                     pixel.phong.eq(frag_tag.phong), pixel.poly.eq(frag_tag.poly)]
+        for c in range(3):
+            a = frag.attr[c]
+            # the rasterizer keeps an interpolated value within its vertices'
+            # range: a colour stays in 0..255
+            m.d.comb += [pixel.rgb[c].eq(a[:INTENSITY.width]),
+                         light.i.payload.normal[c].eq(Mux(frag_tag.phong, a, 0))]
+        m.d.comb += [light.i.payload.tag.eq(pixel.as_value()),
+                     light.i.valid.eq(raster.o.valid), raster.o.ready.eq(light.i.ready)]
+
+        # -- pixel light unit to the depth unit
+        lit = light.o.payload
+        done_px = Signal(_pixel_tag(self.raster_cfg), name="lit_tag")
+        m.d.comb += done_px.as_value().eq(lit.tag)
+        m.d.comb += [depth.i.payload.x.eq(done_px.x), depth.i.payload.y.eq(done_px.y),
+                     depth.i.payload.z.eq(done_px.z)]
+        for c in range(3):
+            m.d.comb += depth.i.payload.rgb[c].eq(Mux(done_px.phong, lit.rgb[c], done_px.rgb[c]))
+        m.d.comb += [
+            depth.i.valid.eq(light.o.valid & poly_fifo.w_rdy),
+            light.o.ready.eq(depth.i.ready & poly_fifo.w_rdy),
+            poly_fifo.w_en.eq(depth.i.valid & depth.i.ready),
+            poly_fifo.w_data.eq(Cat(done_px.phong, done_px.poly)),
+        ]
+
+        # -- depth unit to the outputs
+        res = depth.o.payload
+        out = self.frag.payload
+        m.d.comb += [
+            out.x.eq(res.x), out.y.eq(res.y), out.z.eq(res.z), out.rgb.eq(res.rgb),
+            out.passed.eq(res.passed), out.phong.eq(poly_fifo.r_data[0]),
+            out.poly.eq(poly_fifo.r_data[1:]),
+            self.frag.valid.eq(depth.o.valid & poly_fifo.r_rdy),
+            depth.o.ready.eq(self.frag.ready & poly_fifo.r_rdy),
+            poly_fifo.r_en.eq(self.frag.valid & self.frag.ready),
+            status.fragments.eq(depth.written),
+        ]
+        wiring.connect(m, wiring.flipped(self.frame), depth.frame)
+        return m

@@ -1,0 +1,147 @@
+"""Vertex stage: the per-polygon light passes, the H-test and the mode.
+
+For each triangle the stage lights the normals its mode needs through its own
+light unit (the *vertex* light unit; the pixel stage has another):
+
+=========  ======================  =========================================
+mode       passes                  the polygon is rasterized with
+=========  ======================  =========================================
+flat       1 (the face normal)     that colour at all three vertices
+gouraud    3 (vertex normals)      the three vertex colours
+phong      0                       the vertex normals, lit per pixel
+htest      3 (vertex normals)      Phong if any vertex has N.H > T (Eq. 2),
+                                   else Gouraud with the colours just lit
+=========  ======================  =========================================
+
+so an H-test polygon that stays Gouraud reuses its test passes as its vertex
+intensities, as in the paper, at no extra pass. Triangles wait in a FIFO
+while their passes are in the light unit; the collector pairs each result
+with the oldest waiting triangle.
+"""
+
+from amaranth.hdl import Module, Signal, Mux
+from amaranth.lib import wiring, stream
+from amaranth.lib.data import ArrayLayout, StructLayout
+from amaranth.lib.fifo import SyncFIFOBuffered
+from amaranth.lib.wiring import In, Out
+
+from ..formats import INTENSITY
+from .layouts import Mode, TRIANGLE_LAYOUT, passes_of
+from .light import CONFIG_LAYOUT, LightUnit
+
+
+__all__ = ["VertexStage", "VERTEX_OUT_LAYOUT"]
+
+#: A triangle with its vertex colours and the Phong/Gouraud decision.
+VERTEX_OUT_LAYOUT = StructLayout({
+    "tri": TRIANGLE_LAYOUT,
+    "rgb": ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
+    "phong": 1,
+})
+
+
+class VertexStage(wiring.Component):
+    """Light passes and the H-test, per triangle.
+
+    Parameters
+    ----------
+    fifo_depth : int
+        Triangles that may wait for their passes (enough to cover the light
+        unit's latency at one flat triangle per two cycles).
+    light_params : dict
+        Passed to the vertex :class:`~hshade.hdl.light.LightUnit`.
+
+    Members
+    -------
+    i : In(stream.Signature(TRIANGLE_LAYOUT))
+    o : Out(stream.Signature(VERTEX_OUT_LAYOUT))
+    config : In(CONFIG_LAYOUT)
+    busy : Out(1)
+        A triangle is in the stage.
+    """
+    def __init__(self, *, fifo_depth=16, light_params=None):
+        if isinstance(fifo_depth, bool) or not isinstance(fifo_depth, int) or fifo_depth < 2:
+            raise ValueError(f"fifo_depth must be an integer of at least 2, not {fifo_depth!r}")
+        self.fifo_depth = fifo_depth
+        self.light = LightUnit(**(light_params or {}))
+        super().__init__({
+            "i": In(stream.Signature(TRIANGLE_LAYOUT)),
+            "o": Out(stream.Signature(VERTEX_OUT_LAYOUT)),
+            "config": In(CONFIG_LAYOUT),
+            "busy": Out(1),
+        })
+
+    def elaborate(self, platform):
+        m = Module()
+        m.submodules.light = light = self.light
+        m.submodules.fifo = fifo = SyncFIFOBuffered(width=TRIANGLE_LAYOUT.size,
+                                                    depth=self.fifo_depth)
+        m.d.comb += light.config.eq(self.config)
+
+        # -- sequencer: the current triangle's passes into the light unit
+        cur = Signal(TRIANGLE_LAYOUT, name="seq_tri")
+        left = Signal(range(4), name="seq_passes_left")
+        index = Signal(range(3), name="seq_index")
+        take = Signal()
+        m.d.comb += [
+            take.eq(self.i.valid & (left == 0) & fifo.w_rdy),
+            self.i.ready.eq((left == 0) & fifo.w_rdy),
+            fifo.w_en.eq(take),
+            fifo.w_data.eq(self.i.payload.as_value()),
+        ]
+        with m.If(take):
+            m.d.sync += [cur.eq(self.i.payload), left.eq(passes_of(self.i.payload.mode)),
+                         index.eq(0)]
+        flat = cur.mode == Mode.FLAT
+        normal = light.i.payload.normal
+        for k in range(3):
+            vertex_normal = Mux(index == 0, cur.v[0].normal[k],
+                                Mux(index == 1, cur.v[1].normal[k], cur.v[2].normal[k]))
+            m.d.comb += normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
+        m.d.comb += light.i.valid.eq(left != 0)
+        with m.If(light.i.valid & light.i.ready):
+            m.d.sync += [left.eq(left - 1), index.eq(index + 1)]
+
+        # -- collector: results of the oldest waiting triangle
+        head = Signal(TRIANGLE_LAYOUT, name="head_tri")
+        m.d.comb += head.as_value().eq(fifo.r_data)
+        need = passes_of(head.mode)
+        got = Signal(range(4), name="head_results")
+        rgb = Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3), name="head_rgb")
+        highlight = Signal(name="head_highlight")
+        complete = fifo.r_rdy & (got == need)
+        m.d.comb += light.o.ready.eq(fifo.r_rdy & (got != need))
+        with m.If(light.o.valid & light.o.ready):
+            m.d.sync += got.eq(got + 1)
+            with m.If(light.o.payload.highlight):
+                m.d.sync += highlight.eq(1)
+            for k in range(3):
+                # (an If per index rather than a Switch, whose Verilog case
+                # without a default Verilator flags as incomplete)
+                with m.If(got == k):
+                    m.d.sync += rgb[k].eq(light.o.payload.rgb)
+
+        # -- output register
+        emit = complete & (~self.o.valid | self.o.ready)
+        m.d.comb += fifo.r_en.eq(emit)
+        with m.If(self.o.valid & self.o.ready):
+            m.d.sync += self.o.valid.eq(0)
+        with m.If(emit):
+            phong = (head.mode == Mode.PHONG) | ((head.mode == Mode.HTEST) & highlight)
+            m.d.sync += [
+                self.o.valid.eq(1),
+                self.o.payload.tri.eq(head),
+                self.o.payload.phong.eq(phong),
+                got.eq(0),
+                highlight.eq(0),
+            ]
+            for k in range(3):
+                # flat: the one pass's colour at every vertex
+                m.d.sync += self.o.payload.rgb[k].eq(Mux(head.mode == Mode.FLAT, rgb[0], rgb[k]))
+
+        # triangles inside: taken and not yet handed on
+        inside = Signal(range(self.fifo_depth + 2), name="inside")
+        handed = self.o.valid & self.o.ready
+        m.d.sync += inside.eq(inside + take - handed)
+        m.d.comb += self.busy.eq(inside != 0)
+        return m

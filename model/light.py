@@ -1,0 +1,362 @@
+"""Model of :mod:`hshade.hdl.light`: Eq. 1 with the RTL's integers, block by
+block, vectorized over arrays of normals; its float64 ideal; the test set of
+normals and configurations; and the accuracy figure of ``hshade accuracy``.
+
+Eq. 1 per channel c, with the light's colour folded into the material by
+the host (``ambient = Ia·ka``, ``diffuse = Il·kd``, ``specular = Il·ks``)::
+
+    I_c = ambient_c + diffuse_c · max(L·N, 0) + specular_c · max(N·H, 0)^n
+
+Corner cases (the same in the RTL, the model and the ideal):
+
+- back-facing, L·N <= 0: no diffuse and no specular term (ambient only);
+- N·H <= 0: no specular term;
+- a zero normal: L·N = 0, so ambient only (with ``normalize`` as well);
+- the sum saturates at the largest 8-bit intensity, 255/256;
+- the H-test flag is N·H > T on the exact, unnormalized N·H.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..formats import (NORMAL, DOT, COEF, DOT_SUM, NORM_DOT, COLOR_SUM, INTENSITY,
+                       LIGHT_MAX_EXPONENT, LightConfig)
+from .arith import as_int, round_shift_right
+from .exp2 import exp2
+from .log2 import log2
+from .power import power, scale_log
+
+
+__all__ = ["LightSetup", "dot_sums", "light_terms", "light", "light_ideal",
+           "corner_normals", "setup_corner_normals", "normal_set", "setup_set",
+           "setup_normals", "REL_FLOOR_LSB", "light_accuracy"]
+
+
+def _check_raw(name, values, fmt, count):
+    values = tuple(int(v) for v in np.atleast_1d(values))
+    if len(values) != count:
+        raise ValueError(f"{name} must have {count} components, not {len(values)}")
+    for v in values:
+        if not fmt.raw_min <= v <= fmt.raw_max:
+            raise ValueError(f"{name}: {v} is out of the {fmt.name} range "
+                             f"{fmt.raw_min}..{fmt.raw_max}")
+    return values
+
+
+@dataclass(frozen=True)
+class LightSetup:
+    """The light unit's ``config`` port, as raw integers.
+
+    ``light`` (L, towards the light) and ``half`` (H, the halfway vector) in
+    :data:`NORMAL`, unit length; ``ambient``, ``diffuse``, ``specular`` per
+    channel in :data:`COEF` (Ia·ka, Il·kd, Il·ks); ``exponent`` n, 0..255
+    (specified for 1..128); ``threshold`` T of the H-test in :data:`DOT`.
+    """
+    light: tuple
+    half: tuple
+    ambient: tuple
+    diffuse: tuple
+    specular: tuple
+    exponent: int
+    threshold: int
+
+    def __post_init__(self):
+        for name, fmt in (("light", NORMAL), ("half", NORMAL), ("ambient", COEF),
+                          ("diffuse", COEF), ("specular", COEF)):
+            object.__setattr__(self, name, _check_raw(name, getattr(self, name), fmt, 3))
+        n_max = (1 << LIGHT_MAX_EXPONENT.bit_length()) - 1
+        if isinstance(self.exponent, bool) or not 0 <= int(self.exponent) <= n_max:
+            raise ValueError(f"exponent must be from 0 to {n_max}, not {self.exponent!r}")
+        object.__setattr__(self, "exponent", int(self.exponent))
+        object.__setattr__(self, "threshold", _check_raw("threshold", self.threshold, DOT, 1)[0])
+
+    @classmethod
+    def from_lighting(cls, lighting, threshold=None):
+        """Quantize a float lighting: anything with unit vectors ``L`` and
+        ``H``, per-channel ``ambient``, ``diffuse``, ``specular`` (the light
+        colour already folded in), ``shininess`` and ``threshold`` (or the
+        ``threshold`` argument), like :class:`hshade.model.scene.Lighting`."""
+        t = lighting.threshold if threshold is None else threshold
+        if t is None:
+            raise ValueError("the H-test threshold T is not set")
+        return cls(light=NORMAL.quantize(lighting.L), half=NORMAL.quantize(lighting.H),
+                   ambient=COEF.quantize(lighting.ambient),
+                   diffuse=COEF.quantize(lighting.diffuse),
+                   specular=COEF.quantize(lighting.specular),
+                   exponent=int(lighting.shininess), threshold=int(DOT.quantize(t)))
+
+    def port_value(self):
+        """The payload for :func:`hshade.sim.harness.pack` of the unit's
+        ``CONFIG_LAYOUT``."""
+        return {"light": list(self.light), "half": list(self.half),
+                "ambient": list(self.ambient), "diffuse": list(self.diffuse),
+                "specular": list(self.specular), "exponent": self.exponent,
+                "threshold": self.threshold}
+
+
+def _normals(normals):
+    normals = as_int(normals)
+    if normals.ndim != 2 or normals.shape[1] != 3:
+        raise ValueError(f"normals must be an (M, 3) array, not of shape {normals.shape}")
+    if np.any((normals < NORMAL.raw_min) | (normals > NORMAL.raw_max)):
+        raise ValueError("normals out of the NORMAL range")
+    return normals
+
+
+def dot_sums(normals, setup):
+    """Stage 1: the exact L·N, N·H and N·N in :data:`DOT_SUM` (raw int64)."""
+    n = _normals(normals)
+    ln = n @ as_int(setup.light)
+    nh = n @ as_int(setup.half)
+    nn = (n * n).sum(axis=1)
+    return ln, nh, nn
+
+
+def _to_dot(s, cfg):
+    """DOT_SUM to DOT: rounded half up, clamped to [0, DOT.raw_max]."""
+    return np.clip(round_shift_right(s, cfg.dot_round_bits), 0, DOT.raw_max)
+
+
+def _to_norm_dot(s, cfg):
+    return np.clip(round_shift_right(s, cfg.norm_round_bits), 0, NORM_DOT.raw_max)
+
+
+def light_terms(normals, setup, cfg=LightConfig()):
+    """Every intermediate of the unit, by name: the exact sums, the flags
+    ``back`` (L·N <= 0) and ``highlight`` (N·H > T), and the colour
+    multipliers' operands ``diffuse_term`` and ``specular_term`` (DOT)."""
+    ln, nh, nn = dot_sums(normals, setup)
+    back = ln <= 0
+    highlight = nh > (setup.threshold << cfg.dot_round_bits)
+    t = {"ln": ln, "nh": nh, "nn": nn, "back": back, "highlight": highlight}
+    n = setup.exponent
+    if not cfg.normalize:
+        d, s = _to_dot(ln, cfg), _to_dot(nh, cfg)
+        t.update(ln_dot=d, nh_dot=s)
+        spec = power(s, n, cfg.power)
+        diffuse = d
+    else:
+        w = {k: _to_norm_dot(v, cfg) for k, v in (("ln", ln), ("nh", nh), ("nn", nn))}
+        logs, zeros = {}, {}
+        for k, v in w.items():
+            logs[k], zeros[k] = log2(v, cfg.norm_log2)
+            t[f"{k}_norm"], t[f"{k}_log"] = v, logs[k]
+        # 2 log2(x / |N|) = 2 log2 x - log2(N.N), with log_frac + 1 fraction bits
+        y_d = np.clip(2 * logs["ln"] - logs["nn"], cfg.norm_floor, 0)
+        d_h = np.maximum(2 * logs["nh"] - logs["nn"], cfg.norm_floor)
+        y_s = scale_log(d_h, n, cfg.norm_power)
+        t.update(diffuse_log=y_d, specular_log=y_s)
+        diffuse = np.where(zeros["ln"] | zeros["nn"], 0, exp2(y_d, cfg.norm_exp2)[0])
+        spec = np.where(zeros["nh"] | zeros["nn"], 0, exp2(y_s, cfg.norm_exp2)[0])
+    t["diffuse_term"] = diffuse
+    t["specular_term"] = np.where(back, 0, spec)
+    return t
+
+
+def light(normals, setup, cfg=LightConfig()):
+    """The unit's outputs for raw ``normals`` (M, 3): ``(rgb, highlight)``,
+    rgb an (M, 3) array of :data:`INTENSITY` raw values."""
+    t = light_terms(normals, setup, cfg)
+    amb, kd, ks = (as_int(getattr(setup, k)) for k in ("ambient", "diffuse", "specular"))
+    total = ((amb << (COLOR_SUM.frac_bits - COEF.frac_bits))
+             + t["diffuse_term"][:, None] * kd + t["specular_term"][:, None] * ks)
+    rgb = np.minimum(round_shift_right(total, cfg.out_round_bits), INTENSITY.raw_max)
+    return rgb, t["highlight"]
+
+
+def light_ideal(normals, setup, *, normalize):
+    """float64 Eq. 1 of the same quantized normals and configuration, in
+    INTENSITY LSBs (0..255, saturated), and the H-test flag. With
+    ``normalize`` each normal is first divided by its exact length."""
+    n = _normals(normals) / NORMAL.one
+    if normalize:
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    L, H = (np.asarray(getattr(setup, k), np.float64) / NORMAL.one for k in ("light", "half"))
+    amb, kd, ks = (np.asarray(getattr(setup, k), np.float64) / COEF.one
+                   for k in ("ambient", "diffuse", "specular"))
+    ln, nh = n @ L, n @ H
+    front = ln > 0
+    diffuse = np.where(front, ln, 0.0)
+    specular = np.where(front & (nh > 0), np.maximum(nh, 0.0) ** setup.exponent, 0.0)
+    total = amb + diffuse[:, None] * kd + specular[:, None] * ks
+    rgb = np.clip(total * INTENSITY.one, 0.0, INTENSITY.raw_max)
+    raw_nh = (_normals(normals) / NORMAL.one) @ H
+    return rgb, raw_nh > setup.threshold / DOT.one
+
+
+# -- the test set -------------------------------------------------------------
+
+def _unit(v):
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _sphere(count):
+    """``count`` unit vectors spread evenly over the sphere (a Fibonacci
+    lattice)."""
+    k = np.arange(count) + 0.5
+    z = 1 - 2 * k / count
+    r = np.sqrt(1 - z * z)
+    phi = k * math.pi * (3 - math.sqrt(5))
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def _random_units(rng, count):
+    return _unit(rng.normal(size=(count, 3)))
+
+
+def _tilt(rng, axes, max_angle):
+    """Each of ``axes`` tilted by a random angle up to ``max_angle`` in a
+    random direction."""
+    perp = _unit(np.cross(axes, _random_units(rng, len(axes))))
+    angle = rng.uniform(0, max_angle, (len(axes), 1))
+    return np.cos(angle) * axes + np.sin(angle) * perp
+
+
+def corner_normals():
+    """Named degenerate normals, raw."""
+    one, big, low = NORMAL.one, NORMAL.raw_max, NORMAL.raw_min
+    axes = [v for a in range(3) for v in (np.eye(3, dtype=np.int64)[a] * one,
+                                          -np.eye(3, dtype=np.int64)[a] * one)]
+    return np.array([
+        [0, 0, 0],                                        # zero normal
+        *axes,                                            # +-x, +-y, +-z
+        [1, 0, 0], [0, 0, 1], [0, 0, -1], [1, 1, 1], [-1, 2, 3], [0, 0, 2],   # tiny
+        [16, 16, 16], [64, -32, 100], [200, 300, 900],                         # short
+        [big, big, big], [low, low, low], [big, low, 0], [low, 0, big],        # long
+        [one, 1, 0], [one - 1, 0, 1], [11585, 11585, 0], [9459, 9459, 9459],    # ~unit
+    ], dtype=np.int64)
+
+
+def setup_corner_normals(setup):
+    """Normals tied to a configuration: N = L, -L, H, -H, shortened copies,
+    and normals perpendicular to L and to H (exactly, for an axis-aligned L
+    or H: L.N = 0 and N.H = 0)."""
+    L, H = np.array(setup.light, np.int64), np.array(setup.half, np.int64)
+    rows = [L, -L, H, -H, L // 2, H // 2, L // 16, H // 3]
+    for v in (L, H):
+        rows.append(np.cross(v // 128, np.roll(v, 1) // 128))          # ~perpendicular
+        rows.append(np.where(v == 0, NORMAL.one // 2, 0))                # exactly, if axis-aligned
+    return np.clip(np.array(rows), NORMAL.raw_min, NORMAL.raw_max)
+
+
+def normal_set(seed=3):
+    """The test set of raw normals, (M, 3), M = 10,264: a dense set over
+    the sphere, normals interpolated as a Phong rasterizer produces them
+    (shorter than unit length), and the degenerate cases of
+    :func:`corner_normals`.
+
+    - 6,144 unit normals evenly spread over the sphere;
+    - 2,048 points along the segment between two unit normals up to 120
+      degrees apart (length down to 1/2), as edge interpolation gives;
+    - 2,048 barycentric mixtures of three unit normals each within 45
+      degrees of a random centre (length down to about 0.74);
+    - 24 corner cases.
+    """
+    rng = np.random.default_rng(seed)
+    sphere = _sphere(6144)
+    a = _random_units(rng, 2048)
+    b = _tilt(rng, a, math.radians(120))
+    t = rng.uniform(0, 1, (2048, 1))
+    edges = (1 - t) * a + t * b
+    centre = _random_units(rng, 2048)
+    corners = np.stack([_tilt(rng, centre, math.radians(45)) for _ in range(3)], axis=1)
+    w = rng.dirichlet(np.ones(3), 2048)
+    faces = np.einsum("mk,mkc->mc", w, corners)
+    unit = NORMAL.quantize(np.concatenate([sphere, edges, faces]))
+    return np.concatenate([unit, corner_normals()])
+
+
+def setup_set(count=8, seed=4):
+    """``count`` random configurations plus three named ones.
+
+    Random: a light anywhere on the sphere, a viewer in the upper
+    hemisphere, H = unit(L + V); ambient 0..0.3, diffuse 0..1.2, specular
+    0..1.2 per channel (above 1 the sum saturates); n log-uniform in 1..128
+    with the first two n = 1 and n = 128; T in 0.5..1.
+    Named: light at the viewer on an axis (L = H = +z) with n = 1; an
+    over-bright material that saturates (all coefficients near 2, n = 128);
+    a black material (all coefficients 0).
+    """
+    rng = np.random.default_rng(seed)
+    setups = []
+    for k in range(count):
+        while True:
+            L, V = _random_units(rng, 1)[0], _random_units(rng, 1)[0]
+            V[2] = abs(V[2])
+            if np.linalg.norm(L + V) > 0.1:
+                break
+        n = (1, 128)[k] if k < 2 else int(round(2 ** rng.uniform(0, 7)))
+        setups.append(LightSetup(
+            light=NORMAL.quantize(L), half=NORMAL.quantize(_unit(L + V)),
+            ambient=COEF.quantize(rng.uniform(0, 0.3, 3)),
+            diffuse=COEF.quantize(rng.uniform(0, 1.2, 3)),
+            specular=COEF.quantize(rng.uniform(0, 1.2, 3)),
+            exponent=n, threshold=int(DOT.quantize(rng.uniform(0.5, 1.0)))))
+    z = (0, 0, NORMAL.one)
+    setups.append(LightSetup(light=z, half=z, ambient=[3277] * 3, diffuse=[22938] * 3,
+                             specular=[16384] * 3, exponent=1, threshold=16384))
+    tilt = NORMAL.quantize(_unit(np.array([0.3, -0.2, 1.0])))
+    setups.append(LightSetup(light=tilt, half=NORMAL.quantize(_unit(tilt / NORMAL.one + [0, 0, 1])),
+                             ambient=[COEF.raw_max] * 3, diffuse=[COEF.raw_max] * 3,
+                             specular=[COEF.raw_max] * 3, exponent=128,
+                             threshold=DOT.raw_max))
+    setups.append(LightSetup(light=(0, NORMAL.one, 0), half=(0, 11585, 11585),
+                             ambient=[0] * 3, diffuse=[0] * 3, specular=[0] * 3,
+                             exponent=0, threshold=0))
+    return setups
+
+
+def setup_normals(normals, setup):
+    """The test normals with the configuration's own corner cases added."""
+    return np.concatenate([normals, setup_corner_normals(setup)])
+
+
+# -- accuracy ---------------------------------------------------------------
+
+#: Relative errors are taken where the ideal is at least this many LSBs.
+REL_FLOOR_LSB = 16
+
+
+def light_accuracy(normalize=True, cfg=None, *, setups=None, normals=None):
+    """The model against float64 Eq. 1 over the test normals with every
+    test configuration: ``{"max_abs_err", "max_rel_err", "samples", ...}``.
+
+    Errors are in 8-bit LSBs (1/256) per channel; relative errors where
+    the ideal is at least ``REL_FLOOR_LSB`` LSBs. The domain is every test
+    normal of length 1/16 to 1 (1 + 2^-13, for the rounding of a unit
+    normal): outside it the unit is specified by its corner cases, not by
+    this bound (the zero normal, tiny ones whose direction NORMAL cannot
+    hold, and long ones that saturate DOT). ``samples`` counts channel
+    values.
+    """
+    cfg = LightConfig(normalize=normalize) if cfg is None else cfg
+    setups = setup_set() if setups is None else setups
+    base = normal_set() if normals is None else normals
+    worst = {"max_abs_err": 0.0, "max_rel_err": 0.0, "samples": 0,
+             "normalize": bool(cfg.normalize), "worst": None}
+    total_err = 0.0
+    for k, setup in enumerate(setups):
+        normals_k = setup_normals(base, setup)
+        length = np.linalg.norm(normals_k / NORMAL.one, axis=1)
+        keep = (length >= 1 / 16) & (length <= 1 + 2 ** -13)
+        normals_k = normals_k[keep]
+        got, _ = light(normals_k, setup, cfg)
+        ideal, _ = light_ideal(normals_k, setup, normalize=cfg.normalize)
+        err = np.abs(got - ideal)
+        rel_mask = ideal >= REL_FLOOR_LSB
+        rel = err[rel_mask] / ideal[rel_mask]
+        total_err += err.sum()
+        worst["samples"] += err.size
+        if err.max() > worst["max_abs_err"]:
+            m, c = np.unravel_index(np.argmax(err), err.shape)
+            worst["max_abs_err"] = float(err.max())
+            worst["worst"] = {"setup": k, "normal": [int(v) for v in normals_k[m]],
+                              "channel": int(c), "got": int(got[m, c]),
+                              "ideal": float(ideal[m, c]), "exponent": setup.exponent}
+        if rel.size:
+            worst["max_rel_err"] = max(worst["max_rel_err"], float(rel.max()))
+    worst["mean_abs_err"] = float(total_err / worst["samples"])
+    return worst

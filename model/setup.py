@@ -1,0 +1,219 @@
+"""Model of :mod:`hshade.hdl.setup`: a triangle to its set-up record.
+
+The record holds everything the span walker needs, as the same integers the
+RTL's record holds:
+
+* three edges, each walked from its top vertex down (the long edge v0-v2,
+  and the short edges v0-v1 and v1-v2 of the vertices sorted by y), as the
+  exact DDA state at the edge's first visible row;
+* four channels (depth, then the three attributes), each as its value at
+  column 0 of the first visible row and its gradients per pixel, modulo
+  2^interp.width, with the clamp range of its vertices' values;
+* the rows: first visible, where the short side changes edge, past the last.
+
+A triangle that covers no pixel for a reason the set-up sees at once (zero
+area, or its bounding box off the viewport) has no record.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..formats import RasterConfig, RASTER_ATTRS, RASTER_CHANNELS
+from .divider import divide
+
+
+__all__ = ["Edge", "Channel", "Record", "sort_vertices", "approx_quotient", "edge_start",
+           "reciprocal",
+           "setup", "record_payload", "triangle_payload", "vertex_channels"]
+
+
+@dataclass(frozen=True)
+class Edge:
+    """An edge's DDA state at a row: ``x`` is the first pixel right of the
+    edge, ceil(x_edge(y + 1/2) - 1/2), and ``err`` the error term e with
+    ``(2 k + 1) dx - dy = (x - x_top) 2 dy - e``, 0 <= e < 2 dy, at row
+    y = y_top + k. ``step`` = floor(dx / dy), ``inc`` = 2 (dx mod dy),
+    ``den`` = 2 dy. All zero for an edge with no visible row."""
+    x: int = 0
+    err: int = 0
+    step: int = 0
+    inc: int = 0
+    den: int = 0
+
+    def advance(self):
+        """The state one row down."""
+        err = self.err - self.inc
+        if err < 0:
+            return Edge(self.x + self.step + 1, err + self.den, self.step, self.inc, self.den)
+        return Edge(self.x + self.step, err, self.step, self.inc, self.den)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """One interpolated channel: ``start`` is the value at pixel (0, y_start)
+    and ``dx``, ``dy`` the gradients, raw ``interp`` numbers modulo
+    2^interp.width (so unsigned here); ``lo``..``hi`` the clamp range."""
+    start: int
+    dx: int
+    dy: int
+    lo: int
+    hi: int
+
+
+@dataclass(frozen=True)
+class Record:
+    y_start: int
+    y_switch: int
+    y_end: int
+    left_long: bool
+    edges: tuple       # long v0-v2, short v0-v1, short v1-v2
+    channels: tuple    # depth, attr[0], attr[1], attr[2]
+    tag: int
+
+
+def vertex_channels(vertex):
+    """The channel values of a vertex dict: depth, then the attributes."""
+    return (int(vertex["z"]),) + tuple(int(vertex["attr"][k]) for k in range(RASTER_ATTRS))
+
+
+def sort_vertices(tri):
+    """The vertices ordered by y, ties by input position (the RTL's ranks)."""
+    verts = [tri["v"][k] for k in range(3)]
+    order = sorted(range(3), key=lambda k: (int(verts[k]["y"]), k))
+    return [verts[k] for k in order]
+
+
+def _exact_floor(cfg, quotient, a, b):
+    """floor(a / b) and a mod b from an approximate integer ``quotient``:
+    one multiply-subtract and a correction of one either way, as the RTL
+    does. A divider too coarse for one step would be caught here."""
+    rem = a - quotient * b
+    if rem < 0:
+        quotient, rem = quotient - 1, rem + b
+    elif rem >= b:
+        quotient, rem = quotient + 1, rem - b
+    if not 0 <= rem < b:
+        raise AssertionError(f"divider result {quotient} for {a} / {b} is more than one off")
+    return quotient, rem
+
+
+def approx_quotient(cfg, a, b):
+    """a / b from the set-up's divider (|a| divided, the sign applied
+    after), rounded to an integer; arrays or integers."""
+    a = np.asarray(a, np.int64)
+    raw, _ = divide(np.abs(a), b, cfg.divider)
+    quot = (raw + (1 << (cfg.RECIP_QUOT_FRAC - 1))) >> cfg.RECIP_QUOT_FRAC
+    quot = np.where(a < 0, -quot, quot)
+    return int(quot) if quot.ndim == 0 else quot
+
+
+def edge_start(cfg, x_top, y_top, dx, dy):
+    """The exact DDA state of an edge (top vertex, dx, dy >= 0) at its first
+    visible row max(y_top, 0).
+
+    Two divisions by dy, both through the log-space divider and both made
+    exact by a one-step correction: dx / dy gives step and inc; m / dy with
+    m = k dx + floor((dx - dy - 1) / 2), k the rows skipped above the
+    viewport (k < dy), gives x = x_top + floor(m / dy) + 1, and its
+    remainder s the error term 2 (dy - s) - 1 - [dx - dy even].
+    """
+    y_first = max(y_top, 0)
+    if dy == 0 or y_first >= min(y_top + dy, cfg.height):
+        return Edge()
+    k = y_first - y_top
+    step, rem = _exact_floor(cfg, approx_quotient(cfg, dx, dy), dx, dy)
+    m = k * dx + ((dx - dy - 1) >> 1)
+    jump, s = _exact_floor(cfg, approx_quotient(cfg, m, dy), m, dy)
+    even = (dx - dy) % 2 == 0
+    return Edge(x=x_top + jump + 1, err=2 * (dy - s) - 1 - even, step=step, inc=2 * rem,
+                den=2 * dy)
+
+
+def reciprocal(cfg, area2):
+    """``(R, sA)``: 1 / |area2| ~ R * 2^-(37 + sA), R < 2^18.
+
+    |area2| is normalized to ``AREA_NORM_BITS`` bits with its leading one on
+    top (area_n = |area2| * 2^-sA, truncated), and R = 2^23 / area_n from
+    the divider with 14 fractional bits, in (2^17, 2^18]; 2^18 (area_n a
+    power of two, or next to one) is held as 2^17 with sA - 1, so R always
+    has 18 bits and a power-of-two area is exact.
+    """
+    mag = abs(area2)
+    top = cfg.AREA_NORM_BITS - 1
+    msb = max(mag.bit_length() - 1, 0)
+    shift = msb - top
+    area_n = mag >> shift if shift >= 0 else mag << -shift
+    raw, _ = divide(1 << cfg.RECIP_DIVIDEND, area_n, cfg.divider)
+    raw = int(raw)
+    if raw >> (cfg.RECIP_WIDTH + 1):
+        raise AssertionError(f"reciprocal {raw} of {area_n} out of range")
+    if raw >> cfg.RECIP_WIDTH:
+        # 2^18 (a power-of-two area): held as 2^17 with one more right shift
+        return raw >> 1, shift - 1
+    return raw, shift
+
+
+def _round_shift(value, shift):
+    return (value + (1 << (shift - 1))) >> shift
+
+
+def setup(tri, cfg=RasterConfig()):
+    """The :class:`Record` of triangle ``tri`` (a dict as the stream takes
+    it: ``{"v": [{"x", "y", "z", "attr": [3]}] * 3, "tag"}``), or ``None``
+    when it has none."""
+    v0, v1, v2 = sort_vertices(tri)
+    x0, y0, x1, y1, x2, y2 = (int(v[c]) for v in (v0, v1, v2) for c in ("x", "y"))
+    dx1, dy1, dx2, dy2 = x1 - x0, y1 - y0, x2 - x0, y2 - y0
+    area2 = dx1 * dy2 - dx2 * dy1
+    y_start, y_end = max(y0, 0), min(y2, cfg.height)
+    xs = (x0, x1, x2)
+    if area2 == 0 or y_start >= y_end or max(xs) <= 0 or min(xs) >= cfg.width:
+        return None
+    edges = (edge_start(cfg, x0, y0, dx2, dy2),
+             edge_start(cfg, x0, y0, dx1, dy1),
+             edge_start(cfg, x1, y1, x2 - x1, y2 - y1))
+
+    recip, area_shift = reciprocal(cfg, area2)
+    shift = cfg.grad_shift_base + area_shift
+    frac, width = cfg.attr_frac, cfg.interp.width
+    mask, mask1 = (1 << width) - 1, (1 << (width + 1)) - 1
+    sign = 1 if area2 > 0 else -1
+    channels = []
+    for a0, a1, a2 in zip(*(vertex_channels(v) for v in (v0, v1, v2))):
+        da1, da2 = a1 - a0, a2 - a0
+        num_x = sign * (da1 * dy2 - da2 * dy1)
+        num_y = sign * (da2 * dx1 - da1 * dx2)
+        # the gradients, kept modulo 2^(width + 1) for the half-pixel term
+        grad_x = _round_shift(num_x * recip, shift) & mask1
+        grad_y = _round_shift(num_y * recip, shift) & mask1
+        half = ((grad_x + grad_y) & mask1) >> 1
+        start = ((a0 << frac) + half - x0 * grad_x + (y_start - y0) * grad_y) & mask
+        channels.append(Channel(start=start, dx=grad_x & mask, dy=grad_y & mask,
+                                lo=min(a0, a1, a2), hi=max(a0, a1, a2)))
+    assert len(channels) == RASTER_CHANNELS
+    return Record(y_start=y_start, y_switch=min(max(y1, y_start), y_end), y_end=y_end,
+                  left_long=area2 > 0, edges=edges, channels=tuple(channels),
+                  tag=int(tri["tag"]))
+
+
+def record_payload(rec):
+    """A :class:`Record` in the form the stream harness returns."""
+    return {
+        "y_start": rec.y_start, "y_switch": rec.y_switch, "y_end": rec.y_end,
+        "left_long": int(rec.left_long),
+        "edge": [{"x": e.x, "err": e.err, "step": e.step, "inc": e.inc, "den": e.den}
+                 for e in rec.edges],
+        "chan": [{"start": c.start, "dx": c.dx, "dy": c.dy, "lo": c.lo, "hi": c.hi}
+                 for c in rec.channels],
+        "tag": rec.tag,
+    }
+
+
+def triangle_payload(vertices, attrs=None, tag=0):
+    """A triangle dict from ``vertices`` [(x, y, z), ...] and ``attrs``
+    [(a, b, c), ...] (zeros if omitted)."""
+    attrs = attrs if attrs is not None else [(0, 0, 0)] * 3
+    return {"v": [{"x": int(x), "y": int(y), "z": int(z), "attr": [int(a) for a in at]}
+                  for (x, y, z), at in zip(vertices, attrs)],
+            "tag": int(tag)}

@@ -1,0 +1,174 @@
+"""Drive the shading module in the Amaranth simulator.
+
+:func:`run_shader` feeds a command stream into ``cmd`` (as fast as the
+module takes it), takes ``frag`` with random stalls and ``frame`` always,
+and records when each command was taken and each fragment left, for the
+per-polygon cycle report (:func:`polygon_report`).
+"""
+
+import os
+import random
+import sys
+import time
+from dataclasses import dataclass, field
+
+from amaranth.hdl import Value
+from amaranth.sim import Simulator
+
+from .harness import pack, unpack, CosimMismatch, _maybe_vcd
+
+
+__all__ = ["ShaderRun", "run_shader", "polygon_report", "Progress"]
+
+
+@dataclass
+class ShaderRun:
+    fragments: list = field(default_factory=list)
+    frag_cycles: list = field(default_factory=list)
+    frames: list = field(default_factory=list)
+    cmd_cycles: list = field(default_factory=list)    # cycle each command was taken
+    cycles: int = 0                                  # until the module was idle again
+    status: dict = None
+    phong: list = field(default_factory=list)        # per polygon: the vertex stage's decision
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only once a run has taken
+    more than a second, and only on a terminal."""
+    def __init__(self, total, label, stream=sys.stderr):
+        self.total, self.label, self.stream = max(1, total), label, stream
+        self.start = time.monotonic()
+        self.shown = False
+        self.enabled = stream.isatty()
+
+    def update(self, done):
+        if not self.enabled or time.monotonic() - self.start < 1.0:
+            return
+        frac = min(1.0, done / self.total)
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%")
+        self.stream.flush()
+        self.shown = True
+
+    def close(self):
+        if self.shown:
+            self.stream.write("\n")
+
+
+def run_shader(dut, commands, *, stall=0.0, seed=0, n_fragments=None, max_cycles=None,
+               name="shader", vcd=None, progress=None):
+    """Run ``commands`` through ``dut`` (a ShadingModule).
+
+    The run ends when every command has been taken and the module is idle
+    (``status.busy`` low, no fragment or frame word pending); ``n_fragments``
+    (if given) is only used for the progress bar and the timeout, which is
+    ``max_cycles`` (default: generous, from the command and fragment counts).
+    """
+    rng = random.Random(seed)
+    cmd_shape = dut.cmd.payload.shape()
+    frag_shape = dut.frag.payload.shape()
+    frame_shape = dut.frame.payload.shape()
+    raws = [pack(cmd_shape, c) for c in commands]
+    expected = n_fragments if n_fragments is not None else 0
+    frame_words = sum(dut.width * dut.height for c in commands if c["op"] == 3)
+    if max_cycles is None:
+        max_cycles = int((2000 + 64 * len(commands) + 4 * expected + 2 * frame_words
+                          + 2 * dut.width * dut.height) / max(0.05, 1 - stall))
+    run = ShaderRun()
+    cmd_payload = Value.cast(dut.cmd.payload)
+    frag_payload = Value.cast(dut.frag.payload)
+    frame_payload = Value.cast(dut.frame.payload)
+    bar = Progress(expected + len(commands), f"{name}") if progress else None
+    vertex_out = dut.vertex.o      # watched for the per-polygon Phong decision
+
+    async def bench(ctx):
+        # hold reset low: the module starts idle
+        sent = 0
+        cycle = 0
+        held = None
+        ctx.set(dut.frame.ready, 1)
+        while True:
+            if cycle >= max_cycles:
+                raise CosimMismatch(f"{name}: timeout after {cycle} cycles with {sent} of "
+                                    f"{len(raws)} commands in, {len(run.fragments)} fragments out")
+            offer = sent < len(raws)
+            ctx.set(dut.cmd.valid, offer)
+            if offer:
+                ctx.set(cmd_payload, raws[sent])
+            f_valid = ctx.get(dut.frag.valid)
+            if (not offer and not f_valid and not ctx.get(dut.status.busy)
+                    and not ctx.get(dut.frame.valid)):
+                break       # every command taken (at an earlier edge) and all done
+            ready = rng.random() >= stall
+            ctx.set(dut.frag.ready, ready)
+            if held is not None and (not f_valid or ctx.get(frag_payload) != held):
+                raise CosimMismatch(f"{name}: cycle {cycle}: a stalled fragment changed")
+            held = None
+            if f_valid:
+                raw = ctx.get(frag_payload)
+                if ready:
+                    run.fragments.append(unpack(frag_shape, raw))
+                    run.frag_cycles.append(cycle)
+                else:
+                    held = raw
+            if ctx.get(dut.frame.valid):
+                run.frames.append(unpack(frame_shape, ctx.get(frame_payload)))
+            if ctx.get(vertex_out.valid) and ctx.get(vertex_out.ready):
+                run.phong.append(bool(ctx.get(vertex_out.payload.phong)))
+            if offer and ctx.get(dut.cmd.ready):
+                run.cmd_cycles.append(cycle)
+                sent += 1
+            await ctx.tick()
+            cycle += 1
+            if bar is not None and cycle % 256 == 0:
+                bar.update(len(run.fragments) + sent)
+        run.cycles = cycle
+        run.status = unpack(dut.status.shape(), ctx.get(Value.cast(dut.status)))
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-8)
+    sim.add_testbench(bench)
+    try:
+        with _maybe_vcd(sim, name, vcd):
+            sim.run()
+    finally:
+        if bar is not None:
+            bar.close()
+    return run
+
+
+def polygon_report(commands, run, modes_taken, *, interval=2):
+    """Per polygon: its chosen mode, pixels (fragments), setup cycles and
+    cycles.
+
+    ``cycles`` runs from the previous polygon's last fragment (for the first,
+    from its command taken) to its own last fragment, so the polygons'
+    cycles add up to the run's. ``setup_cycles`` is the part of that before
+    its first fragment that the pixel stage could not hide: the gap after the
+    previous polygon's last fragment beyond the pixel interval (for the first
+    polygon, its whole latency from command to first fragment). 0 means the
+    polygon's set-up was entirely overlapped with the previous one's pixels.
+    ``modes_taken`` is the mode each polygon was shaded in.
+    """
+    tri_cycles = [c for cmd, c in zip(commands, run.cmd_cycles) if cmd["op"] == 1]
+    first, last, count = {}, {}, {}
+    for frag, cycle in zip(run.fragments, run.frag_cycles):
+        p = frag["poly"]
+        first.setdefault(p, cycle)
+        last[p] = cycle
+        count[p] = count.get(p, 0) + 1
+    rows = []
+    previous_end = None
+    for p, taken in enumerate(tri_cycles):
+        key = p & 0xFFFF
+        start = taken if previous_end is None else previous_end
+        if key in first:
+            exposed = first[key] - taken if previous_end is None else \
+                max(0, first[key] - previous_end - interval)
+            cycles = last[key] - start
+            previous_end = last[key]
+        else:
+            exposed, cycles = None, 0
+        rows.append({"id": p, "mode": modes_taken[p], "pixels": count.get(key, 0),
+                     "setup_cycles": exposed, "cycles": cycles})
+    return rows
