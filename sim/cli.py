@@ -157,6 +157,20 @@ def _cmd_report(args):
         print(_format_report(rep))
 
 
+def _cmd_bench(args):
+    from .bench import bench_sim
+    fig = bench_sim(args.scene, args.mode, args.size or 64)
+    if args.json:
+        print(json.dumps(fig, indent=2))
+        return
+    print(f"{fig['scene']} {fig['size']}x{fig['size']} {fig['mode']}: {fig['cycles']} cycles, "
+          f"{fig['fragments']} fragments")
+    print(f"Amaranth simulator  {fig['pysim_cycles_per_s']:12,.0f} cycles/s")
+    print(f"Verilator engine    {fig['verilator_cycles_per_s']:12,.0f} cycles/s "
+          f"({fig['speedup']:.0f}x)")
+    print(f"NumPy model         {fig['model_pixels_per_s']:12,.0f} pixels/s")
+
+
 def _scene_args(p, engines):
     p.add_argument("--scene", required=True,
                    help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
@@ -211,6 +225,14 @@ def build_parser():
                      help="clock for the rates (default 68.9, the paper's)")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=_cmd_report)
+
+    ben = sub.add_parser("bench", help="simulation speed of the engines")
+    ben.add_argument("what", choices=["sim"])
+    ben.add_argument("--scene", default="sphere")
+    ben.add_argument("--mode", default="phong", choices=modes)
+    ben.add_argument("--size", type=int)
+    ben.add_argument("--json", action="store_true")
+    ben.set_defaults(func=_cmd_bench)
 
     acc = sub.add_parser("accuracy", help="measure the arithmetic units against float64")
     acc.add_argument("--json", action="store_true", help="print JSON")

@@ -30,6 +30,7 @@ class ShaderRun:
     cycles: int = 0                                  # until the module was idle again
     status: dict = None
     phong: list = field(default_factory=list)        # per polygon: the vertex stage's decision
+    seconds: float = 0.0                             # wall time of the simulation itself
 
 
 class Progress:
@@ -130,7 +131,9 @@ def run_shader(dut, commands, *, stall=0.0, seed=0, n_fragments=None, max_cycles
     sim.add_testbench(bench)
     try:
         with _maybe_vcd(sim, name, vcd):
+            start = time.perf_counter()
             sim.run()
+            run.seconds = time.perf_counter() - start
     finally:
         if bar is not None:
             bar.close()

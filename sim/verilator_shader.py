@@ -14,6 +14,7 @@ import os
 import pathlib
 import subprocess
 import tempfile
+import time
 
 from ..formats import DepthConfig
 from ..hdl.depth import frame_layout
@@ -162,14 +163,16 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
             f.write(f"{pack(cmd_shape, c):x}\n")
         path = f.name
     try:
+        start = time.perf_counter()
         proc = subprocess.run([str(exe), path, str(int(stall * 65536)), str(seed),
                                str(max_cycles)], capture_output=True, text=True)
+        seconds = time.perf_counter() - start
     finally:
         os.unlink(path)
     if proc.returncode != 0:
         raise RuntimeError(f"verilated shading module failed ({proc.returncode}): "
                            f"{proc.stdout[-200:]}{proc.stderr[-500:]}")
-    run = ShaderRun()
+    run = ShaderRun(seconds=seconds)
     frag_shape = fragment_out_layout(width, height)
     frame_shape = frame_layout(DepthConfig(width=width, height=height))
     masks = {k: (1 << port_map[k][1]) - 1 for k in ("frag__payload", "frame__payload", "status")}
