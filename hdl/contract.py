@@ -30,16 +30,20 @@ class StreamContract(Elaboratable):
     block : Component with ``i`` and ``o`` streams
     drain : int
         Cycles with no input and the output ready after which all items
-        taken must have come out; None skips the conservation property
-        (blocks that emit a varying number of items per input).
+        taken must have come out; None for blocks that emit a varying number
+        of items per input (a rasterizer), which skips conservation and
+        weakens property 2 to: no output before the first input.
     count_width : int
         Width of the item counters (the bound of the proof limits the
         counts anyway).
+    i, o : str
+        The names of the input and output streams.
     """
-    def __init__(self, block, *, drain, count_width=8):
+    def __init__(self, block, *, drain, count_width=8, i="i", o="o"):
         self.block = block
         self.drain = drain
         self.count_width = count_width
+        self.i_name, self.o_name = i, o
 
     def free_inputs(self):
         """The block's inputs, left free for the solver: the ports of the
@@ -50,7 +54,7 @@ class StreamContract(Elaboratable):
     def elaborate(self, platform):
         m = Module()
         m.submodules.block = block = self.block
-        i, o = block.i, block.o
+        i, o = getattr(block, self.i_name), getattr(block, self.o_name)
 
         # reset in the first cycle, then never again
         first = Signal(init=1, reset_less=True)   # reset must not re-arm it
@@ -76,9 +80,13 @@ class StreamContract(Elaboratable):
 
         # 2: no output without input
         with m.If(~first):
-            m.d.comb += Assert(n_out <= n_in, "more items out than in")
-            with m.If(n_in == n_out):
-                m.d.comb += Assert(~o.valid, "o.valid with nothing inside")
+            if self.drain is None:
+                with m.If(n_in == 0):
+                    m.d.comb += Assert(~o.valid, "o.valid before any input")
+            else:
+                m.d.comb += Assert(n_out <= n_in, "more items out than in")
+                with m.If(n_in == n_out):
+                    m.d.comb += Assert(~o.valid, "o.valid with nothing inside")
 
         # 3: conservation
         if self.drain is not None:

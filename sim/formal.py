@@ -24,7 +24,7 @@ def _tool(name):
     return shutil.which(name, path=os.path.dirname(sys.executable)) or shutil.which(name)
 
 
-def prove(block, *, drain, depth=20, name="block", keep=None):
+def prove(block, *, drain, depth=20, name="block", keep=None, streams=("i", "o")):
     """Prove ``block``'s stream contract to ``depth`` cycles. Returns
     ``(ok, log)``; ``ok`` is False when a property fails (the log names it)."""
     sby = _tool("yowasp-sby")
@@ -32,7 +32,7 @@ def prove(block, *, drain, depth=20, name="block", keep=None):
         raise RuntimeError("yowasp-sby is not installed; pip install -e '.[dev]'")
     work = keep or tempfile.mkdtemp(prefix=f"hshade-formal-{name}-")
     os.makedirs(work, exist_ok=True)
-    contract = StreamContract(block, drain=drain)
+    contract = StreamContract(block, drain=drain, i=streams[0], o=streams[1])
     text = rtlil.convert(contract, name="top", ports=contract.free_inputs(), emit_src=False)
     with open(os.path.join(work, "top.il"), "w") as f:
         f.write(text)
@@ -77,11 +77,31 @@ def BLOCKS():
     from ..hdl.exp2 import Exp2Unit
     from ..hdl.log2 import Log2Unit
     from ..hdl.power import PowerUnit
+    from ..hdl.depth import DepthUnit
+    from ..hdl.light import LightUnit
+    from ..hdl.raster import Rasterizer
+    from ..hdl.vertex import VertexStage
     blocks = {}
     for name, cls in (("log2", Log2Unit), ("exp2", Exp2Unit), ("divider", DividerUnit),
                       ("power", PowerUnit)):
         blocks[name] = (cls, lambda unit: unit.latency)
+    blocks["light"] = (lambda: LightUnit(tag_width=4), lambda unit: unit.latency + 2)
+    blocks["vertex"] = (VertexStage, lambda unit: 3 * 2 + unit.light.latency + 4)
+    # small buffers keep the memories small for the solver; the handshake
+    # logic does not depend on their size
+    blocks["depth"] = (lambda: DepthUnit(width=4, height=4), lambda unit: unit.latency + 2)
+    blocks["raster"] = (lambda: Rasterizer(width=8, height=8), lambda unit: None)
+    blocks["shader"] = (_top, lambda unit: None)
     return blocks
+
+
+#: The whole module: commands in, fragments out (a varying number).
+TOP_STREAMS = ("cmd", "frag")
+
+
+def _top():
+    from ..hdl.shader import ShadingModule
+    return ShadingModule(width=4, height=4)
 
 
 def main(argv=None):
@@ -99,7 +119,8 @@ def main(argv=None):
             return 2
         factory, drain = blocks[name]
         unit = factory()
-        ok, log = prove(unit, drain=drain(unit), depth=args.depth, name=name)
+        streams = TOP_STREAMS if name == "shader" else ("i", "o")
+        ok, log = prove(unit, drain=drain(unit), depth=args.depth, name=name, streams=streams)
         print(f"{name:10s} {'PASS' if ok else 'FAIL'} (bmc depth {args.depth})")
         if not ok:
             failed.append(name)

@@ -7,7 +7,6 @@ per-polygon cycle report (:func:`polygon_report`).
 """
 
 import os
-import random
 import sys
 import time
 from dataclasses import dataclass, field
@@ -18,7 +17,7 @@ from amaranth.sim import Simulator
 from .harness import pack, unpack, CosimMismatch, _maybe_vcd
 
 
-__all__ = ["ShaderRun", "run_shader", "polygon_report", "Progress"]
+__all__ = ["ShaderRun", "Xorshift", "run_shader", "polygon_report", "Progress"]
 
 
 @dataclass
@@ -31,6 +30,24 @@ class ShaderRun:
     status: dict = None
     phong: list = field(default_factory=list)        # per polygon: the vertex stage's decision
     seconds: float = 0.0                             # wall time of the simulation itself
+
+
+class Xorshift:
+    """The stall generator of the C++ drivers (xorshift64*, 16-bit draws), so
+    that the Amaranth simulator and Verilator stall on the same cycles and
+    their cycle counts can be compared exactly."""
+    MASK = (1 << 64) - 1
+
+    def __init__(self, seed):
+        self.state = (seed * 2 + 1) & self.MASK
+
+    def draw16(self):
+        x = self.state
+        x ^= x >> 12
+        x ^= (x << 25) & self.MASK
+        x ^= x >> 27
+        self.state = x
+        return ((x * 2685821657736338717) & self.MASK) >> 48
 
 
 class Progress:
@@ -65,7 +82,8 @@ def run_shader(dut, commands, *, stall=0.0, seed=0, n_fragments=None, max_cycles
     (if given) is only used for the progress bar and the timeout, which is
     ``max_cycles`` (default: generous, from the command and fragment counts).
     """
-    rng = random.Random(seed)
+    rng = Xorshift(seed)
+    stall16 = int(stall * 65536)
     cmd_shape = dut.cmd.payload.shape()
     frag_shape = dut.frag.payload.shape()
     frame_shape = dut.frame.payload.shape()
@@ -100,7 +118,7 @@ def run_shader(dut, commands, *, stall=0.0, seed=0, n_fragments=None, max_cycles
             if (not offer and not f_valid and not ctx.get(dut.status.busy)
                     and not ctx.get(dut.frame.valid)):
                 break       # every command taken (at an earlier edge) and all done
-            ready = rng.random() >= stall
+            ready = rng.draw16() >= stall16
             ctx.set(dut.frag.ready, ready)
             if held is not None and (not f_valid or ctx.get(frag_payload) != held):
                 raise CosimMismatch(f"{name}: cycle {cycle}: a stalled fragment changed")

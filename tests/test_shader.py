@@ -16,6 +16,7 @@ from hshade.formats import NORMAL, SCREEN_DEPTH
 from hshade.sim.harness import CosimMismatch
 from hshade.sim.render import prepare, MODES
 from hshade.sim.shader_sim import run_shader
+from hshade.sim.verilator_shader import run_verilated_shader
 
 
 def cosim_frame(commands, *, name, stall=0.2, seed=0, size=64):
@@ -38,6 +39,11 @@ def cosim_frame(commands, *, name, stall=0.2, seed=0, size=64):
     assert status["polygons"] == model.polygons
     assert status["phong_polygons"] == model.phong_polygons
     assert status["fragments"] == model.written
+    # the generated Verilog under Verilator, with the same stalls: the same
+    # fragments, buffers, counters, and every event on the same cycle
+    fast = run_verilated_shader(commands, width=size, height=size, stall=stall, seed=seed)
+    for field in ("fragments", "frag_cycles", "cmd_cycles", "frames", "status", "cycles"):
+        assert getattr(fast, field) == getattr(run, field), f"{name}: Verilator's {field} differ"
     return model, run
 
 
