@@ -171,6 +171,30 @@ def _cmd_bench(args):
     print(f"NumPy model         {fig['model_pixels_per_s']:12,.0f} pixels/s")
 
 
+def _cmd_quality(args):
+    from ..model.quality import quality_report, plot_sweeps
+    rep = quality_report(size=args.size or 64)
+    if args.plot:
+        _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p))
+    if args.json:
+        print(json.dumps(rep, indent=2, allow_nan=False, default=str))
+        return
+    print(f"fixed-point model against the float64 ideal, {rep['size']}x{rep['size']} "
+          f"(PSNR dB / max error in 8-bit LSBs)")
+    print(f"{'scene':8} {'n':>4}  {'flat':>12} {'gouraud':>12} {'phong':>12} {'htest':>12}"
+          f"  {'T':>6} {'Phong':>6} {'vs Phong':>9} {'Phong, no norm':>15}")
+    for name, by_n in rep["scenes"].items():
+        for n, modes in by_n.items():
+            cells = "".join(f" {m['psnr_db']:6.2f}/{m['max_err_lsb']:4.2f}"
+                            for m in (modes[k] for k in ("flat", "gouraud", "phong", "htest")))
+            h = modes["htest"]
+            off = rep["normalize_off"][name][n]["phong"]
+            print(f"{name:8} {n:>4} {cells}  {h['threshold']:6.3f} {h['phong_fraction']:6.1%} "
+                  f"{h['psnr_vs_phong_db']:7.2f}dB {off['psnr_db']:8.2f}/{off['max_err_lsb']:4.2f}")
+    if args.plot:
+        print(f"wrote {args.plot}")
+
+
 def _scene_args(p, engines):
     p.add_argument("--scene", required=True,
                    help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
@@ -194,8 +218,9 @@ def build_parser():
     gen.set_defaults(func=_cmd_generate)
 
     syn = sub.add_parser("synth", help="synthesize, place and route: Fmax and resources")
-    syn.add_argument("--unit", default="divider", choices=list(UNITS), metavar="NAME")
-    syn.add_argument("--device", default="ecp5-25k", choices=["ecp5-25k", "ice40-up5k"])
+    syn.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME")
+    syn.add_argument("--device", default="ecp5-25k", choices=["ecp5-25k", "ecp5-45k",
+                                                              "ice40-up5k"])
     syn.add_argument("--param", action="append", metavar="KEY=VALUE")
     syn.add_argument("--freq", type=float, default=100.0, help="target MHz (default 100)")
     syn.add_argument("--seed", type=int, default=1, help="placer seed (default 1)")
@@ -233,6 +258,12 @@ def build_parser():
     ben.add_argument("--size", type=int)
     ben.add_argument("--json", action="store_true")
     ben.set_defaults(func=_cmd_bench)
+
+    qua = sub.add_parser("quality", help="image quality against the float64 ideal; H-test sweep")
+    qua.add_argument("--size", type=int, help="viewport N x N (default 64)")
+    qua.add_argument("--json", action="store_true")
+    qua.add_argument("--plot", metavar="FILE", help="write the threshold sweep plot (PNG)")
+    qua.set_defaults(func=_cmd_quality)
 
     acc = sub.add_parser("accuracy", help="measure the arithmetic units against float64")
     acc.add_argument("--json", action="store_true", help="print JSON")
