@@ -125,8 +125,8 @@ class LightUnit(wiring.Component):
                                            "highlight": 1, "tag": unsigned(tag_width)})))
         ``highlight`` is the H-test flag N.H > T (Eq. 2) of the exact,
         unnormalized N.H.
-    config : In(CONFIG_LAYOUT)
-        Held stable by the user from the first input that uses it until its
+    setup : In(CONFIG_LAYOUT)
+        (Not `config`, a Verilog keyword.) Held stable by the user from the first input that uses it until its
         last output.
     """
     def __init__(self, *, per_cycle=False, normalize=False, tag_width=0, table_size=64,
@@ -137,7 +137,7 @@ class LightUnit(wiring.Component):
         super().__init__({
             "i": In(stream.Signature(self.in_layout(cfg))),
             "o": Out(stream.Signature(self.out_layout(cfg))),
-            "config": In(CONFIG_LAYOUT),
+            "setup": In(CONFIG_LAYOUT),
         })
 
     @staticmethod
@@ -197,7 +197,7 @@ class LightUnit(wiring.Component):
         nh_dot = stage.reg(_round_clamp(nh, cfg.dot_round_bits, DOT.raw_max), name="nh_dot",
                            shape=DOT.shape)
         # depth 3: the power unit
-        spec = power_datapath(cfg.power, stage, nh_dot, self.config.exponent, name="pow")
+        spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow")
         return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
 
     def _norm_dot(self, value):
@@ -263,7 +263,7 @@ class LightUnit(wiring.Component):
         zero_d = stage.reg(zero_ln | zero_nn, name="diffuse_zero")
         zero_s = stage.reg(zero_nh | zero_nn, name="specular_zero")
         # n times (the power unit's scaling), then the antilogs
-        y_s = scale_log(cfg.norm_power, stage, d_h, self.config.exponent, name="specular")
+        y_s = scale_log(cfg.norm_power, stage, d_h, self.setup.exponent, name="specular")
         spec_in = DOT_STEPS + LOG2_LATENCY + shared + 1 + SCALE_LOG_LATENCY   # depth of y_s
         zero_d = stage.delay(zero_d, SCALE_LOG_LATENCY + EXP2_LATENCY, name="diffuse_zero")
         zero_s = stage.delay(zero_s, SCALE_LOG_LATENCY + EXP2_LATENCY, name="specular_zero")
@@ -284,7 +284,7 @@ class LightUnit(wiring.Component):
         advance = Signal()
         m.d.comb += advance.eq(~self.o.valid | self.o.ready)
         stage = Stage(m, advance)
-        config = self.config
+        config = self.setup
 
         # the phase: 0 on the steps where a normal may enter (the dot phase)
         if cfg.per_cycle:

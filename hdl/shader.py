@@ -142,7 +142,7 @@ class ShadingModule(wiring.Component):
         m.submodules.poly_fifo = poly_fifo = SyncFIFO(width=1 + POLY_ID_WIDTH, depth=4)
 
         config = Signal(CONFIG_LAYOUT, name="config")
-        m.d.comb += [vertex.config.eq(config), light.config.eq(config)]
+        m.d.comb += [vertex.setup.eq(config), light.setup.eq(config)]
         status = self.status
 
         # -- the pipeline's occupancy

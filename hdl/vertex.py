@@ -55,7 +55,8 @@ class VertexStage(wiring.Component):
     -------
     i : In(stream.Signature(TRIANGLE_LAYOUT))
     o : Out(stream.Signature(VERTEX_OUT_LAYOUT))
-    config : In(CONFIG_LAYOUT)
+    setup : In(CONFIG_LAYOUT)
+        The light unit's configuration (``config`` would be a Verilog keyword).
     busy : Out(1)
         A triangle is in the stage.
     """
@@ -67,7 +68,7 @@ class VertexStage(wiring.Component):
         super().__init__({
             "i": In(stream.Signature(TRIANGLE_LAYOUT)),
             "o": Out(stream.Signature(VERTEX_OUT_LAYOUT)),
-            "config": In(CONFIG_LAYOUT),
+            "setup": In(CONFIG_LAYOUT),
             "busy": Out(1),
         })
 
@@ -76,7 +77,7 @@ class VertexStage(wiring.Component):
         m.submodules.light = light = self.light
         m.submodules.fifo = fifo = SyncFIFOBuffered(width=TRIANGLE_LAYOUT.size,
                                                     depth=self.fifo_depth)
-        m.d.comb += light.config.eq(self.config)
+        m.d.comb += light.setup.eq(self.setup)
 
         # -- sequencer: the current triangle's passes into the light unit
         cur = Signal(TRIANGLE_LAYOUT, name="seq_tri")

@@ -82,7 +82,11 @@ def power_accuracy(cfg=PowerConfig(), exponents=None):
 
 def arithmetic_accuracy():
     """The figures of ``hshade accuracy --json``."""
+    from .light import light_accuracy
+    light = light_accuracy(normalize=True)
     return {
+        "light": {k: light[k] for k in ("max_abs_err", "max_rel_err", "samples")}
+                 | {"unit": "8-bit LSB", "normalize": True},
         "log2": log2_accuracy(),
         "exp2": exp2_accuracy(),
         "divider": divider_accuracy(),

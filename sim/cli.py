@@ -55,6 +55,7 @@ def _format_accuracy(figures):
         add(name, figures[name])
     for name, fig in figures["mitchell"].items():
         add(f"mitchell {name}", fig)
+    add("light (LSB)", figures["light"])
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
                                for i, (c, w) in enumerate(zip(r, widths))) for r in rows)

@@ -45,6 +45,7 @@ def test_accuracy_json():
     assert figures["divider"]["max_rel_err"] <= 2 ** -11
     assert figures["power"]["max_abs_err"] <= 1 / 256
     assert figures["divider"]["samples"] >= 10 ** 6
+    assert figures["light"]["max_abs_err"] <= 2 and figures["light"]["samples"] >= 10_000
 
 
 def test_accuracy_table():

@@ -51,7 +51,7 @@ def light_case(normals, setup, *, seed=0, **params):
         expected.append(out)
 
     async def load_config(ctx):
-        ctx.set(dut.config, setup.port_value())
+        ctx.set(dut.setup, setup.port_value())
     return dut, inputs, expected, load_config
 
 
@@ -156,6 +156,19 @@ def test_offered_on_the_odd_phase_waits_one_cycle():
         await ctx.tick()                  # now on phase 1
     run = cosim(dut, inputs, expected, name="light_phase", gap=0, stall=0, setup=offset)
     assert run.in_cycles == list(range(1, 80, 2))   # counted from the first offer
+
+
+@pytest.mark.parametrize("per_cycle,normalize", BUILDS)
+def test_stream_contract_formal(per_cycle, normalize):
+    """The two-cycle handshake, proven (yosys-smtbmc, bounded from reset,
+    every input, stall and configuration sequence of 24 cycles): a stalled
+    output holds, nothing comes out that was not taken, and an item taken
+    in the first cycles comes out once the output drains (a bound of 24
+    covers latency + drain for those only; 44 took 4 to 14 minutes)."""
+    from hshade.sim.formal import prove, failures
+    unit = LightUnit(per_cycle=per_cycle, normalize=normalize, tag_width=4)
+    ok, log = prove(unit, drain=unit.latency, depth=24, name="light")
+    assert ok, failures(log)
 
 
 def test_no_output_without_input():

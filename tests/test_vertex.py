@@ -33,7 +33,7 @@ def run_vertex(items, setup, **kwargs):
     dut = VertexStage()
 
     async def configure(ctx):
-        ctx.set(dut.config.as_value(), pack(CONFIG_LAYOUT, setup.port_value()))
+        ctx.set(dut.setup.as_value(), pack(CONFIG_LAYOUT, setup.port_value()))
     return dut, run_stream(dut, items, setup=configure, **kwargs)
 
 
