@@ -6,22 +6,26 @@ walks its rows by DDA and each row's span pixel by pixel, and emits a
 fragment (x, y, z, attr[3], tag) per cycle while the consumer takes them. Its
 model twin is :mod:`hshade.model.raster`.
 
-Walker pipeline, each step with its own valid/ready so that bubbles close up:
+Walker pipeline, each step with its own valid and *free* (so that bubbles
+close up), every *free* from registered state only:
 
+0. *record*: a buffer for the next record, ready while empty, so the set-up
+   never waits on the walker's handshakes combinationally.
 1. *row*: the current triangle's two active edges (the long one and the
-   short one of this half) give the row's span, clipped to the viewport;
-   each cycle the edges step one row (the error-term DDA), each channel's
-   column-0 value adds its ``dy``. A row with no pixel costs this step a
-   cycle and the later steps nothing. The next record is loaded in the
-   cycle the last row is done.
-2. *multiply*: ``xs * dx`` for each channel (modulo 2^interp.width), as
+   short one of this half) step one row a cycle (the error-term DDA), each
+   channel's column-0 value adds its ``dy``. The next record is loaded in
+   the cycle the last row is done.
+2. *clip*: the row's span, clipped to the viewport. A row with no pixel is
+   dropped here: it costs the row step a cycle and the later steps nothing.
+3. *multiply*: ``xs * dx`` for each channel (modulo 2^interp.width), as
    partial sums of a shift-and-add multiplier in logic (no DSP block).
-3. *start*: the span's start values, the column-0 value plus those sums.
-4. *pixel*: steps x and adds ``dx`` per pixel; takes the next span in the
+4. *start*: the span's start values, the column-0 value plus those sums.
+5. *pixel*: steps x and adds ``dx`` per pixel; takes the next span in the
    cycle it emits the last pixel of the current one, so spans, rows and
    triangles follow each other with no idle cycle.
-5. *output*: the values rounded half up to integers and clamped to the
-   vertices' range.
+6. *output*: the values rounded half up to integers and clamped to the
+   vertices' range, into the output register, or a skid register while the
+   output waits (so the pixel step's enable does not depend on ``o.ready``).
 """
 
 from amaranth.hdl import Module, Signal, Mux, signed, unsigned
@@ -36,9 +40,9 @@ from .setup import (EDGE, SETUP_LATENCY, groups, mul_terms, record_layout, setup
 
 __all__ = ["fragment_layout", "WALKER_LATENCY", "walker_logic", "SpanWalker", "Rasterizer"]
 
-#: Cycles from a record taken by an idle walker to its first fragment valid
-#: (load, row, multiply, start, pixel).
-WALKER_LATENCY = 5
+#: Cycles from a record offered to an idle walker to its first fragment
+#: valid: the record buffer, row, clip, multiply, start, pixel, output.
+WALKER_LATENCY = 7
 
 
 def fragment_layout(cfg):
@@ -91,10 +95,13 @@ class SpanWalker(wiring.Component):
 
 def walker_logic(m, cfg, rec_in, frag_out):
     """Build the walker into module ``m`` between streams ``rec_in``
-    (records) and ``frag_out`` (fragments); returns its busy signal."""
-    k = cfg.interp.width
-    rec = rec_in.payload
+    (records) and ``frag_out`` (fragments); returns its busy signal.
 
+    Every step's *free* depends on registered state only (the output's skid
+    register, the pixel step's last-pixel flag, the steps' valid bits): no
+    combinational path runs from ``frag_out.ready`` or from one record
+    stream to the other."""
+    k = cfg.interp.width
     span_layout = StructLayout({
         "y": unsigned(cfg.y_width), "xs": unsigned(cfg.x_width),
         "xe": unsigned(cfg.column_width),
@@ -105,75 +112,93 @@ def walker_logic(m, cfg, rec_in, frag_out):
         "tag": unsigned(cfg.tag_width),
     })
 
-    # -- 1: row ---------------------------------------------------------
+    # -- the registers of each step ---------------------------------------
+    nxt = Signal(record_layout(cfg), name="next_rec")
+    nxt_valid = Signal(name="next_valid")
     active = Signal(name="row_active")
     y = Signal(cfg.row_width, name="row_y")
+    last_row = Signal(name="row_last")            # y + 1 == y_end
+    switch = Signal(name="row_switch")            # y + 1 == y_switch
     cur = Signal(record_layout(cfg), name="row_rec")      # the record's constants
     long, short = Signal(EDGE, name="row_long"), Signal(EDGE, name="row_short")
     v0 = [Signal(k, name=f"row_v{c}") for c in range(RASTER_CHANNELS)]
-
-    left = Mux(cur.left_long, long.as_value(), short.as_value())
-    right = Mux(cur.left_long, short.as_value(), long.as_value())
-    left, right = EDGE(left), EDGE(right)
-    def clip(x):
-        return Mux(x < 0, 0, Mux(x > cfg.width, cfg.width, x))
-    xs = Signal(cfg.column_width, name="row_xs")
-    xe = Signal(cfg.column_width, name="row_xe")
-    m.d.comb += [xs.eq(clip(left.x)), xe.eq(clip(right.x))]
-    has_pixels = xs < xe
-
-    m1 = Signal(span_layout, name="mul_span")
-    m1_valid = Signal(name="mul_valid")
-    m2 = Signal(span_layout, name="start_span")
+    clip_valid, clip_has = Signal(name="clip_valid"), Signal(name="clip_has")
+    cs = Signal(span_layout, name="clip_span")
+    m1_valid, m1 = Signal(name="mul_valid"), Signal(span_layout, name="mul_span")
+    m2_valid, m2 = Signal(name="start_valid"), Signal(span_layout, name="start_span")
     # xs * dx, a multiplier in logic: partial sums of up to 4 partial
-    # products at step 2, their sum with the column-0 value at step 3
+    # products at the multiply step, their sum with the column-0 value at the
+    # start step
     n_parts = len(groups(list(range(cfg.x_width)), 4))
     m2_parts = [[Signal(k, name=f"start_part{c}_{j}") for j in range(n_parts)]
                 for c in range(RASTER_CHANNELS)]
-    m2_valid = Signal(name="start_valid")
-    pvalid = Signal(name="pix_valid")
-    out_free = ~frag_out.valid | frag_out.ready
+    pvalid, plast = Signal(name="pix_valid"), Signal(name="pix_last")
     px = Signal(cfg.x_width, name="pix_x")
     pspan = Signal(span_layout, name="pix_span")      # y, xe and constants
     pv = [Signal(k, name=f"pix_v{c}") for c in range(RASTER_CHANNELS)]
+    skid_valid = Signal(name="out_skid_valid")
+    skid = Signal(fragment_layout(cfg), name="out_skid")
+
+    # -- the handshakes -----------------------------------------------------
+    out_free = ~skid_valid
     emit = pvalid & out_free
-    last_px = px + 1 == pspan.xe
-    pix_take = ~pvalid | (emit & last_px)
+    pix_take = ~pvalid | (emit & plast)
     m2_free = ~m2_valid | pix_take
     m1_free = ~m1_valid | m2_free
+    clip_free = ~clip_valid | ~clip_has | m1_free     # an empty row is dropped
+    row_go = active & clip_free
+    load = (~active | (row_go & last_row)) & nxt_valid
 
-    row_go = active & (~has_pixels | m1_free)
-    last_row = y + 1 == cur.y_end
-    load = ~active | (row_go & last_row)
-    m.d.comb += rec_in.ready.eq(load)
+    # -- 0: the next record -------------------------------------------------
+    m.d.comb += rec_in.ready.eq(~nxt_valid)
+    with m.If(rec_in.valid & ~nxt_valid):
+        m.d.sync += [nxt.eq(rec_in.payload), nxt_valid.eq(1)]
+    with m.Elif(load):
+        m.d.sync += nxt_valid.eq(0)
 
-    with m.If(load & rec_in.valid):
+    # -- 1: row: the edges' DDA, the channels' column-0 values --------------
+    with m.If(load):
         m.d.sync += [
-            active.eq(1), y.eq(rec.y_start), cur.eq(rec), long.eq(rec.edge[0]),
-            short.eq(Mux(rec.y_start < rec.y_switch, rec.edge[1].as_value(),
-                         rec.edge[2].as_value())),
-        ] + [v0[c].eq(rec.chan[c].start) for c in range(RASTER_CHANNELS)]
+            active.eq(1), y.eq(nxt.y_start), cur.eq(nxt), long.eq(nxt.edge[0]),
+            short.eq(Mux(nxt.y_start < nxt.y_switch, nxt.edge[1].as_value(),
+                         nxt.edge[2].as_value())),
+            last_row.eq(nxt.y_start + 1 == nxt.y_end),
+            switch.eq(nxt.y_start + 1 == nxt.y_switch),
+        ] + [v0[c].eq(nxt.chan[c].start) for c in range(RASTER_CHANNELS)]
     with m.Elif(row_go):
         _step(m, long, long)
-        with m.If(y + 1 == cur.y_switch):
+        with m.If(switch):
             m.d.sync += short.eq(cur.edge[2])
         with m.Else():
             _step(m, short, short)
         m.d.sync += [v0[c].eq(v0[c] + cur.chan[c].dy) for c in range(RASTER_CHANNELS)]
-        m.d.sync += y.eq(y + 1)
+        m.d.sync += [y.eq(y + 1), last_row.eq(y + 2 == cur.y_end),
+                     switch.eq(y + 2 == cur.y_switch)]
         with m.If(last_row):
             m.d.sync += active.eq(0)
 
-    # -- 2: multiply ----------------------------------------------------
-    with m.If(m1_free):
+    # -- 2: clip: the row's span within the viewport --------------------------
+    left = EDGE(Mux(cur.left_long, long.as_value(), short.as_value()))
+    right = EDGE(Mux(cur.left_long, short.as_value(), long.as_value()))
+
+    def clip(x):
+        return Mux(x < 0, 0, Mux(x > cfg.width, cfg.width, x))[:cfg.column_width]
+    xs, xe = clip(left.x), clip(right.x)
+    # xs < xe, from the unclipped columns (three compares side by side)
+    has = (left.x < right.x) & (right.x > 0) & (left.x < cfg.width)
+    with m.If(clip_free):
         m.d.sync += [
-            m1_valid.eq(row_go & has_pixels),
-            m1.y.eq(y), m1.xs.eq(xs), m1.xe.eq(xe), m1.tag.eq(cur.tag),
-        ] + [m1.v[c].eq(v0[c]) for c in range(RASTER_CHANNELS)] + [
-            m1[f][c].eq(cur.chan[c][f]) for f in ("dx", "lo", "hi")
+            clip_valid.eq(row_go), clip_has.eq(has),
+            cs.y.eq(y), cs.xs.eq(xs), cs.xe.eq(xe), cs.tag.eq(cur.tag),
+        ] + [cs.v[c].eq(v0[c]) for c in range(RASTER_CHANNELS)] + [
+            cs[f][c].eq(cur.chan[c][f]) for f in ("dx", "lo", "hi")
             for c in range(RASTER_CHANNELS)]
 
-    # -- 3: start -------------------------------------------------------
+    # -- 3: multiply ----------------------------------------------------------
+    with m.If(m1_free):
+        m.d.sync += [m1_valid.eq(clip_valid & clip_has), m1.eq(cs)]
+
+    # -- 4: start -------------------------------------------------------------
     with m.If(m2_free):
         m.d.sync += [m2_valid.eq(m1_valid), m2.eq(m1)]
         for c in range(RASTER_CHANNELS):
@@ -181,30 +206,40 @@ def walker_logic(m, cfg, rec_in, frag_out):
             m.d.sync += [part.eq(sum_mod(grp, k))
                          for part, grp in zip(m2_parts[c], groups(terms, 4))]
 
-    # -- 4: pixel -------------------------------------------------------
+    # -- 5: pixel -------------------------------------------------------------
     with m.If(pix_take):
-        m.d.sync += [pvalid.eq(m2_valid), px.eq(m2.xs), pspan.eq(m2)]
+        m.d.sync += [pvalid.eq(m2_valid), px.eq(m2.xs), plast.eq(m2.xs + 1 == m2.xe),
+                     pspan.eq(m2)]
         m.d.sync += [pv[c].eq(sum_mod([m2.v[c]] + m2_parts[c], k)) for c in range(RASTER_CHANNELS)]
     with m.Elif(emit):
-        m.d.sync += px.eq(px + 1)
+        m.d.sync += [px.eq(px + 1), plast.eq(px + 2 == pspan.xe)]
         m.d.sync += [pv[c].eq(pv[c] + pspan.dx[c]) for c in range(RASTER_CHANNELS)]
 
-    # -- 5: output ------------------------------------------------------
-    frag = frag_out.payload
+    # -- 6: output, with a skid register -------------------------------------
+    new = Signal(fragment_layout(cfg), name="out_new")
     outs = []
     for c in range(RASTER_CHANNELS):
         value = pv[c].as_signed()
         rounded = (value + (1 << (cfg.attr_frac - 1))) >> cfg.attr_frac
         lo, hi = pspan.lo[c], pspan.hi[c]
         outs.append(Mux(rounded < lo, lo, Mux(rounded > hi, hi, rounded)))
-    with m.If(emit):
-        m.d.sync += [frag_out.valid.eq(1), frag.x.eq(px), frag.y.eq(pspan.y),
-                     frag.tag.eq(pspan.tag), frag.z.eq(outs[0])]
-        m.d.sync += [frag.attr[a].eq(outs[1 + a]) for a in range(RASTER_ATTRS)]
-    with m.Elif(frag_out.ready):
-        m.d.sync += frag_out.valid.eq(0)
+    m.d.comb += [new.x.eq(px), new.y.eq(pspan.y), new.tag.eq(pspan.tag), new.z.eq(outs[0])]
+    m.d.comb += [new.attr[a].eq(outs[1 + a]) for a in range(RASTER_ATTRS)]
+    with m.If(frag_out.valid & frag_out.ready):
+        with m.If(skid_valid):
+            m.d.sync += [frag_out.payload.eq(skid), skid_valid.eq(0)]
+        with m.Elif(emit):
+            m.d.sync += frag_out.payload.eq(new)
+        with m.Else():
+            m.d.sync += frag_out.valid.eq(0)
+    with m.Elif(emit):
+        with m.If(~frag_out.valid):
+            m.d.sync += [frag_out.payload.eq(new), frag_out.valid.eq(1)]
+        with m.Else():
+            m.d.sync += [skid.eq(new), skid_valid.eq(1)]
 
-    return active | m1_valid | m2_valid | pvalid | frag_out.valid
+    return (nxt_valid | active | clip_valid | m1_valid | m2_valid | pvalid | frag_out.valid
+            | skid_valid)
 
 
 class Rasterizer(wiring.Component):

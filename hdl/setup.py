@@ -6,15 +6,25 @@ and three attributes), with every division in the log-space divider
 (:mod:`hshade.hdl.divider`). Its model twin is :mod:`hshade.model.setup`,
 which documents the arithmetic; ``docs/raster.md`` derives it.
 
-Structure: a triangle pipeline (sort, differences, area, normalization) holds
-each triangle for ``RASTER_LANES`` = 4 cycles while it issues four *lanes*
-into a lane pipeline, one per cycle. Lane k interpolates channel k, and takes
-the area's reciprocal (lane 0) or edge k - 1 (lanes 1..3) through the two
-dividers, so one pair of dividers and one set of multipliers serve the whole
-triangle. Lane 0's reciprocal is caught in a register at the step after the
-divider and used by lanes 1..3, which follow it. At the end the four lanes
-are gathered into one record. Both pipelines are global-stall: the lanes
-advance when the output record is free or taken.
+Structure: a triangle pipeline (sort, differences, area, normalization)
+holds each triangle for ``RASTER_LANES`` = 8 cycles while it issues eight
+*lanes* into a lane pipeline, one per cycle, through **one divider** and one
+set of multipliers:
+
+=====  ===========================  =====================================
+lane   on the divider               channel work
+=====  ===========================  =====================================
+0      2^23 / area_n (reciprocal)   depth, x gradient
+1..3   edge k's dx / dy (its step)  1: depth, y; 2, 3: attr[0], x and y
+4..6   edge k's m / dy (its start)  attr[1], x and y; attr[2], x
+7      -                            attr[2], y
+=====  ===========================  =====================================
+
+Lane 0's reciprocal is caught in a register at the step after the divider
+for the lanes behind it; lanes 0 and 7 carry the triangle's own fields (x0,
+the rows, the tag) in the place of an edge's. The lanes are gathered into
+the record register, lane by lane. Both pipelines are global-stall: the
+lanes advance when the record register is free or being taken.
 """
 
 from amaranth.hdl import Module, Signal, Mux, Cat, Const, Value, signed, unsigned
@@ -24,7 +34,6 @@ from amaranth.lib.wiring import In, Out
 
 from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
                        RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
-from .arith import leading_one
 from .divider import DIVIDER_LATENCY, divider_datapath
 from .pipeline import Stage
 
@@ -41,12 +50,12 @@ EDGE = StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape, "step": EDGE_STE
 
 #: Triangle pipeline: sort; differences; products; area; leading one; normalize.
 TRIANGLE_STAGES = 6
-#: Lane pipeline after its first register: the divider's operands (m, the
-#: differences), then the divider (the numerators alongside); the
-#: correction's product; the correction and the gradient's product; the edge
-#: result and the rounding; the gradient; three steps of the start value's
-#: product and sum.
-LANE_STAGES = 1 + DIVIDER_LATENCY + 7
+#: Lane pipeline after its first register: two steps of the divider's
+#: operands (m, the channel's differences), the divider (the numerators
+#: alongside); the rounded quotient; the remainder and the gradient's
+#: product; the correction and the rounding; the edge result and the
+#: gradient; three steps of the start value's product and sum.
+LANE_STAGES = 2 + DIVIDER_LATENCY + 7
 #: Cycles from a triangle taken to its record valid, with no stall: the
 #: triangle pipeline, the lanes (the last issued seven cycles after the
 #: first), the record register.
@@ -120,7 +129,27 @@ def sum_mod(terms, width):
 
 
 def groups(terms, size):
+    """``terms`` in runs of ``size``."""
     return [terms[k:k + size] for k in range(0, len(terms), size)]
+
+
+def leading_one_tree(x):
+    """Position of the most significant set bit of ``x`` (0 for 0), as a
+    tree of depth log2(width) rather than a chain of multiplexers."""
+    x = Value.cast(x)
+    width = 1 << max(1, (x.shape().width - 1).bit_length())
+    x = x.as_unsigned()[:width] if x.shape().width >= width else Cat(x, Const(0, width - len(x)))
+
+    def node(v):
+        n = len(v)
+        if n == 1:
+            return Const(0, 1), v[0]
+        lo_pos, lo_any = node(v[:n // 2])
+        hi_pos, hi_any = node(v[n // 2:])
+        bits = (n // 2 - 1).bit_length()
+        pos = Mux(hi_any, Cat(hi_pos[:bits], Const(1, 1)), Cat(lo_pos[:bits], Const(0, 1)))
+        return pos, lo_any | hi_any
+    return node(x)[0]
 
 
 class TriangleSetup(wiring.Component):
@@ -132,7 +161,7 @@ class TriangleSetup(wiring.Component):
     width, height : the viewport
     tag_width : bits of the triangle's tag
     attr_frac : fractional bits of the interpolators
-    table_size, log_frac, mant_frac : the dividers' precision
+    table_size, log_frac, mant_frac : the divider's precision
 
     Members
     -------
@@ -258,7 +287,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
 
     # 5: the leading one of |area|
     mag = Mux(area4 < 0, -area4, area4)[:mag_width]
-    msb5 = tstage.reg(leading_one(mag), name="t5_msb", shape=range(mag_width))
+    msb5 = tstage.reg(leading_one_tree(mag), name="t5_msb", shape=range(mag_width))
     mag5 = tstage.reg(mag, name="t5_mag")
     neg5 = tstage.reg(area4 < 0, name="t5_neg")
     empty5 = tstage.reg(empty4, name="t5_empty")
@@ -344,21 +373,15 @@ def setup_logic(m, cfg, tri_in, rec_out):
     }, name="l0_chan")
 
     # -- lane pipeline --------------------------------------------------------
-    # 1: the divider's operands (m = skip dx + floor((dx - dy - 1) / 2), 0 for
-    # an edge with no visible row); the channel's differences and range end
+    # 1: m's product and half-term; the channel's differences and range end
     e = op0
-    m_val = Mux(e.vis, e.skip * e.dx + ((e.dx - e.dy - 1) >> 1), 0)
-    side1 = Signal(side_layout, name="l1_side")
-    with m.If(l_adv):
-        with m.Switch(lane0.lane):
-            with m.Case(0):
-                m.d.sync += side1.tri0.eq(tri0)
-            with m.Case(RASTER_LANES - 1):
-                m.d.sync += side1.tri7.eq(tri7)
-            with m.Default():
-                m.d.sync += [side1.edge.num.eq(Mux(e.jump, m_val, e.dx)),
-                             side1.edge.dy.eq(e.dy), side1.edge.xt.eq(e.xt),
-                             side1.edge.vis.eq(e.vis), side1.edge.even.eq(~(e.dx - e.dy)[0])]
+    op1 = _bundle(lstage, StructLayout({
+        "prod": signed(2 * SCREEN.width + 1), "half": signed(SCREEN.width + 2), "dx": delta,
+        "dy": unsigned(SCREEN.width), "xt": SCREEN.shape, "vis": 1, "even": 1, "jump": 1,
+    }), {"prod": e.skip * e.dx, "half": (e.dx - e.dy - 1) >> 1, "dx": e.dx, "dy": e.dy,
+         "xt": e.xt, "vis": e.vis, "even": ~(e.dx - e.dy)[0], "jump": e.jump},
+        name="l1_op")
+    tri0_1, tri7_1 = _carry(lstage, tri0, 1, name="l1_tri0"), _carry(lstage, tri7, 1, name="l1_tri7")
     area_n1 = lstage.reg(e.area_n, name="l1_arean")
     c0 = ch0
     a0, a1, a2 = c0.a[0], c0.a[1], c0.a[2]
@@ -371,37 +394,53 @@ def setup_logic(m, cfg, tri_in, rec_out):
          "axis": c0.axis, "flip": c0.flip}, name="l1_chan")
     lane1 = _carry(lstage, lane0, 1, name="l1_lane")
 
-    # the divider, from step 1 to step 1 + DIVIDER_LATENCY: 2^23 / area_n
-    # (lane 0), |dx| / dy or |m| / dy (lanes 1..6)
-    num1 = side1.edge.num
-    div_a = Mux(lane1.lane == 0, 1 << cfg.RECIP_DIVIDEND, Mux(num1 < 0, -num1, num1)[:div.a_width])
-    div_b = Mux(lane1.lane == 0, area_n1, side1.edge.dy)
-    quot, _ = divider_datapath(div, lstage, div_a, div_b, name="div")
-    dl = DIVIDER_LATENCY
-
-    # alongside: 2, 3: the gradient's numerator
+    # 2: the divider's dividend: dx (lanes 1..3), m = skip dx + floor((dx -
+    # dy - 1) / 2) (lanes 4..6; 0 for an edge with no visible row, whose
+    # skip may reach past it); lanes 0 and 7 carry the triangle's own fields
+    # instead. The numerator's products.
+    side2 = Signal(side_layout, name="l2_side")
+    with m.If(l_adv):
+        with m.Switch(lane1.lane):
+            with m.Case(0):
+                m.d.sync += side2.tri0.eq(tri0_1)
+            with m.Case(RASTER_LANES - 1):
+                m.d.sync += side2.tri7.eq(tri7_1)
+            with m.Default():
+                o1 = op1
+                m.d.sync += [side2.edge.num.eq(Mux(o1.jump, Mux(o1.vis, o1.prod + o1.half, 0),
+                                                   o1.dx)),
+                             side2.edge.dy.eq(o1.dy), side2.edge.xt.eq(o1.xt),
+                             side2.edge.vis.eq(o1.vis), side2.edge.even.eq(o1.even)]
+    area_n2 = lstage.reg(area_n1, name="l2_arean")
     pa = lstage.reg(chan1.da1 * chan1.u, name="l2_pa")
     pb = lstage.reg(chan1.da2 * chan1.v, name="l2_pb")
     flip2 = lstage.reg(chan1.flip, name="l2_flip")
+    keep2 = _bundle(lstage, StructLayout({"a0": chan_s, "ext": chan_s, "axis": 1}),
+                    {"a0": chan1.a0, "ext": chan1.ext, "axis": chan1.axis}, name="l2_keep")
+    lane2 = _carry(lstage, lane1, 1, name="l2_lane")
+
+    # the divider, from step 2 to step 2 + DIVIDER_LATENCY (S): 2^23 / area_n
+    # (lane 0), |dx| / dy or |m| / dy (lanes 1..6)
+    num2 = side2.edge.num
+    div_a = Mux(lane2.lane == 0, 1 << cfg.RECIP_DIVIDEND, Mux(num2 < 0, -num2, num2)[:div.a_width])
+    div_b = Mux(lane2.lane == 0, area_n2, side2.edge.dy)
+    quot, _ = divider_datapath(div, lstage, div_a, div_b, name="div")
+    dl = DIVIDER_LATENCY
+
+    # alongside: 3: the gradient's numerator
     numer = lstage.reg(Mux(flip2, pb - pa, pa - pb), name="l3_numer",
                        shape=signed(cfg.numer_width))
-    numer = lstage.delay(numer, dl - 2, name="l_numer")
-    chan_keep = StructLayout({"a0": chan_s, "ext": chan_s, "axis": 1})
-    keep1 = _bundle(lstage, chan_keep, {"a0": chan1.a0, "ext": chan1.ext, "axis": chan1.axis},
-                    name="l2_keep")
-    keep = _carry(lstage, keep1, dl - 1, name="l_keep")
-    side = _carry(lstage, side1, dl, name="l_side")
-    lanes = _carry(lstage, lane1, dl, name="l_lane")
+    numer = lstage.delay(numer, dl - 1, name="l_numer")
+    keep = _carry(lstage, keep2, dl, name="l_keep")
+    side = _carry(lstage, side2, dl, name="l_side")
+    lanes = _carry(lstage, lane2, dl, name="l_lane")
 
-    # S + 1: the correction's product; lane 0's reciprocal caught for the
-    # lanes that follow (2^18 held as 2^17 with one more shift)
+    # S + 1: the quotient rounded to an integer, signed; lane 0's reciprocal
+    # caught for the lanes that follow (2^18 held as 2^17 with one more shift)
     qf = cfg.RECIP_QUOT_FRAC
     rounded_q = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
-    edge = side.edge
-    approx = Mux(edge.num < 0, -rounded_q, rounded_q)[:EDGE_X.width].as_signed()
-    corr = signed(EDGE_X.width + 1)
-    approx_s1 = lstage.reg(approx, name="s1_approx", shape=signed(EDGE_X.width))
-    rem_s1 = lstage.reg(edge.num - approx * edge.dy, name="s1_rem", shape=corr)
+    approx_s1 = lstage.reg(Mux(side.edge.num < 0, -rounded_q, rounded_q), name="s1_approx",
+                           shape=signed(EDGE_X.width))
     recip = Signal(cfg.RECIP_WIDTH, name="s1_recip")
     gshift = Signal(range(cfg.grad_shift_min, cfg.grad_shift_max + 1), name="s1_gshift")
     over = quot[cfg.RECIP_WIDTH]
@@ -414,52 +453,57 @@ def setup_logic(m, cfg, tri_in, rec_out):
     lane_s1, side_s1, keep_s1 = (_carry(lstage, v, 1, name=f"s1_{n}") for v, n in
                                  ((lanes, "lane"), (side, "side"), (keep, "keep")))
 
-    # S + 2: the correction; the gradient's product
-    qq, rr = _fix(approx_s1, rem_s1, side_s1.edge.dy)
-    quot_s2 = lstage.reg(qq, name="s2_quot", shape=signed(EDGE_X.width))
-    rem_s2 = lstage.reg(rr, name="s2_rem", shape=unsigned(SCREEN.width))
+    # S + 2: the remainder; the gradient's product
+    corr = signed(EDGE_X.width + 1)
+    edge = side_s1.edge
+    rem_s2 = lstage.reg(edge.num - approx_s1 * edge.dy, name="s2_rem", shape=corr)
+    approx_s2 = lstage.reg(approx_s1, name="s2_approx")
     prod_s2 = lstage.reg(numer_s1 * recip, name="s2_prod")
     gshift_s2 = lstage.reg(gshift, name="s2_gshift")
     lane_s2, side_s2, keep_s2 = (_carry(lstage, v, 1, name=f"s2_{n}") for v, n in
                                  ((lane_s1, "lane"), (side_s1, "side"), (keep_s1, "keep")))
 
-    # S + 3: the edge's step (lanes 1..3) or start (lanes 4..6); rounding
-    ed = side_s2.edge
-    eres_layout = UnionLayout({
-        "step": StructLayout({"step": EDGE_STEP.shape, "inc": EDGE_TERM.shape,
-                              "den": EDGE_TERM.shape}),
-        "start": StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape}),
-    })
-    eres_s3 = Signal(eres_layout, name="s3_edge")
-    with m.If(l_adv):
-        with m.If(~ed.vis):
-            m.d.sync += eres_s3.eq(0)
-        with m.Elif(lane_s2.lane >= 4):
-            m.d.sync += [eres_s3.start.x.eq(ed.xt + quot_s2 + 1),
-                         eres_s3.start.err.eq(((ed.dy - rem_s2) << 1) - 1 - ed.even)]
-        with m.Else():
-            m.d.sync += [eres_s3.step.step.eq(quot_s2), eres_s3.step.inc.eq(rem_s2 << 1),
-                         eres_s3.step.den.eq(ed.dy << 1)]
+    # S + 3: the correction to the exact floor; rounding of the gradient
+    qq, rr = _fix(approx_s2, rem_s2, side_s2.edge.dy)
+    quot_s3 = lstage.reg(qq, name="s3_quot", shape=signed(EDGE_X.width))
+    rem_s3 = lstage.reg(rr, name="s3_rem", shape=unsigned(SCREEN.width))
     half = Const(1) << (gshift_s2 - 1)[:unsigned_width(cfg.grad_shift_max)]
     round_s3 = lstage.reg(prod_s2 + half, name="s3_round")
     gshift_s3 = lstage.reg(gshift_s2, name="s3_gshift")
     lane_s3, side_s3, keep_s3 = (_carry(lstage, v, 1, name=f"s3_{n}") for v, n in
                                  ((lane_s2, "lane"), (side_s2, "side"), (keep_s2, "keep")))
 
-    # S + 4: the gradient, modulo 2^(K + 1); lane 0's x0 and w caught
+    # S + 4: the edge's step (lanes 1..3) or start (lanes 4..6); the
+    # gradient, modulo 2^(K + 1); lane 0's x0 and w caught
+    ed = side_s3.edge
+    eres_layout = UnionLayout({
+        "step": StructLayout({"step": EDGE_STEP.shape, "inc": EDGE_TERM.shape,
+                              "den": EDGE_TERM.shape}),
+        "start": StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape}),
+    })
+    eres_s4 = Signal(eres_layout, name="s4_edge")
+    with m.If(l_adv):
+        with m.If(~ed.vis):
+            m.d.sync += eres_s4.eq(0)
+        with m.Elif(lane_s3.lane >= 4):
+            m.d.sync += [eres_s4.start.x.eq(ed.xt + quot_s3 + 1),
+                         eres_s4.start.err.eq(((ed.dy - rem_s3) << 1) - 1 - ed.even)]
+        with m.Else():
+            m.d.sync += [eres_s4.step.step.eq(quot_s3), eres_s4.step.inc.eq(rem_s3 << 1),
+                         eres_s4.step.den.eq(ed.dy << 1)]
     grad_s4 = lstage.reg((round_s3 >> gshift_s3)[:k_width + 1], name="s4_grad")
-    xw = Signal(tri0_layout, name="s4_xw")
+    xw_layout = StructLayout({"nx0": signed(SCREEN.width + 1), "w": unsigned(SCREEN.width)})
+    xw = Signal(xw_layout, name="s4_xw")
     with m.If(l_adv & lane_s3.valid & (lane_s3.lane == 0)):
-        m.d.sync += xw.eq(side_s3.tri0)
+        m.d.sync += [xw.nx0.eq(-side_s3.tri0.x0), xw.w.eq(side_s3.tri0.w)]
     lane_s4, side_s4, keep_s4 = (_carry(lstage, v, 1, name=f"s4_{n}") for v, n in
                                  ((lane_s3, "lane"), (side_s3, "side"), (keep_s3, "keep")))
-    eres_s4 = _carry(lstage, eres_s3, 1, name="s4_edge")
 
     # S + 5..7: the start value's share, modulo 2^K:
     #   x gradient: (a0 << frac) + Gx / 2 - x0 Gx; y gradient: Gy / 2 + w Gy
     # (their sum, with the carry of the two halves, is the value at column 0
     # of the first visible row), the product in logic in three steps
-    factor = Mux(keep_s4.axis, xw.w, -xw.x0)[:SCREEN.width + 1]
+    factor = Mux(keep_s4.axis, xw.w, xw.nx0)[:SCREEN.width + 1]
     terms = mul_terms(factor, grad_s4, k_width, a_signed=True)
     parts = [lstage.reg(sum_mod(grp, k_width), name=f"s5_part{k}")
              for k, grp in enumerate(groups(terms, 4))]
