@@ -31,9 +31,12 @@ def scale_log(cfg, stage, log_x, n, *, name):
     """
     log_x = Value.cast(log_x)
     positive = stage.reg(~log_x[-1] & (log_x != 0), name=f"{name}_gt1")   # x > 1 is taken as 1
-    low = stage.reg(n * log_x[:_LOW_BITS], name=f"{name}_scaled_low")
-    high = stage.reg(n * log_x[_LOW_BITS:].as_signed(), name=f"{name}_scaled_high")
-    scaled = (high << _LOW_BITS) + low
+    if len(log_x) <= _LOW_BITS:          # narrow enough for one DSP block as it is
+        scaled = stage.reg(n * log_x, name=f"{name}_scaled")
+    else:
+        low = stage.reg(n * log_x[:_LOW_BITS], name=f"{name}_scaled_low")
+        high = stage.reg(n * log_x[_LOW_BITS:].as_signed(), name=f"{name}_scaled_high")
+        scaled = (high << _LOW_BITS) + low
     floor = -cfg.exp_clamp << cfg.log_frac
     clamped = Mux(positive, 0, Mux(scaled < floor, floor, scaled))
     return stage.reg(clamped, name=f"{name}_clamped", shape=signed(cfg.exp2.in_width))

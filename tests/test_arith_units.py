@@ -74,3 +74,14 @@ def test_no_output_without_input():
     dut = PowerUnit()
     run = run_stream(dut, [], name="idle")
     assert run.outputs == []
+
+
+def test_power_narrow_log():
+    """With few log fraction bits the scaling needs no split multiplier."""
+    from hshade.formats import PowerConfig
+    from hshade.model.power import power
+    from hshade.sim.harness import records
+    x, n = (v[:800] for v in power_operands(seed=4))
+    cfg = PowerConfig(log_frac=12)
+    cosim(PowerUnit(log_frac=12), records(x=x, n=n), [int(p) for p in power(x, n, cfg)],
+          name="power_log12", seed=16)
