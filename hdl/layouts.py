@@ -1,6 +1,6 @@
 """Payload layouts shared by the blocks of the shading module."""
 
-from amaranth.hdl import Mux, unsigned, signed
+from amaranth.hdl import Mux, unsigned
 from amaranth.lib import enum
 from amaranth.lib.data import ArrayLayout, StructLayout
 

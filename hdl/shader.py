@@ -25,15 +25,20 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import INTENSITY, NORMAL, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
+from ..formats import INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
 from .depth import DepthCommand, DepthUnit, frame_layout
-from .layouts import Mode, POLY_ID_WIDTH, TRIANGLE_CMD_LAYOUT
+from .layouts import POLY_ID_WIDTH, TRIANGLE_CMD_LAYOUT
 from .light import CONFIG_LAYOUT, LightUnit
 from .raster import Rasterizer
 from .vertex import VertexStage
 
 
-__all__ = ["Op", "COMMAND_LAYOUT", "STATUS_LAYOUT", "fragment_out_layout", "ShadingModule"]
+__all__ = ["Op", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL", "fragment_out_layout",
+           "ShadingModule"]
+
+#: Cycles per pixel at steady state: the pixel light unit's initiation
+#: interval (six multipliers shared over two cycles).
+PIXEL_INTERVAL = 2
 
 
 class Op(enum.Enum, shape=2):
@@ -61,9 +66,10 @@ STATUS_LAYOUT = StructLayout({
 
 
 def fragment_out_layout(width, height):
+    viewport = DepthConfig(width=width, height=height)
     return StructLayout({
-        "x": unsigned(max(1, (width - 1).bit_length())),
-        "y": unsigned(max(1, (height - 1).bit_length())),
+        "x": unsigned(viewport.x_width),
+        "y": unsigned(viewport.y_width),
         "z": SCREEN_DEPTH.shape,
         "rgb": ArrayLayout(INTENSITY.shape, 3),
         "passed": 1,
@@ -119,6 +125,7 @@ class ShadingModule(wiring.Component):
         self.pixel_light = LightUnit(normalize=normalize,
                                      tag_width=_pixel_tag(self.raster_cfg).size)
         self.depth = DepthUnit(width=width, height=height)
+        assert self.pixel_light.initiation_interval == PIXEL_INTERVAL
         super().__init__({
             "cmd": In(stream.Signature(COMMAND_LAYOUT)),
             "frag": Out(stream.Signature(fragment_out_layout(width, height))),

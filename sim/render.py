@@ -21,8 +21,6 @@ __all__ = ["MODES", "ENGINES", "Frame", "prepare", "run_frame", "report"]
 MODES = {name: number for number, name in MODE_NAMES.items()}
 ENGINES = ("model", "rtl", "verilator")
 PAPER_CLOCK_MHZ = 68.9
-#: Cycles per pixel of the pixel light unit (ShadingModule.pixel_interval).
-PIXEL_INTERVAL = 2
 
 
 @dataclass
@@ -120,6 +118,7 @@ def report(scene_spec, mode, engine="rtl", *, size=None, clock_mhz=PAPER_CLOCK_M
         raise ValueError("report needs a cycle-accurate engine: --engine rtl")
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    from ..hdl.shader import PIXEL_INTERVAL
     from .shader_sim import polygon_report
     scene, setup, commands = prepare(scene_spec, mode, size)
     params = ShaderParams(width=scene.size, height=scene.size)

@@ -6,7 +6,6 @@ and records when each command was taken and each fragment left, for the
 per-polygon cycle report (:func:`polygon_report`).
 """
 
-import os
 import sys
 import time
 from dataclasses import dataclass, field

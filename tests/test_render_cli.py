@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from hshade.model.scene import load_scene, SceneError
+from hshade.model.scene import load_scene
 from hshade.sim.cli import main
 
 

@@ -6,12 +6,8 @@ import numpy as np
 import pytest
 
 from hshade.hdl.shader import ShadingModule
-from hshade.model.host import quantize
-from hshade.model.light import LightSetup
-from hshade.model.scene import builtin_scene
-from hshade.model.shader import ShaderParams, frame_commands, shade, triangle_command, OP_CONFIG
-from hshade.model.shader import OP_READ_OUT, OP_CLEAR
-from hshade.model.vertex import FLAT, GOURAUD, PHONG, HTEST
+from hshade.model.shader import (ShaderParams, shade, triangle_command, OP_CONFIG, OP_READ_OUT,
+                                 OP_CLEAR)
 from hshade.formats import NORMAL, SCREEN_DEPTH
 from hshade.sim.harness import CosimMismatch
 from hshade.sim.render import prepare, MODES
@@ -78,7 +74,7 @@ def random_triangles(count, seed, size=64):
 
 
 def test_random_triangles():
-    scene, setup, _ = prepare("sphere", "htest")
+    _, setup, _ = prepare("sphere", "htest")
     config = {"op": OP_CONFIG, "body": {"config": setup.port_value()}}
     commands = [config] + random_triangles(300, seed=7)
     model, run = cosim_frame(commands, name="random300", stall=0.3, seed=3)
@@ -87,7 +83,7 @@ def test_random_triangles():
 
 def test_config_and_clear_between_triangles():
     """A CONFIG and a CLEAR wait for the triangles before them."""
-    _, setup_a, first = prepare("square10", "gouraud")
-    _, setup_b, second = prepare("square10", "phong")
+    _, _, first = prepare("square10", "gouraud")
+    _, _, second = prepare("square10", "phong")
     commands = first[:10] + [{"op": OP_CLEAR, "body": {}}] + second[:1] + first[1:6]
     cosim_frame(commands, name="config_clear", stall=0.1)
