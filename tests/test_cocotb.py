@@ -48,7 +48,8 @@ def test_cocotb_square10(tmp_path, monkeypatch):
     runner.build(sources=[source], hdl_toplevel=TOP, build_dir=tmp_path / "build",
                  build_args=["-Wno-fatal", "-Wno-lint", "-Wno-style", "-O2"])
     results = runner.test(hdl_toplevel=TOP, test_module="shader_bench",
-                          test_dir=str(BENCH), build_dir=tmp_path / "build")
+                          test_dir=str(BENCH), build_dir=tmp_path / "build",
+                          results_xml=str(tmp_path / "results.xml"))
     from cocotb_tools.check_results import get_results
     total, failed = get_results(results)
     assert total == 1 and failed == 0
