@@ -28,7 +28,7 @@ close up), every *free* from registered state only:
    output waits (so the pixel step's enable does not depend on ``o.ready``).
 """
 
-from amaranth.hdl import Module, Signal, Mux, signed, unsigned
+from amaranth.hdl import Module, Signal, Mux, Const, signed, unsigned
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import StructLayout, ArrayLayout
 from amaranth.lib.wiring import In, Out
@@ -210,7 +210,11 @@ def walker_logic(m, cfg, rec_in, frag_out):
     with m.If(pix_take):
         m.d.sync += [pvalid.eq(m2_valid), px.eq(m2.xs), plast.eq(m2.xs + 1 == m2.xe),
                      pspan.eq(m2)]
-        m.d.sync += [pv[c].eq(sum_mod([m2.v[c]] + m2_parts[c], k)) for c in range(RASTER_CHANNELS)]
+        # (pix_v holds the value plus half an output LSB, so that rounding
+        # is a shift)
+        half = Const(1 << (cfg.attr_frac - 1), k)
+        m.d.sync += [pv[c].eq(sum_mod([m2.v[c], half] + m2_parts[c], k))
+                     for c in range(RASTER_CHANNELS)]
     with m.Elif(emit):
         m.d.sync += [px.eq(px + 1), plast.eq(px + 2 == pspan.xe)]
         m.d.sync += [pv[c].eq(pv[c] + pspan.dx[c]) for c in range(RASTER_CHANNELS)]
@@ -219,8 +223,7 @@ def walker_logic(m, cfg, rec_in, frag_out):
     new = Signal(fragment_layout(cfg), name="out_new")
     outs = []
     for c in range(RASTER_CHANNELS):
-        value = pv[c].as_signed()
-        rounded = (value + (1 << (cfg.attr_frac - 1))) >> cfg.attr_frac
+        rounded = pv[c].as_signed() >> cfg.attr_frac
         lo, hi = pspan.lo[c], pspan.hi[c]
         outs.append(Mux(rounded < lo, lo, Mux(rounded > hi, hi, rounded)))
     m.d.comb += [new.x.eq(px), new.y.eq(pspan.y), new.tag.eq(pspan.tag), new.z.eq(outs[0])]

@@ -52,9 +52,10 @@ EDGE = StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape, "step": EDGE_STE
 TRIANGLE_STAGES = 6
 #: Lane pipeline after its first register: two steps of the divider's
 #: operands (m, the channel's differences), the divider (the numerators
-#: alongside); the rounded quotient; the remainder and the gradient's
-#: product; the correction and the rounding; the edge result and the
-#: gradient; three steps of the start value's product and sum.
+#: alongside); then the rounded quotient; the correction's product and the
+#: gradient's; the remainder and the rounding; the correction and the
+#: gradient; three steps of the start value's product and sum (the edge's
+#: result in the first).
 LANE_STAGES = 2 + DIVIDER_LATENCY + 7
 #: Cycles from a triangle taken to its record valid, with no stall: the
 #: triangle pipeline, the lanes (the last issued seven cycles after the
@@ -230,10 +231,10 @@ def setup_logic(m, cfg, tri_in, rec_out):
     x0, y0, x1, y1, x2, y2 = v0.x, v0.y, v1.x, v1.y, v2.x, v2.y
     geo2 = _bundle(tstage, StructLayout({
         "x0": SCREEN.shape, "y0": SCREEN.shape, "x1": SCREEN.shape, "y1": SCREEN.shape,
-        "dx1": delta, "dy1": delta, "dx2": delta, "dy2": delta, "dx12": delta, "dy12": delta,
+        "y2": SCREEN.shape, "dx1": delta, "dy1": delta, "dx2": delta, "dy2": delta, "dx12": delta, "dy12": delta,
         "y_start": signed(SCREEN.width), "y_end": signed(SCREEN.width), "off_x": 1,
     }), {
-        "x0": x0, "y0": y0, "x1": x1, "y1": y1,
+        "x0": x0, "y0": y0, "x1": x1, "y1": y1, "y2": y2,
         "dx1": x1 - x0, "dy1": y1 - y0, "dx2": x2 - x0, "dy2": y2 - y0,
         "dx12": x2 - x1, "dy12": y2 - y1,
         "y_start": Mux(y0 < 0, 0, y0), "y_end": Mux(y2 > cfg.height, cfg.height, y2),
@@ -253,15 +254,14 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # 3: area products; the switch row; the edges' visibility and the rows
     # they skip above the viewport
     g = geo2
-    edge_tops = [(g.y0, g.dy2), (g.y0, g.dy1), (g.y1, g.dy12)]
+    edge_ends = [(g.y0, g.y2), (g.y0, g.y1), (g.y1, g.y2)]
     edge_layout3 = StructLayout({"vis": 1, "skip": unsigned(SCREEN.width)})
     edges3 = []
-    for e, (yt, dy) in enumerate(edge_tops):
-        first = Mux(yt < 0, 0, yt)
-        bottom = yt + dy
+    for e, (yt, yb) in enumerate(edge_ends):
+        # a visible row: max(yt, 0) < min(yb, height), as compares side by side
         edges3.append(_bundle(tstage, edge_layout3, {
-            "vis": (dy > 0) & (first < Mux(bottom > cfg.height, cfg.height, bottom)),
-            "skip": first - yt,
+            "vis": (yt < yb) & (yb > 0) & (yt < cfg.height),
+            "skip": Mux(yt < 0, -yt, 0),
         }, name=f"t3_edge{e}"))
     p1 = tstage.reg(g.dx1 * g.dy2, name="t3_p1")
     p2 = tstage.reg(g.dx2 * g.dy1, name="t3_p2")
@@ -278,6 +278,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # 4: the area, its sign
     area = p1 - p2
     area4 = tstage.reg(area, name="t4_area", shape=signed(cfg.area_width))
+    narea4 = tstage.reg(p2 - p1, name="t4_narea", shape=signed(cfg.area_width))
     empty4 = tstage.reg(empty3 | (area == 0), name="t4_empty")
     mag_width = cfg.area_width - 1
     geo4, vals4, *edges4 = carry_t(4, [geo3, vals3] + edges3)
@@ -286,7 +287,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     valid = tstage.reg(valid, name="t4_valid")
 
     # 5: the leading one of |area|
-    mag = Mux(area4 < 0, -area4, area4)[:mag_width]
+    mag = Mux(area4 < 0, narea4, area4)[:mag_width]
     msb5 = tstage.reg(leading_one_tree(mag), name="t5_msb", shape=range(mag_width))
     mag5 = tstage.reg(mag, name="t5_mag")
     neg5 = tstage.reg(area4 < 0, name="t5_neg")
@@ -385,12 +386,11 @@ def setup_logic(m, cfg, tri_in, rec_out):
     area_n1 = lstage.reg(e.area_n, name="l1_arean")
     c0 = ch0
     a0, a1, a2 = c0.a[0], c0.a[1], c0.a[2]
-    lo01, hi01 = Mux(a0 < a1, a0, a1), Mux(a0 < a1, a1, a0)
-    ext = Mux(c0.axis, Mux(a2 > hi01, a2, hi01), Mux(a2 < lo01, a2, lo01))
     chan1 = _bundle(lstage, StructLayout({
-        "a0": chan_s, "da1": dchan_s, "da2": dchan_s, "ext": chan_s, "u": delta, "v": delta,
-        "axis": 1, "flip": 1,
-    }), {"a0": a0, "da1": a1 - a0, "da2": a2 - a0, "ext": ext, "u": c0.u, "v": c0.v,
+        "a": ArrayLayout(chan_s, 3), "lt01": 1, "lt02": 1, "lt12": 1,
+        "da1": dchan_s, "da2": dchan_s, "u": delta, "v": delta, "axis": 1, "flip": 1,
+    }), {"a": c0.a, "lt01": a0 < a1, "lt02": a0 < a2, "lt12": a1 < a2,
+         "da1": a1 - a0, "da2": a2 - a0, "u": c0.u, "v": c0.v,
          "axis": c0.axis, "flip": c0.flip}, name="l1_chan")
     lane1 = _carry(lstage, lane0, 1, name="l1_lane")
 
@@ -415,8 +415,14 @@ def setup_logic(m, cfg, tri_in, rec_out):
     pa = lstage.reg(chan1.da1 * chan1.u, name="l2_pa")
     pb = lstage.reg(chan1.da2 * chan1.v, name="l2_pb")
     flip2 = lstage.reg(chan1.flip, name="l2_flip")
+    # the channel's range end: the smallest vertex value (x lanes) or the
+    # largest (y lanes)
+    b0, b1, b2 = chan1.a[0], chan1.a[1], chan1.a[2]
+    smallest = Mux(chan1.lt01 & chan1.lt02, b0, Mux(chan1.lt12, b1, b2))
+    largest = Mux(~chan1.lt01 & ~chan1.lt02, b0, Mux(~chan1.lt12, b1, b2))
     keep2 = _bundle(lstage, StructLayout({"a0": chan_s, "ext": chan_s, "axis": 1}),
-                    {"a0": chan1.a0, "ext": chan1.ext, "axis": chan1.axis}, name="l2_keep")
+                    {"a0": b0, "ext": Mux(chan1.axis, largest, smallest), "axis": chan1.axis},
+                    name="l2_keep")
     lane2 = _carry(lstage, lane1, 1, name="l2_lane")
 
     # the divider, from step 2 to step 2 + DIVIDER_LATENCY (S): 2^23 / area_n
@@ -453,44 +459,33 @@ def setup_logic(m, cfg, tri_in, rec_out):
     lane_s1, side_s1, keep_s1 = (_carry(lstage, v, 1, name=f"s1_{n}") for v, n in
                                  ((lanes, "lane"), (side, "side"), (keep, "keep")))
 
-    # S + 2: the remainder; the gradient's product
-    corr = signed(EDGE_X.width + 1)
+    # S + 2: the correction's product; the gradient's product, in two halves
+    # of the numerator (two 18 x 18 multipliers)
     edge = side_s1.edge
-    rem_s2 = lstage.reg(edge.num - approx_s1 * edge.dy, name="s2_rem", shape=corr)
+    qprod_s2 = lstage.reg(approx_s1 * edge.dy, name="s2_qprod")
     approx_s2 = lstage.reg(approx_s1, name="s2_approx")
-    prod_s2 = lstage.reg(numer_s1 * recip, name="s2_prod")
+    split = (cfg.numer_width + 1) // 2
+    plo_s2 = lstage.reg(numer_s1[:split] * recip, name="s2_plo")
+    phi_s2 = lstage.reg(numer_s1[split:].as_signed() * recip, name="s2_phi")
     gshift_s2 = lstage.reg(gshift, name="s2_gshift")
     lane_s2, side_s2, keep_s2 = (_carry(lstage, v, 1, name=f"s2_{n}") for v, n in
                                  ((lane_s1, "lane"), (side_s1, "side"), (keep_s1, "keep")))
 
-    # S + 3: the correction to the exact floor; rounding of the gradient
-    qq, rr = _fix(approx_s2, rem_s2, side_s2.edge.dy)
-    quot_s3 = lstage.reg(qq, name="s3_quot", shape=signed(EDGE_X.width))
-    rem_s3 = lstage.reg(rr, name="s3_rem", shape=unsigned(SCREEN.width))
+    # S + 3: the remainder; the gradient's product and its rounding
+    corr = signed(EDGE_X.width + 1)
+    rem_s3 = lstage.reg(side_s2.edge.num - qprod_s2, name="s3_rem", shape=corr)
+    approx_s3 = lstage.reg(approx_s2, name="s3_approx")
     half = Const(1) << (gshift_s2 - 1)[:unsigned_width(cfg.grad_shift_max)]
-    round_s3 = lstage.reg(prod_s2 + half, name="s3_round")
+    round_s3 = lstage.reg((phi_s2 << split) + plo_s2 + half, name="s3_round")
     gshift_s3 = lstage.reg(gshift_s2, name="s3_gshift")
     lane_s3, side_s3, keep_s3 = (_carry(lstage, v, 1, name=f"s3_{n}") for v, n in
                                  ((lane_s2, "lane"), (side_s2, "side"), (keep_s2, "keep")))
 
-    # S + 4: the edge's step (lanes 1..3) or start (lanes 4..6); the
-    # gradient, modulo 2^(K + 1); lane 0's x0 and w caught
-    ed = side_s3.edge
-    eres_layout = UnionLayout({
-        "step": StructLayout({"step": EDGE_STEP.shape, "inc": EDGE_TERM.shape,
-                              "den": EDGE_TERM.shape}),
-        "start": StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape}),
-    })
-    eres_s4 = Signal(eres_layout, name="s4_edge")
-    with m.If(l_adv):
-        with m.If(~ed.vis):
-            m.d.sync += eres_s4.eq(0)
-        with m.Elif(lane_s3.lane >= 4):
-            m.d.sync += [eres_s4.start.x.eq(ed.xt + quot_s3 + 1),
-                         eres_s4.start.err.eq(((ed.dy - rem_s3) << 1) - 1 - ed.even)]
-        with m.Else():
-            m.d.sync += [eres_s4.step.step.eq(quot_s3), eres_s4.step.inc.eq(rem_s3 << 1),
-                         eres_s4.step.den.eq(ed.dy << 1)]
+    # S + 4: the correction to the exact floor; the gradient, modulo
+    # 2^(K + 1); lane 0's x0 and w caught for the lanes that follow
+    qq, rr = _fix(approx_s3, rem_s3, side_s3.edge.dy)
+    quot_s4 = lstage.reg(qq, name="s4_quot", shape=signed(EDGE_X.width))
+    rem_s4 = lstage.reg(rr, name="s4_rem", shape=unsigned(SCREEN.width))
     grad_s4 = lstage.reg((round_s3 >> gshift_s3)[:k_width + 1], name="s4_grad")
     xw_layout = StructLayout({"nx0": signed(SCREEN.width + 1), "w": unsigned(SCREEN.width)})
     xw = Signal(xw_layout, name="s4_xw")
@@ -498,6 +493,24 @@ def setup_logic(m, cfg, tri_in, rec_out):
         m.d.sync += [xw.nx0.eq(-side_s3.tri0.x0), xw.w.eq(side_s3.tri0.w)]
     lane_s4, side_s4, keep_s4 = (_carry(lstage, v, 1, name=f"s4_{n}") for v, n in
                                  ((lane_s3, "lane"), (side_s3, "side"), (keep_s3, "keep")))
+
+    # S + 5: the edge's step (lanes 1..3) or start (lanes 4..6)
+    ed = side_s4.edge
+    eres_layout = UnionLayout({
+        "step": StructLayout({"step": EDGE_STEP.shape, "inc": EDGE_TERM.shape,
+                              "den": EDGE_TERM.shape}),
+        "start": StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape}),
+    })
+    eres_s5 = Signal(eres_layout, name="s5_edge")
+    with m.If(l_adv):
+        with m.If(~ed.vis):
+            m.d.sync += eres_s5.eq(0)
+        with m.Elif(lane_s4.lane >= 4):
+            m.d.sync += [eres_s5.start.x.eq(ed.xt + quot_s4 + 1),
+                         eres_s5.start.err.eq(((ed.dy - rem_s4) << 1) - 1 - ed.even)]
+        with m.Else():
+            m.d.sync += [eres_s5.step.step.eq(quot_s4), eres_s5.step.inc.eq(rem_s4 << 1),
+                         eres_s5.step.den.eq(ed.dy << 1)]
 
     # S + 5..7: the start value's share, modulo 2^K:
     #   x gradient: (a0 << frac) + Gx / 2 - x0 Gx; y gradient: Gy / 2 + w Gy
@@ -514,9 +527,9 @@ def setup_logic(m, cfg, tri_in, rec_out):
     base_s6 = lstage.reg(base_s5, name="s6_base")
     share_s7 = lstage.reg(sum_mod([base_s6] + pairs, k_width), name="s7_share")
     grad_s7 = lstage.delay(grad_s4, 3, name="s7_grad")
-    lane_s7, side_s7, keep_s7, eres_s7 = (_carry(lstage, v, 3, name=f"s7_{n}") for v, n in
-                                          ((lane_s4, "lane"), (side_s4, "side"),
-                                           (keep_s4, "keep"), (eres_s4, "edge")))
+    lane_s7, side_s7, keep_s7 = (_carry(lstage, v, 3, name=f"s7_{n}") for v, n in
+                                 ((lane_s4, "lane"), (side_s4, "side"), (keep_s4, "keep")))
+    eres_s7 = _carry(lstage, eres_s5, 2, name="s7_edge")
 
     # -- gather the lanes into the record register ----------------------
     # The record register is written lane by lane; the lanes advance only

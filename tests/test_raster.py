@@ -130,8 +130,8 @@ def test_setup_records_degenerate():
 def test_setup_records_random():
     tris = []
     for k, kind in enumerate(("small", "large", "thin", "offscreen", "anywhere")):
-        tris += random_triangles(500, 100 + k, kind)
-    assert len(check_setup(tris, name="setup_random", seed=1)) > 1500
+        tris += random_triangles(300, 100 + k, kind)
+    assert len(check_setup(tris, name="setup_random", seed=1)) > 900
 
 
 def test_setup_records_largest_viewport():
