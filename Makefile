@@ -27,7 +27,8 @@ accuracy: install
 
 verilog: install
 	mkdir -p build
-	for u in log2 exp2 divider power; do $(VENV)/bin/hshade generate --unit $$u -o build/$$u.v; done
+	for u in shader log2 exp2 divider power light raster depth; do \
+		$(VENV)/bin/hshade generate --unit $$u -o build/$$u.v; done
 
 clean:
 	rm -rf build .pytest_cache
