@@ -23,7 +23,7 @@ from ..formats import RasterConfig, RASTER_ATTRS, RASTER_CHANNELS
 from .divider import divide
 
 
-__all__ = ["Edge", "Channel", "Record", "sort_vertices", "approx_quotient", "edge_start",
+__all__ = ["Edge", "Channel", "SetupRecord", "sort_vertices", "approx_quotient", "edge_start",
            "reciprocal",
            "setup", "record_payload", "triangle_payload", "vertex_channels"]
 
@@ -62,7 +62,7 @@ class Channel:
 
 
 @dataclass(frozen=True)
-class Record:
+class SetupRecord:
     y_start: int
     y_switch: int
     y_end: int
@@ -159,7 +159,7 @@ def _round_shift(value, shift):
 
 
 def setup(tri, cfg=RasterConfig()):
-    """The :class:`Record` of triangle ``tri`` (a dict as the stream takes
+    """The :class:`SetupRecord` of triangle ``tri`` (a dict as the stream takes
     it: ``{"v": [{"x", "y", "z", "attr": [3]}] * 3, "tag"}``), or ``None``
     when it has none."""
     v0, v1, v2 = sort_vertices(tri)
@@ -192,13 +192,13 @@ def setup(tri, cfg=RasterConfig()):
         channels.append(Channel(start=start, dx=grad_x & mask, dy=grad_y & mask,
                                 lo=min(a0, a1, a2), hi=max(a0, a1, a2)))
     assert len(channels) == RASTER_CHANNELS
-    return Record(y_start=y_start, y_switch=min(max(y1, y_start), y_end), y_end=y_end,
+    return SetupRecord(y_start=y_start, y_switch=min(max(y1, y_start), y_end), y_end=y_end,
                   left_long=area2 > 0, edges=edges, channels=tuple(channels),
                   tag=int(tri["tag"]))
 
 
 def record_payload(rec):
-    """A :class:`Record` in the form the stream harness returns."""
+    """A :class:`SetupRecord` in the form the stream harness returns."""
     return {
         "y_start": rec.y_start, "y_switch": rec.y_switch, "y_end": rec.y_end,
         "left_long": int(rec.left_long),
