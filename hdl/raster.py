@@ -18,7 +18,9 @@ close up), every *free* from registered state only:
 2. *clip*: the row's span, clipped to the viewport. A row with no pixel is
    dropped here: it costs the row step a cycle and the later steps nothing.
 3. *multiply*: ``xs * dx`` for each channel (modulo 2^interp.width), as
-   partial sums of a shift-and-add multiplier in logic (no DSP block).
+   partial sums of a shift-and-add multiplier in logic (no DSP block). Its
+   *free* is a register, loaded with the value it will have next, so the
+   chain of frees from the output back to the row step is cut in two.
 4. *start*: the span's start values, the column-0 value plus those sums.
 5. *pixel*: steps x and adds ``dx`` per pixel; takes the next span in the
    cycle it emits the last pixel of the current one, so spans, rows and
@@ -93,6 +95,17 @@ class SpanWalker(wiring.Component):
         return m
 
 
+def _pix_take(pvalid, skid_valid, plast):
+    """The pixel step takes the next span: it is empty, or emits its last
+    pixel (it emits while the output's skid register is empty)."""
+    return ~pvalid | (~skid_valid & plast)
+
+
+def _m1_free(m1_valid, m2_valid, pvalid, skid_valid, plast):
+    """The multiply step can load: it is empty, or the start step can."""
+    return ~m1_valid | ~m2_valid | _pix_take(pvalid, skid_valid, plast)
+
+
 def walker_logic(m, cfg, rec_in, frag_out):
     """Build the walker into module ``m`` between streams ``rec_in``
     (records) and ``frag_out`` (fragments); returns its busy signal.
@@ -140,14 +153,31 @@ def walker_logic(m, cfg, rec_in, frag_out):
     skid = Signal(fragment_layout(cfg), name="out_skid")
 
     # -- the handshakes -----------------------------------------------------
-    out_free = ~skid_valid
-    emit = pvalid & out_free
-    pix_take = ~pvalid | (emit & plast)
+    emit = pvalid & ~skid_valid
+    pix_take = _pix_take(pvalid, skid_valid, plast)
     m2_free = ~m2_valid | pix_take
-    m1_free = ~m1_valid | m2_free
+    # m1_free is a register holding what _m1_free gives on the current
+    # state: it is loaded with _m1_free of that state's next values. The
+    # chain of frees from the output back to the row step (six levels of
+    # logic, each driving hundreds of enables) set the clock; the register
+    # cuts it in two.
+    m1_free = Signal(init=1, name="mul_free")
     clip_free = ~clip_valid | ~clip_has | m1_free     # an empty row is dropped
     row_go = active & clip_free
     load = (~active | (row_go & last_row)) & nxt_valid
+
+    # the next values of the state _m1_free reads, each register loaded
+    # from its own and from nowhere else
+    m1_valid_next = Mux(m1_free, clip_valid & clip_has, m1_valid)
+    m2_valid_next = Mux(m2_free, m1_valid, m2_valid)
+    pvalid_next = Mux(pix_take, m2_valid, pvalid)
+    plast_next = Mux(pix_take, m2.xs + 1 == m2.xe, Mux(emit, px + 2 == pspan.xe, plast))
+    taken = frag_out.valid & frag_out.ready
+    skid_valid_next = ~taken & (skid_valid | (emit & frag_out.valid))
+    m.d.sync += [m1_valid.eq(m1_valid_next), m2_valid.eq(m2_valid_next),
+                 pvalid.eq(pvalid_next), plast.eq(plast_next), skid_valid.eq(skid_valid_next),
+                 m1_free.eq(_m1_free(m1_valid_next, m2_valid_next, pvalid_next,
+                                     skid_valid_next, plast_next))]
 
     # -- 0: the next record -------------------------------------------------
     m.d.comb += rec_in.ready.eq(~nxt_valid)
@@ -196,11 +226,11 @@ def walker_logic(m, cfg, rec_in, frag_out):
 
     # -- 3: multiply ----------------------------------------------------------
     with m.If(m1_free):
-        m.d.sync += [m1_valid.eq(clip_valid & clip_has), m1.eq(cs)]
+        m.d.sync += m1.eq(cs)
 
     # -- 4: start -------------------------------------------------------------
     with m.If(m2_free):
-        m.d.sync += [m2_valid.eq(m1_valid), m2.eq(m1)]
+        m.d.sync += m2.eq(m1)
         for c in range(RASTER_CHANNELS):
             terms = mul_terms(m1.xs, m1.dx[c], k, a_signed=False)
             m.d.sync += [part.eq(sum_mod(grp, k))
@@ -208,15 +238,14 @@ def walker_logic(m, cfg, rec_in, frag_out):
 
     # -- 5: pixel -------------------------------------------------------------
     with m.If(pix_take):
-        m.d.sync += [pvalid.eq(m2_valid), px.eq(m2.xs), plast.eq(m2.xs + 1 == m2.xe),
-                     pspan.eq(m2)]
+        m.d.sync += [px.eq(m2.xs), pspan.eq(m2)]
         # (pix_v holds the value plus half an output LSB, so that rounding
         # is a shift)
         half = Const(1 << (cfg.attr_frac - 1), k)
         m.d.sync += [pv[c].eq(sum_mod([m2.v[c], half] + m2_parts[c], k))
                      for c in range(RASTER_CHANNELS)]
     with m.Elif(emit):
-        m.d.sync += [px.eq(px + 1), plast.eq(px + 2 == pspan.xe)]
+        m.d.sync += px.eq(px + 1)
         m.d.sync += [pv[c].eq(pv[c] + pspan.dx[c]) for c in range(RASTER_CHANNELS)]
 
     # -- 6: output, with a skid register -------------------------------------
@@ -228,9 +257,9 @@ def walker_logic(m, cfg, rec_in, frag_out):
         outs.append(Mux(rounded < lo, lo, Mux(rounded > hi, hi, rounded)))
     m.d.comb += [new.x.eq(px), new.y.eq(pspan.y), new.tag.eq(pspan.tag), new.z.eq(outs[0])]
     m.d.comb += [new.attr[a].eq(outs[1 + a]) for a in range(RASTER_ATTRS)]
-    with m.If(frag_out.valid & frag_out.ready):
+    with m.If(taken):
         with m.If(skid_valid):
-            m.d.sync += [frag_out.payload.eq(skid), skid_valid.eq(0)]
+            m.d.sync += frag_out.payload.eq(skid)
         with m.Elif(emit):
             m.d.sync += frag_out.payload.eq(new)
         with m.Else():
@@ -239,7 +268,7 @@ def walker_logic(m, cfg, rec_in, frag_out):
         with m.If(~frag_out.valid):
             m.d.sync += [frag_out.payload.eq(new), frag_out.valid.eq(1)]
         with m.Else():
-            m.d.sync += [skid.eq(new), skid_valid.eq(1)]
+            m.d.sync += skid.eq(new)
 
     return (nxt_valid | active | clip_valid | m1_valid | m2_valid | pvalid | frag_out.valid
             | skid_valid)
