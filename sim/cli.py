@@ -164,7 +164,7 @@ def _cmd_report(args):
 
 def _cmd_bench(args):
     from .bench import bench_sim
-    fig = bench_sim(args.scene, args.mode, args.size or 64)
+    fig = bench_sim(args.scene, args.mode, args.size or 64, runs=args.runs)
     if args.json:
         print(json.dumps(fig, indent=2))
         return
@@ -267,6 +267,8 @@ def build_parser():
     ben.add_argument("--scene", default="sphere")
     ben.add_argument("--mode", default="phong", choices=modes)
     ben.add_argument("--size", type=int)
+    ben.add_argument("--runs", type=int, default=3,
+                     help="runs per engine, the fastest counted (default 3)")
     ben.add_argument("--json", action="store_true")
     ben.set_defaults(func=_cmd_bench)
 

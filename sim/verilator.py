@@ -177,6 +177,10 @@ _BUILD_FLAGS = ["--cc", "--exe", "--build", "-j", "2", "-O2", "--x-assign", "fas
                 # at every eval(), shrinks from 13,418 to 233 (--stats; 23,222
                 # for the clocked logic); 1.85 times as fast (Verilator 5.48)
                 "-fdfg-synthesize-all",
+                # Verilator merges consecutive conditionals on the same
+                # condition into one; here that made the model 8-9 % slower
+                # (0.81 against 0.74 s for 1.06 M cycles, 5 runs each)
+                "-fno-merge-cond",
                 "-CFLAGS", "-O2 -std=c++17",
                 # the PyPI build leaves the precompiled-header flag empty
                 "-MAKEFLAGS", "CFG_CXXFLAGS_PCH_I=-include"]

@@ -33,7 +33,8 @@ TOP = "hshade_shader"
 
 #: C++ of the driver's output: lines built in one buffer and written with
 #: ``fwrite`` (``printf`` per field and line was 7 % of a run).
-CPP_OUTPUT = r"""static char obuf[1 << 20];
+CPP_OUTPUT = r"""#include <chrono>
+static char obuf[1 << 20];
 static size_t olen = 0;
 static void oflush() { std::fwrite(obuf, 1, olen, stdout); olen = 0; }
 static inline void otag(char tag) {      // start a line; every line is < 4096 chars
@@ -95,6 +96,7 @@ int main(int argc, char** argv) {{
   for (int k = 0; k < 4; k++) {{ top->clk = 0; top->eval(); top->clk = 1; top->eval(); }}
   top->rst = 0; top->clk = 0; top->eval();
   size_t sent = 0; long long cycle = 0;
+  const auto start = std::chrono::steady_clock::now();
   while (true) {{
     if (cycle >= max_cycles) {{ otag('T'); odec(cycle); ochar('\\n'); oflush(); return 1; }}
     bool offer = sent < cmds.size();
@@ -118,8 +120,11 @@ int main(int argc, char** argv) {{
     top->clk = 1; top->eval(); top->clk = 0;
     cycle++;
   }}
+  const long long ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+      std::chrono::steady_clock::now() - start).count();
   otag('S');
 {_writer("status", status_width)}  ochar('\\n'); otag('N'); odec(cycle); ochar('\\n');
+  otag('W'); odec(ns); ochar('\\n');
   oflush();
   top->final();
   delete top;
@@ -168,22 +173,28 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
         for c in commands:
             f.write(f"{pack(cmd_shape, c):x}\n")
         path = f.name
+    # the events go to a file, not a pipe: a pipe's writer waits for its
+    # reader, and that wait would count in the driver's clock
     try:
-        start = time.perf_counter()
-        proc = subprocess.run([str(exe), path, str(int(stall * 65536)), str(seed),
-                               str(max_cycles)], capture_output=True, text=True)
-        seconds = time.perf_counter() - start
+        with tempfile.TemporaryFile("w+") as out:
+            start = time.perf_counter()
+            proc = subprocess.run([str(exe), path, str(int(stall * 65536)), str(seed),
+                                   str(max_cycles)], stdout=out, stderr=subprocess.PIPE,
+                                  text=True)
+            seconds = time.perf_counter() - start
+            out.seek(0)
+            events = out.read()
     finally:
         os.unlink(path)
     if proc.returncode != 0:
         raise RuntimeError(f"verilated shading module failed ({proc.returncode}): "
-                           f"{proc.stdout[-200:]}{proc.stderr[-500:]}")
-    run = ShaderRun(seconds=seconds)
+                           f"{events[-200:]}{proc.stderr[-500:]}")
+    run = ShaderRun(seconds=seconds)        # until the driver reports its own time
     frag = unpacker(fragment_out_layout(width, height))
     frame = unpacker(frame_layout(DepthConfig(width=width, height=height)))
     masks = {k: (1 << port_map[k][1]) - 1 for k in ("frag__payload", "frame__payload", "status")}
     frag_mask, frame_mask = masks["frag__payload"], masks["frame__payload"]
-    for line in proc.stdout.splitlines():
+    for line in events.splitlines():
         tag = line[0]
         if tag == "F":
             cycle, raw = line[2:].split()
@@ -197,6 +208,8 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
             run.status = unpacker(STATUS_LAYOUT)(int(line[2:], 16) & masks["status"])
         elif tag == "N":
             run.cycles = int(line[2:])
+        elif tag == "W":           # the driver's clock over its cycle loop
+            run.seconds = int(line[2:]) * 1e-9
     return run
 
 
