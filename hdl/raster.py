@@ -166,8 +166,8 @@ def walker_logic(m, cfg, rec_in, frag_out):
     row_go = active & clip_free
     load = (~active | (row_go & last_row)) & nxt_valid
 
-    # the next values of the state _m1_free reads, each register loaded
-    # from its own and from nowhere else
+    # the next values of the state _m1_free reads; those registers are
+    # loaded here and nowhere else, so mul_free is always _m1_free of them
     m1_valid_next = Mux(m1_free, clip_valid & clip_has, m1_valid)
     m2_valid_next = Mux(m2_free, m1_valid, m2_valid)
     pvalid_next = Mux(pix_take, m2_valid, pvalid)

@@ -61,7 +61,8 @@ def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
         "model_pixels_per_s": len(model.fragments) / model_s,
         "speedup": (cycles / seconds) / (pysim.cycles / pysim.seconds),
         "pysim_seconds": pysim.seconds,
-        "runs": runs, "verilator_frames": repeat, "verilator_cycles": cycles, "verilator_seconds": seconds,
+        "runs": runs, "verilator_frames": repeat, "verilator_cycles": cycles,
+        "verilator_seconds": seconds,
         "machine": f"{platform.machine()}, {_cpu_model()}, {os.cpu_count()} cores",
     }
 

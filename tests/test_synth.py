@@ -1,0 +1,60 @@
+"""The synthesis wrapper (the place-and-route runs themselves are
+benchmarks: ``hshade synth``, README)."""
+
+import re
+
+from amaranth.back import verilog
+
+from hshade.hdl.log2 import Log2Unit
+from hshade.sim.synth import DEVICES, RegisteredIO, synthesize
+
+
+def _wrapper_verilog(reset_buffer):
+    top = RegisteredIO(Log2Unit(), reset_buffer=reset_buffer)
+    return verilog.convert(top, name="top", ports=[top.sin, top.load, top.sout],
+                           emit_src=False)
+
+
+def _connections(text, cell):
+    """``{port: net}`` of the instance of module ``cell`` in ``text``."""
+    found = re.search(rf"^\s*{re.escape(cell)}\s+\S+\s+\((.*?)\);", text, re.S | re.M)
+    assert found, f"no instance of {cell}"
+    return {port: net.strip() for port, net in re.findall(r"\.(\S+?)\s*\(([^)]*)\)",
+                                                          found.group(1))}
+
+
+def _unit_reset(text):
+    """The net on the unit's reset port (named after its domain)."""
+    ports = _connections(text, "\\top.unit")
+    (net,) = [net for port, net in ports.items() if port.endswith("rst")]
+    return net
+
+
+def test_reset_through_global_buffer():
+    text = _wrapper_verilog("DCCA")
+    buffer = _connections(text, "DCCA")
+    assert buffer["CLKI"] == "rst"
+    # the unit's reset is the buffer's output, not the pin
+    assert _unit_reset(text) == buffer["CLKO"] != "rst"
+
+
+def test_reset_on_the_pin_without_a_buffer():
+    text = _wrapper_verilog(None)
+    assert "DCCA" not in text
+    assert _unit_reset(text) == "rst"
+
+
+def test_devices_name_their_buffer():
+    assert DEVICES["ecp5-25k"][4] == DEVICES["ecp5-45k"][4] == "DCCA"
+    assert DEVICES["ice40-up5k"][4] is None       # nextpnr-ice40 promotes resets itself
+
+
+def test_bad_device_and_width():
+    for kwargs, words in (({"device": "xc7"}, "device must be one of"),
+                          ({"lut_mul_width": -1}, "lut_mul_width must be")):
+        try:
+            synthesize(Log2Unit(), **kwargs)
+        except ValueError as e:
+            assert words in str(e)
+        else:
+            raise AssertionError(f"{kwargs} accepted")
