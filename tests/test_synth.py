@@ -50,10 +50,11 @@ def test_devices_name_their_buffer():
 
 
 def test_bad_device_and_width():
+    # checked before the unit is looked at (so no unit is built and dropped)
     for kwargs, words in (({"device": "xc7"}, "device must be one of"),
                           ({"lut_mul_width": -1}, "lut_mul_width must be")):
         try:
-            synthesize(Log2Unit(), **kwargs)
+            synthesize(None, **kwargs)
         except ValueError as e:
             assert words in str(e)
         else:
