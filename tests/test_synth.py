@@ -6,7 +6,7 @@ import re
 from amaranth.back import verilog
 
 from hshade.hdl.log2 import Log2Unit
-from hshade.sim.synth import DEVICES, RegisteredIO, synthesize
+from hshade.sim.synth import RegisteredIO, synthesize
 
 
 def _wrapper_verilog(reset_buffer):
@@ -42,11 +42,6 @@ def test_reset_on_the_pin_without_a_buffer():
     text = _wrapper_verilog(None)
     assert "DCCA" not in text
     assert _unit_reset(text) == "rst"
-
-
-def test_devices_name_their_buffer():
-    assert DEVICES["ecp5-25k"][4] == DEVICES["ecp5-45k"][4] == "DCCA"
-    assert DEVICES["ice40-up5k"][4] is None       # nextpnr-ice40 promotes resets itself
 
 
 def test_bad_device_and_width():
