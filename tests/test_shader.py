@@ -87,3 +87,77 @@ def test_config_and_clear_between_triangles():
     _, _, second = prepare("square10", "phong")
     commands = first[:10] + [{"op": OP_CLEAR, "body": {}}] + second[:1] + first[1:6]
     cosim_frame(commands, name="config_clear", stall=0.1)
+
+
+@pytest.mark.parametrize("reset_after, jam", [(1, 0), (137, 0), (300, 0), (300, 400)])
+def test_reset_mid_frame(reset_after, jam):
+    """A reset in the middle of a frame drops everything in flight: a frame
+    sent after it comes out exactly as the model draws it alone. The reset
+    leaves the depth and colour buffers as they are (memories), so that frame
+    starts with a CLEAR."""
+    from amaranth.hdl import ResetInserter, Signal, Value
+    from amaranth.sim import Simulator
+    from hshade.sim.harness import pack, unpack
+
+    size = 32
+    _, _, before = prepare("sphere", "phong", size)
+    _, _, after = prepare("cube", "gouraud", size)
+    after = [{"op": OP_CLEAR, "body": {}}] + after + [{"op": OP_READ_OUT, "body": {}}]
+    model = shade(after, ShaderParams(width=size, height=size))
+    dut = ShadingModule(width=size, height=size)
+    rst = Signal()
+    sim = Simulator(ResetInserter(rst)(dut))
+    sim.add_clock(1e-6)
+    cmd_payload, frag_payload = Value.cast(dut.cmd.payload), Value.cast(dut.frag.payload)
+    frag_shape, frame_shape = dut.frag.payload.shape(), dut.frame.payload.shape()
+    fragments, frames = [], []
+
+    async def feed(ctx, commands, *, stop_after_fragments=None, jam=0):
+        """Offer ``commands``, take fragments (every third cycle stalled) and
+        frame words; until ``stop_after_fragments`` have come out and then
+        ``jam`` more cycles with the fragment output stalled (so that every
+        step fills up), or until all is done."""
+        raws = [pack(dut.cmd.payload.shape(), c) for c in commands]
+        sent, out, cycle, jammed = 0, 0, 0, None
+        while cycle < 200_000:
+            offer = sent < len(raws)
+            ctx.set(dut.cmd.valid, offer)
+            if offer:
+                ctx.set(cmd_payload, raws[sent])
+            if jammed is not None and cycle - jammed >= jam:
+                return
+            ready = cycle % 3 != 0 and jammed is None
+            ctx.set(dut.frag.ready, ready)
+            f_valid, w_valid = ctx.get(dut.frag.valid), ctx.get(dut.frame.valid)
+            if not offer and not f_valid and not w_valid and not ctx.get(dut.status.busy):
+                return
+            if f_valid and ready:
+                out += 1
+                if stop_after_fragments is None:
+                    fragments.append(unpack(frag_shape, ctx.get(frag_payload)))
+                elif out == stop_after_fragments:
+                    jammed = cycle
+            if w_valid and stop_after_fragments is None:
+                frames.append(unpack(frame_shape, ctx.get(Value.cast(dut.frame.payload))))
+            if offer and ctx.get(dut.cmd.ready):
+                sent += 1
+            await ctx.tick()
+            cycle += 1
+        raise AssertionError("timeout")
+
+    async def bench(ctx):
+        ctx.set(dut.frame.ready, 1)
+        await feed(ctx, before, stop_after_fragments=reset_after, jam=jam)
+        ctx.set(dut.cmd.valid, 0)
+        ctx.set(rst, 1)
+        await ctx.tick()         # one cycle, the strictest: a longer reset
+        ctx.set(rst, 0)          # lets stale state drain from reset inputs
+        assert not ctx.get(dut.status.busy)
+        await feed(ctx, after)
+
+    sim.add_testbench(bench)
+    sim.run()
+    assert len(fragments) == len(model.fragments)
+    for k, (want, got) in enumerate(zip(model.fragments, fragments)):
+        assert want == got, f"fragment {k} after the reset: RTL {got}, model {want}"
+    assert frames == [w for frame in model.frames for w in frame]
