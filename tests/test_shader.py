@@ -4,12 +4,14 @@ output; and 300 random triangles in random modes."""
 
 import numpy as np
 import pytest
+from amaranth.hdl import ResetInserter, Signal, Value
+from amaranth.sim import Simulator
 
 from hshade.hdl.shader import ShadingModule
 from hshade.model.shader import (ShaderParams, shade, triangle_command, OP_CONFIG, OP_READ_OUT,
                                  OP_CLEAR)
 from hshade.formats import NORMAL, SCREEN_DEPTH
-from hshade.sim.harness import CosimMismatch
+from hshade.sim.harness import CosimMismatch, pack, unpack
 from hshade.sim.render import prepare, MODES
 from hshade.sim.shader_sim import run_shader
 from hshade.sim.verilator_shader import run_verilated_shader
@@ -95,10 +97,6 @@ def test_reset_mid_frame(reset_after, jam):
     sent after it comes out exactly as the model draws it alone. The reset
     leaves the depth and colour buffers as they are (memories), so that frame
     starts with a CLEAR."""
-    from amaranth.hdl import ResetInserter, Signal, Value
-    from amaranth.sim import Simulator
-    from hshade.sim.harness import pack, unpack
-
     size = 32
     _, _, before = prepare("sphere", "phong", size)
     _, _, after = prepare("cube", "gouraud", size)
