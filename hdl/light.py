@@ -352,5 +352,6 @@ class LightUnit(wiring.Component):
         if cfg.tag_width:
             m.d.comb += self.o.payload.tag.eq(stage.delay(self.i.payload.tag, latency, name="tag"))
         taken = self.i.valid if cfg.per_cycle else self.i.valid & ~phase
-        m.d.comb += self.o.valid.eq(stage.delay(taken, latency, name="valid"))
+        m.d.comb += self.o.valid.eq(stage.delay(taken, latency, name="valid",
+                                                   control=True))
         return m

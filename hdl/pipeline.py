@@ -25,6 +25,12 @@ __all__ = ["Stage", "StreamPipeline"]
 class Stage:
     """Builds registers that load on one enable.
 
+    A register is *data* unless built with ``control=True``: data registers
+    do not reset (their value means nothing until the valid bit beside them
+    says so), and only the valid bits do, which keeps the reset's fan-out
+    small and the simulated model lean. ``tests/test_shader.py::
+    test_reset_mid_frame`` fails for a valid bit left without reset.
+
     Parameters
     ----------
     m : Module
@@ -36,18 +42,19 @@ class Stage:
         self.advance = advance
         self._n_memories = 0
 
-    def reg(self, value, *, name, shape=None):
+    def reg(self, value, *, name, shape=None, control=False):
         """A register loaded with ``value`` when the pipeline advances."""
         value = Value.cast(value)
-        sig = Signal(shape if shape is not None else value.shape(), name=name)
+        sig = Signal(shape if shape is not None else value.shape(), name=name,
+                     reset_less=not control)
         with self.m.If(self.advance):
             self.m.d.sync += sig.eq(value)
         return sig
 
-    def delay(self, value, cycles, *, name):
+    def delay(self, value, cycles, *, name, control=False):
         """``value`` delayed by ``cycles`` pipeline steps."""
         for i in range(cycles):
-            value = self.reg(value, name=f"{name}_d{i + 1}")
+            value = self.reg(value, name=f"{name}_d{i + 1}", control=control)
         return value
 
     def lookup(self, words, width, addr, *, name):
@@ -108,6 +115,6 @@ class StreamPipeline(wiring.Component):
 
         valid = self.i.valid
         for n in range(self.latency):
-            valid = stage.reg(valid, name=f"valid_{n + 1}")
+            valid = stage.reg(valid, name=f"valid_{n + 1}", control=True)
         m.d.comb += [self.o.valid.eq(valid), self.i.ready.eq(advance)]
         return m

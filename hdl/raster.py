@@ -125,32 +125,36 @@ def walker_logic(m, cfg, rec_in, frag_out):
         "tag": unsigned(cfg.tag_width),
     })
 
-    # -- the registers of each step ---------------------------------------
-    nxt = Signal(record_layout(cfg), name="next_rec")
+    # -- the registers of each step (payloads without reset: only the valid
+    # bits and the flags the frees read reset; see hdl.pipeline.Stage) ----
+    nxt = Signal(record_layout(cfg), name="next_rec", reset_less=True)
     nxt_valid = Signal(name="next_valid")
     active = Signal(name="row_active")
-    y = Signal(cfg.row_width, name="row_y")
+    y = Signal(cfg.row_width, name="row_y", reset_less=True)
     last_row = Signal(name="row_last")            # y + 1 == y_end
     switch = Signal(name="row_switch")            # y + 1 == y_switch
-    cur = Signal(record_layout(cfg), name="row_rec")      # the record's constants
-    long, short = Signal(EDGE, name="row_long"), Signal(EDGE, name="row_short")
-    v0 = [Signal(k, name=f"row_v{c}") for c in range(RASTER_CHANNELS)]
+    cur = Signal(record_layout(cfg), name="row_rec", reset_less=True)      # the record's constants
+    long = Signal(EDGE, name="row_long", reset_less=True)
+    short = Signal(EDGE, name="row_short", reset_less=True)
+    v0 = [Signal(k, name=f"row_v{c}", reset_less=True) for c in range(RASTER_CHANNELS)]
     clip_valid, clip_has = Signal(name="clip_valid"), Signal(name="clip_has")
-    cs = Signal(span_layout, name="clip_span")
-    m1_valid, m1 = Signal(name="mul_valid"), Signal(span_layout, name="mul_span")
-    m2_valid, m2 = Signal(name="start_valid"), Signal(span_layout, name="start_span")
+    cs = Signal(span_layout, name="clip_span", reset_less=True)
+    m1_valid = Signal(name="mul_valid")
+    m1 = Signal(span_layout, name="mul_span", reset_less=True)
+    m2_valid = Signal(name="start_valid")
+    m2 = Signal(span_layout, name="start_span", reset_less=True)
     # xs * dx, a multiplier in logic: partial sums of up to 4 partial
     # products at the multiply step, their sum with the column-0 value at the
     # start step
     n_parts = len(groups(list(range(cfg.x_width)), 4))
-    m2_parts = [[Signal(k, name=f"start_part{c}_{j}") for j in range(n_parts)]
+    m2_parts = [[Signal(k, name=f"start_part{c}_{j}", reset_less=True) for j in range(n_parts)]
                 for c in range(RASTER_CHANNELS)]
     pvalid, plast = Signal(name="pix_valid"), Signal(name="pix_last")
-    px = Signal(cfg.x_width, name="pix_x")
-    pspan = Signal(span_layout, name="pix_span")      # y, xe and constants
-    pv = [Signal(k, name=f"pix_v{c}") for c in range(RASTER_CHANNELS)]
+    px = Signal(cfg.x_width, name="pix_x", reset_less=True)
+    pspan = Signal(span_layout, name="pix_span", reset_less=True)   # y, xe and constants
+    pv = [Signal(k, name=f"pix_v{c}", reset_less=True) for c in range(RASTER_CHANNELS)]
     skid_valid = Signal(name="out_skid_valid")
-    skid = Signal(fragment_layout(cfg), name="out_skid")
+    skid = Signal(fragment_layout(cfg), name="out_skid", reset_less=True)
 
     # -- the handshakes -----------------------------------------------------
     emit = pvalid & ~skid_valid

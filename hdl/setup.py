@@ -84,14 +84,23 @@ def record_layout(cfg):
     })
 
 
-def _carry(stage, view, cycles, *, name):
+def _carry(stage, view, cycles, *, name, control=False):
     """A struct view delayed by ``cycles`` steps, still a view."""
-    return view.shape()(stage.delay(view.as_value(), cycles, name=name))
+    return view.shape()(stage.delay(view.as_value(), cycles, name=name, control=control))
 
 
-def _bundle(stage, layout, fields, *, name):
-    """Register ``fields`` (a dict) as one struct of ``layout``."""
-    sig = Signal(layout, name=name)
+def _carry_lane(stage, lane, side, keep, cycles, *, step):
+    """A lane's views ``cycles`` steps on: its lane (a valid bit, so reset),
+    side and keep."""
+    return (_carry(stage, lane, cycles, name=f"{step}_lane", control=True),
+            _carry(stage, side, cycles, name=f"{step}_side"),
+            _carry(stage, keep, cycles, name=f"{step}_keep"))
+
+
+def _bundle(stage, layout, fields, *, name, control=False):
+    """Register ``fields`` (a dict) as one struct of ``layout`` (data unless
+    ``control``, see :class:`~hshade.hdl.pipeline.Stage`)."""
+    sig = Signal(layout, name=name, reset_less=not control)
     with stage.m.If(stage.advance):
         stage.m.d.sync += [sig[k].eq(v) for k, v in fields.items()]
     return sig
@@ -220,7 +229,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
                                  name=f"t0_before{j}{k}")
               for j in range(3) for k in range(3) if j < k}
     tag0 = tstage.reg(tri.tag, name="t0_tag")
-    valid = tstage.reg(tri_in.valid, name="t0_valid")
+    valid = tstage.reg(tri_in.valid, name="t0_valid", control=True)
 
     # 1: sorted by y
     def is_before(j, k):
@@ -231,7 +240,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
         pick = Mux(ranks[0] == k, raw0[0], Mux(ranks[1] == k, raw0[1], raw0[2]))
         srt.append(tstage.reg(pick, name=f"t1_v{k}", shape=VERTEX))
     tag1 = tstage.reg(tag0, name="t1_tag")
-    valid = tstage.reg(valid, name="t1_valid")
+    valid = tstage.reg(valid, name="t1_valid", control=True)
     v0, v1, v2 = srt
 
     # 2: differences, rows, bounding box; each vertex's channel values
@@ -257,7 +266,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
             m.d.sync += vals2[0][k].eq(Cat(v.z, Const(0, 1)).as_signed())
             m.d.sync += [vals2[1 + a][k].eq(v.attr[a]) for a in range(RASTER_ATTRS)]
     tag2 = tstage.reg(tag1, name="t2_tag")
-    valid = tstage.reg(valid, name="t2_valid")
+    valid = tstage.reg(valid, name="t2_valid", control=True)
 
     # 3: area products; the switch row; the edges' visibility and the rows
     # they skip above the viewport
@@ -281,7 +290,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
         return [_carry(tstage, v, 1, name=f"t{n}_{k}") for k, v in enumerate(views)]
     geo3, vals3 = carry_t(3, [geo2, vals2])
     tag3 = tstage.reg(tag2, name="t3_tag")
-    valid = tstage.reg(valid, name="t3_valid")
+    valid = tstage.reg(valid, name="t3_valid", control=True)
 
     # 4: the area, its sign
     area = p1 - p2
@@ -292,7 +301,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     geo4, vals4, *edges4 = carry_t(4, [geo3, vals3] + edges3)
     y_switch4 = tstage.reg(y_switch3, name="t4_yswitch")
     tag4 = tstage.reg(tag3, name="t4_tag")
-    valid = tstage.reg(valid, name="t4_valid")
+    valid = tstage.reg(valid, name="t4_valid", control=True)
 
     # 5: the leading one of |area|
     mag = Mux(area4 < 0, narea4, area4)[:mag_width]
@@ -303,7 +312,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     geo5, vals5, *edges5 = carry_t(5, [geo4, vals4] + edges4)
     y_switch5 = tstage.reg(y_switch4, name="t5_yswitch")
     tag5 = tstage.reg(tag4, name="t5_tag")
-    valid = tstage.reg(valid, name="t5_valid")
+    valid = tstage.reg(valid, name="t5_valid", control=True)
 
     # 6: |area| normalized to AREA_NORM_BITS bits (truncated), and its shift
     top = mag_width - 1
@@ -315,7 +324,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     geo6, vals6, *edges6 = carry_t(6, [geo5, vals5] + edges5)
     y_switch6 = tstage.reg(y_switch5, name="t6_yswitch")
     tag6 = tstage.reg(tag5, name="t6_tag")
-    valid6 = tstage.reg(valid, name="t6_valid")
+    valid6 = tstage.reg(valid, name="t6_valid", control=True)
 
     # -- the serializer: RASTER_LANES lanes per triangle ------------------
     lane = Signal(range(RASTER_LANES), name="lane")
@@ -356,7 +365,8 @@ def setup_logic(m, cfg, tri_in, rec_out):
     side_layout = UnionLayout({"edge": edge_side, "tri0": tri0_layout, "tri7": tri7_layout})
     lane_layout = StructLayout({"valid": 1, "lane": range(RASTER_LANES)})
 
-    lane0 = _bundle(lstage, lane_layout, {"valid": issue, "lane": lane}, name="l0_lane")
+    lane0 = _bundle(lstage, lane_layout, {"valid": issue, "lane": lane}, name="l0_lane",
+                    control=True)
     op0 = _bundle(lstage, StructLayout({
         "xt": SCREEN.shape, "dx": delta, "dy": unsigned(SCREEN.width), "vis": 1,
         "skip": unsigned(SCREEN.width), "jump": 1, "area_n": unsigned(cfg.AREA_NORM_BITS),
@@ -400,7 +410,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     }), {"a": c0.a, "lt01": a0 < a1, "lt02": a0 < a2, "lt12": a1 < a2,
          "da1": a1 - a0, "da2": a2 - a0, "u": c0.u, "v": c0.v,
          "axis": c0.axis, "flip": c0.flip}, name="l1_chan")
-    lane1 = _carry(lstage, lane0, 1, name="l1_lane")
+    lane1 = _carry(lstage, lane0, 1, name="l1_lane", control=True)
 
     # 2: the divider's dividend: dx (lanes 1..3), m = skip dx + floor((dx -
     # dy - 1) / 2) (lanes 4..6; 0 for an edge with no visible row, whose
@@ -431,7 +441,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     keep2 = _bundle(lstage, StructLayout({"a0": chan_s, "ext": chan_s, "axis": 1}),
                     {"a0": b0, "ext": Mux(chan1.axis, largest, smallest), "axis": chan1.axis},
                     name="l2_keep")
-    lane2 = _carry(lstage, lane1, 1, name="l2_lane")
+    lane2 = _carry(lstage, lane1, 1, name="l2_lane", control=True)
 
     # 3: the divider's operands, registered: 2^23 / area_n (lane 0),
     # |dx| / dy or |m| / dy (lanes 1..6); the gradient's numerator
@@ -450,7 +460,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     numer = lstage.delay(numer, dl, name="l_numer")
     keep = _carry(lstage, keep2, dl + 1, name="l_keep")
     side = _carry(lstage, side2, dl + 1, name="l_side")
-    lanes = _carry(lstage, lane2, dl + 1, name="l_lane")
+    lanes = _carry(lstage, lane2, dl + 1, name="l_lane", control=True)
 
     # S + 1: the quotient rounded to an integer, signed; lane 0's reciprocal
     # caught for the lanes that follow (2^18 held as 2^17 with one more shift)
@@ -467,8 +477,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
             gshift.eq(cfg.grad_shift_base + side.tri0.ashift - over),
         ]
     numer_s1 = lstage.reg(numer, name="s1_numer")
-    lane_s1, side_s1, keep_s1 = (_carry(lstage, v, 1, name=f"s1_{n}") for v, n in
-                                 ((lanes, "lane"), (side, "side"), (keep, "keep")))
+    lane_s1, side_s1, keep_s1 = _carry_lane(lstage, lanes, side, keep, 1, step="s1")
 
     # S + 2: the correction's product; the gradient's product, in two halves
     # of the numerator (two 18 x 18 multipliers)
@@ -479,8 +488,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     plo_s2 = lstage.reg(numer_s1[:split] * recip, name="s2_plo")
     phi_s2 = lstage.reg(numer_s1[split:].as_signed() * recip, name="s2_phi")
     gshift_s2 = lstage.reg(gshift, name="s2_gshift")
-    lane_s2, side_s2, keep_s2 = (_carry(lstage, v, 1, name=f"s2_{n}") for v, n in
-                                 ((lane_s1, "lane"), (side_s1, "side"), (keep_s1, "keep")))
+    lane_s2, side_s2, keep_s2 = _carry_lane(lstage, lane_s1, side_s1, keep_s1, 1, step="s2")
 
     # S + 3: the remainder; the gradient's product and its rounding
     corr = signed(EDGE_X.width + 1)
@@ -489,8 +497,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     half = Const(1) << (gshift_s2 - 1)[:unsigned_width(cfg.grad_shift_max)]
     round_s3 = lstage.reg((phi_s2 << split) + plo_s2 + half, name="s3_round")
     gshift_s3 = lstage.reg(gshift_s2, name="s3_gshift")
-    lane_s3, side_s3, keep_s3 = (_carry(lstage, v, 1, name=f"s3_{n}") for v, n in
-                                 ((lane_s2, "lane"), (side_s2, "side"), (keep_s2, "keep")))
+    lane_s3, side_s3, keep_s3 = _carry_lane(lstage, lane_s2, side_s2, keep_s2, 1, step="s3")
 
     # S + 4: the correction to the exact floor; the gradient, modulo
     # 2^(K + 1); lane 0's x0 and w caught for the lanes that follow
@@ -502,8 +509,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     xw = Signal(xw_layout, name="s4_xw")
     with m.If(l_adv & lane_s3.valid & (lane_s3.lane == 0)):
         m.d.sync += [xw.nx0.eq(-side_s3.tri0.x0), xw.w.eq(side_s3.tri0.w)]
-    lane_s4, side_s4, keep_s4 = (_carry(lstage, v, 1, name=f"s4_{n}") for v, n in
-                                 ((lane_s3, "lane"), (side_s3, "side"), (keep_s3, "keep")))
+    lane_s4, side_s4, keep_s4 = _carry_lane(lstage, lane_s3, side_s3, keep_s3, 1, step="s4")
 
     # S + 5: the edge's step (lanes 1..3) or start (lanes 4..6)
     ed = side_s4.edge
@@ -538,8 +544,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     base_s6 = lstage.reg(base_s5, name="s6_base")
     share_s7 = lstage.reg(sum_mod([base_s6] + pairs, k_width), name="s7_share")
     grad_s7 = lstage.delay(grad_s4, 3, name="s7_grad")
-    lane_s7, side_s7, keep_s7 = (_carry(lstage, v, 3, name=f"s7_{n}") for v, n in
-                                 ((lane_s4, "lane"), (side_s4, "side"), (keep_s4, "keep")))
+    lane_s7, side_s7, keep_s7 = _carry_lane(lstage, lane_s4, side_s4, keep_s4, 3, step="s7")
     eres_s7 = _carry(lstage, eres_s5, 2, name="s7_edge")
 
     # -- gather the lanes into the record register ----------------------
