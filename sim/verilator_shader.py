@@ -14,7 +14,6 @@ import os
 import pathlib
 import subprocess
 import tempfile
-import time
 
 from ..formats import DepthConfig
 from ..hdl.depth import frame_layout
@@ -177,11 +176,9 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
     # reader, and that wait would count in the driver's clock
     try:
         with tempfile.TemporaryFile("w+") as out:
-            start = time.perf_counter()
             proc = subprocess.run([str(exe), path, str(int(stall * 65536)), str(seed),
                                    str(max_cycles)], stdout=out, stderr=subprocess.PIPE,
                                   text=True)
-            seconds = time.perf_counter() - start
             out.seek(0)
             events = out.read()
     finally:
@@ -189,7 +186,7 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
     if proc.returncode != 0:
         raise RuntimeError(f"verilated shading module failed ({proc.returncode}): "
                            f"{events[-200:]}{proc.stderr[-500:]}")
-    run = ShaderRun(seconds=seconds)        # until the driver reports its own time
+    run = ShaderRun()
     frag = unpacker(fragment_out_layout(width, height))
     frame = unpacker(frame_layout(DepthConfig(width=width, height=height)))
     masks = {k: (1 << port_map[k][1]) - 1 for k in ("frag__payload", "frame__payload", "status")}
