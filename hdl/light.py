@@ -10,24 +10,25 @@ The unit is a global-stall pipeline: every register loads on one enable,
 ``advance`` after a normal is accepted (``docs/light.md`` has the full
 schedule):
 
-- depth 0: six multiplications N_k * L_k and N_k * H_k (the *dot phase*);
-- depth 1: two 3-input additions, the exact L.N and N.H;
-- depth 2: rounding and clamping to DOT; the flags back-facing (L.N <= 0)
+- depth 0: the operands of six multiplications N_k * L_k and N_k * H_k
+  into registers (the *dot phase*); depth 1: the products;
+- depth 2: two 3-input additions, the exact L.N and N.H;
+- depth 3: rounding and clamping to DOT; the flags back-facing (L.N <= 0)
   and highlight (N.H > T);
-- depth 3 on: the power unit, (N.H)^n = 2^(n log2 N.H); with ``normalize``
+- depth 4 on: the power unit, (N.H)^n = 2^(n log2 N.H); with ``normalize``
   the logs of L.N, N.H and N.N, 2 log2(x / |N|) = 2 log2 x - log2 N.N, the
   scaling by n and two antilogs;
-- depth C (odd): six multiplications diffuse_c * d and specular_c * s (the
-  *colour phase*);
-- depth C + 1: three 3-input additions ambient + diffuse + specular;
-- depth C + 2: rounding off the guard bits, saturation; C + 3: the output.
+- depth C (odd): the operands of six multiplications diffuse_c * d and
+  specular_c * s (the *colour phase*); C + 1: the products;
+- depth C + 2: three 3-input additions ambient + diffuse + specular;
+- depth C + 3: rounding off the guard bits, saturation; C + 4: the output.
 
 Sharing: a phase bit toggles on every step and a normal is accepted only on
 phase 0, so every item in flight sits at a depth of the parity of the phase.
 The item at depth 0 (dot phase) and the item at depth C (colour phase, C
 odd) are then never there on the same step: the six multipliers take the
-dot operands on phase 0 and the colour operands on phase 1, and one product
-register serves both consumers (depths 1 and C + 1). With ``normalize`` the
+dot operands on phase 0 and the colour operands on phase 1, and one set of
+operand and product registers serves both consumers (depths 2 and C + 2). With ``normalize`` the
 same parity rule lets one log2 take N.H and, a step later, N.N; one exp2
 the diffuse and then the specular log; one squarer y^2 and then z^2.
 """
@@ -46,7 +47,7 @@ from .pipeline import Stage
 from .power import POWER_LATENCY, SCALE_LOG_LATENCY, power_datapath, scale_log
 
 
-__all__ = ["CONFIG_LAYOUT", "DOT_STEPS", "terms_depth", "colour_depth", "LightUnit"]
+__all__ = ["CONFIG_LAYOUT", "MULTIPLY_STEPS", "DOT_STEPS", "terms_depth", "colour_depth", "LightUnit"]
 
 #: The ``config`` port: L and H (NORMAL, unit length), the per-channel
 #: coefficients ambient = Ia*ka, diffuse = Il*kd, specular = Il*ks (COEF),
@@ -61,8 +62,11 @@ CONFIG_LAYOUT = StructLayout({
     "threshold": DOT.shape,
 })
 
+#: Steps of a multiplication: the operand registers, the product register.
+MULTIPLY_STEPS = 2
+
 #: Depth of the clamped dot products: products, sums, round and clamp.
-DOT_STEPS = 3
+DOT_STEPS = MULTIPLY_STEPS + 2
 
 
 def terms_depth(*, normalize, shared):
@@ -157,7 +161,7 @@ class LightUnit(wiring.Component):
     @property
     def latency(self):
         """Cycles from an accepted normal to its output, with no stall."""
-        return colour_depth(self.cfg.normalize) + 3
+        return colour_depth(self.cfg.normalize) + MULTIPLY_STEPS + 2
 
     @property
     def initiation_interval(self):
@@ -172,31 +176,32 @@ class LightUnit(wiring.Component):
 
         Shared: six multipliers whose operands are selected by ``phase``
         (0: dot, 1: colour) and one product register for both. Per cycle:
-        six of each.
+        six of each. Either way the operands are registered first, so that a
+        multiplier (a DSP block) runs from register to register: the
+        products are ready two steps after the operands.
         """
+        def product(a, b, name, shape=None):
+            a = stage.reg(a, name=f"{name}_a", shape=shape)
+            b = stage.reg(b, name=f"{name}_b", shape=shape)
+            return stage.reg(a * b, name=f"{name}_prod")
+
         if self.cfg.per_cycle:
-            dot = [stage.reg(a * b, name=f"dot_prod{k}") for k, (a, b) in enumerate(dot_ops)]
-            col = [stage.reg(a * b, name=f"colour_prod{k}")
-                   for k, (a, b) in enumerate(colour_ops)]
-            return dot, col
-        width = self.cfg.product_width
-        shared = []
-        for k, ((da, db), (ca, cb)) in enumerate(zip(dot_ops, colour_ops)):
-            a = Signal(signed(width), name=f"mul{k}_a")
-            b = Signal(signed(width), name=f"mul{k}_b")
-            m.d.comb += [a.eq(Mux(phase, ca, da)), b.eq(Mux(phase, cb, db))]
-            shared.append(stage.reg(a * b, name=f"mul{k}_prod"))
+            return ([product(a, b, f"dot{k}") for k, (a, b) in enumerate(dot_ops)],
+                    [product(a, b, f"colour{k}") for k, (a, b) in enumerate(colour_ops)])
+        shape = signed(self.cfg.product_width)
+        shared = [product(Mux(phase, ca, da), Mux(phase, cb, db), f"mul{k}", shape)
+                  for k, ((da, db), (ca, cb)) in enumerate(zip(dot_ops, colour_ops))]
         return shared, shared
 
     def _plain_terms(self, stage, ln, nh):
-        """From the sums at depth 2: the diffuse and specular terms (DOT) at
-        ``terms_depth``."""
+        """From the sums at depth ``DOT_STEPS - 1``: the diffuse and specular
+        terms (DOT) at ``terms_depth``."""
         cfg = self.cfg
         ln_dot = stage.reg(_round_clamp(ln, cfg.dot_round_bits, DOT.raw_max), name="ln_dot",
                            shape=DOT.shape)
         nh_dot = stage.reg(_round_clamp(nh, cfg.dot_round_bits, DOT.raw_max), name="nh_dot",
                            shape=DOT.shape)
-        # depth 3: the power unit
+        # depth DOT_STEPS: the power unit
         spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow")
         return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
 
@@ -204,7 +209,7 @@ class LightUnit(wiring.Component):
         return _round_clamp(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
 
     def _normalized_terms(self, m, stage, phase, normal, ln, nh):
-        """From the normal (depth 0) and the sums (depth 2): the normalized
+        """From the normal (depth 0) and the sums (depth ``DOT_STEPS - 1``): the normalized
         diffuse and specular terms (DOT) at ``terms_depth``.
 
         ``lane(a, b, depth_a)`` selects ``a`` on the steps where the item at
@@ -218,19 +223,24 @@ class LightUnit(wiring.Component):
             m.d.comb += sel.eq(Mux(phase if depth_a % 2 else ~phase, a, b))
             return sel
 
-        # N.N: three squarers, or two: x^2, and y^2 then z^2 a step later
+        # N.N: three squarers, or two: x^2, and y^2 then z^2 a step later;
+        # like the shared multipliers, each squares a register
+        x1 = stage.reg(normal[0], name="normal_x1")
         if shared:
             z1 = stage.reg(normal[2], name="normal_z1")
-            yz = lane(normal[1], z1, 0, "square_yz_in", NORMAL.shape)
-            sq_x = stage.delay(normal[0] * normal[0], 2, name="square_x")
-            sq_yz = stage.reg(yz * yz, name="square_yz")                   # y^2 at depth 1
+            # y of the item at depth 1, or z of the one at depth 2
+            yz = stage.reg(lane(normal[1], z1, 0, "square_yz_in", NORMAL.shape),
+                           name="square_yz_op")
+            sq_x = stage.delay(x1 * x1, 2, name="square_x")
+            sq_yz = stage.reg(yz * yz, name="square_yz")                   # y^2 at depth 2
             sq_y = stage.reg(sq_yz, name="square_y2")
-            squares = [sq_x, sq_y, sq_yz]                                  # all at depth 2
+            squares = [sq_x, sq_y, sq_yz]                                  # all at depth 3
         else:
-            squares = [stage.reg(normal[k] * normal[k], name=f"square{k}") for k in range(3)]
+            n1 = [x1] + [stage.reg(normal[k], name=f"normal{k}_1") for k in (1, 2)]
+            squares = [stage.reg(n1[k] * n1[k], name=f"square{k}") for k in range(3)]
         nn = stage.reg(squares[0] + squares[1] + squares[2], name="nn_sum",
-                       shape=unsigned(DOT_SUM.width - 1))                 # depth 2 + shared
-        # log2 of L.N, N.H (depth 3) and N.N (depth 3 + shared)
+                       shape=unsigned(DOT_SUM.width - 1))       # depth DOT_STEPS - 1 + shared
+        # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
         w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
         log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
         if shared:
@@ -302,17 +312,17 @@ class LightUnit(wiring.Component):
         coef = [Signal(COEF.shape, name=f"colour{k}_coef") for k in range(6)]
         term = [Signal(DOT.shape, name=f"colour{k}_term") for k in range(6)]
 
-        # depth 0: the six multiplications of the inner products
+        # depth 0: the six multiplications of the inner products (products at 2)
         normal = self.i.payload.normal
         dot_ops = ([(normal[k], config.light[k]) for k in range(3)]
                    + [(normal[k], config.half[k]) for k in range(3)])
         dot_p, col_p = self._multipliers(m, stage, phase, dot_ops, list(zip(coef, term)))
 
-        # depth 1: two 3-input additions, exact
+        # depth 2: two 3-input additions, exact
         ln = stage.reg(dot_p[0] + dot_p[1] + dot_p[2], name="ln_sum", shape=DOT_SUM.shape)
         nh = stage.reg(dot_p[3] + dot_p[4] + dot_p[5], name="nh_sum", shape=DOT_SUM.shape)
 
-        # depth 2: the flags, and the diffuse and specular terms from there
+        # depth 3: the flags, and the diffuse and specular terms from there
         back = stage.reg(ln <= 0, name="back")
         highlight = stage.reg(nh > (config.threshold << cfg.dot_round_bits), name="highlight")
         if cfg.normalize:
@@ -326,18 +336,18 @@ class LightUnit(wiring.Component):
         back = stage.delay(back, c_depth - DOT_STEPS, name="back")
         spec = Mux(back, 0, spec)        # back-facing: no specular term
 
-        # depth C: the colour phase's six multiplications
+        # depth C: the colour phase's six multiplications (products at C + 2)
         for k in range(3):
             m.d.comb += [coef[k].eq(config.diffuse[k]), term[k].eq(diffuse),
                          coef[3 + k].eq(config.specular[k]), term[3 + k].eq(spec)]
 
-        # depth C + 1: three 3-input additions, exact
+        # depth C + 2: three 3-input additions, exact
         width = COEF.width + DOT.width
         amb_shift = COLOR_SUM.frac_bits - COEF.frac_bits
         sums = [stage.reg((config.ambient[k] << amb_shift) + col_p[k][:width]
                           + col_p[3 + k][:width], name=f"colour{k}_sum", shape=COLOR_SUM.shape)
                 for k in range(3)]
-        # depth C + 2: round off the guard bits, saturate
+        # depth C + 3: round off the guard bits, saturate
         rgb = []
         for k, total in enumerate(sums):
             rgb.append(stage.reg(_round_clamp(total, cfg.out_round_bits, INTENSITY.raw_max),
