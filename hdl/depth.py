@@ -25,6 +25,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..formats import DepthConfig, SCREEN_DEPTH, INTENSITY
+from .pipeline import payload_register
 
 
 __all__ = ["DepthCommand", "depth_in_layout", "depth_out_layout", "frame_layout", "DepthUnit"]
@@ -120,18 +121,21 @@ class DepthUnit(wiring.Component):
         take = self.i.valid & self.i.ready
         m.d.comb += self.i.ready.eq(adv & (mode == _Mode.RUN) & ~self.cmd.valid)
         a_valid, b_valid = Signal(name="read_valid"), Signal(name="test_valid")
-        a, b = Signal(depth_in_layout(cfg), name="read_frag"), Signal(depth_in_layout(cfg),
-                                                                      name="test_frag")
-        a_addr, b_addr = Signal(range(size), name="read_addr"), Signal(range(size), name="test_addr")
-        a_inside, b_inside = Signal(name="read_inside"), Signal(name="test_inside")
+        # the fragments' registers are data, without reset (hdl.pipeline.Stage)
+        data = dict(reset_less=True)
+        a, b = (Signal(depth_in_layout(cfg), name="read_frag", **data),
+                Signal(depth_in_layout(cfg), name="test_frag", **data))
+        a_addr, b_addr = (Signal(range(size), name="read_addr", **data),
+                          Signal(range(size), name="test_addr", **data))
+        a_inside, b_inside = Signal(name="read_inside", **data), Signal(name="test_inside", **data)
         # the depth read, registered (the block RAM's output is slow)
-        old = Signal(SCREEN_DEPTH.shape, name="read_depth")
+        old = Signal(SCREEN_DEPTH.shape, name="read_depth", **data)
         # the writes of the two slots ahead of a fragment, which its read
         # missed (a command is taken with both stages empty, so after one
         # these are empty slots)
         fw = [Signal(StructLayout({"valid": 1, "addr": range(size), "z": SCREEN_DEPTH.shape}),
                      name=f"written{k}") for k in (1, 2)]
-        b_same = [Signal(name=f"test_same{k}") for k in (1, 2)]
+        b_same = [Signal(name=f"test_same{k}", **data) for k in (1, 2)]
 
         with m.If(adv):
             m.d.sync += [a_valid.eq(take), a.eq(frag), a_addr.eq(frag.y * cfg.width + frag.x),
@@ -145,7 +149,7 @@ class DepthUnit(wiring.Component):
         depth_now = Mux(forward1, fw[0].z, Mux(forward2, fw[1].z, old))
         passed = b_valid & b_inside & (b.z < depth_now)
         write = adv & passed
-        out = self.o.payload
+        out = payload_register(m, self.o.payload, name="out")
         with m.If(adv):
             m.d.sync += [self.o.valid.eq(b_valid), out.x.eq(b.x), out.y.eq(b.y), out.z.eq(b.z),
                          out.rgb.eq(b.rgb), out.passed.eq(passed),
@@ -157,8 +161,9 @@ class DepthUnit(wiring.Component):
         # -- commands --------------------------------------------------------
         f_adv = ~self.frame.valid | self.frame.ready
         r_valid, f_valid = Signal(name="frame_read_valid"), Signal(name="frame_valid")
-        r_xy, f_xy = Signal(xy_layout, name="frame_read_xy"), Signal(xy_layout, name="frame_xy")
-        rgb = Signal(24, name="frame_rgb")
+        r_xy, f_xy = (Signal(xy_layout, name="frame_read_xy", **data),
+                      Signal(xy_layout, name="frame_xy", **data))
+        rgb = Signal(24, name="frame_rgb", **data)
         m.d.comb += [self.frame.valid.eq(f_valid), self.frame.payload.x.eq(f_xy.x),
                      self.frame.payload.y.eq(f_xy.y), self.frame.payload.z.eq(old),
                      self.frame.payload.rgb.as_value().eq(rgb),

@@ -19,7 +19,16 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 
-__all__ = ["Stage", "StreamPipeline"]
+__all__ = ["Stage", "StreamPipeline", "payload_register"]
+
+
+def payload_register(m, payload, *, name):
+    """A register without reset that drives a port's ``payload``: the
+    port's own signal would reset, and a payload is data (see
+    :class:`Stage`). Assign the returned register, not the port."""
+    reg = Signal(payload.shape(), name=name, reset_less=True)
+    m.d.comb += payload.eq(reg)
+    return reg
 
 
 class Stage:
@@ -29,7 +38,10 @@ class Stage:
     do not reset (their value means nothing until the valid bit beside them
     says so), and only the valid bits do, which keeps the reset's fan-out
     small and the simulated model lean. ``tests/test_shader.py::
-    test_reset_mid_frame`` fails for a valid bit left without reset.
+    test_reset_mid_frame`` fails for a valid bit of the shading module left
+    without reset (the walker's ``pix_valid``, for one: three of its four
+    cases). It does not reach :class:`StreamPipeline`, whose valid chain
+    only the stand-alone arithmetic units use.
 
     Parameters
     ----------

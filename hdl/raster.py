@@ -36,6 +36,7 @@ from amaranth.lib.data import StructLayout, ArrayLayout
 from amaranth.lib.wiring import In, Out
 
 from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
+from .pipeline import payload_register
 from .setup import (EDGE, SETUP_LATENCY, groups, mul_terms, record_layout, setup_logic,
                     sum_mod, triangle_layout)
 
@@ -254,6 +255,7 @@ def walker_logic(m, cfg, rec_in, frag_out):
 
     # -- 6: output, with a skid register -------------------------------------
     new = Signal(fragment_layout(cfg), name="out_new")
+    out = payload_register(m, frag_out.payload, name="out")
     outs = []
     for c in range(RASTER_CHANNELS):
         rounded = pv[c].as_signed() >> cfg.attr_frac
@@ -263,14 +265,14 @@ def walker_logic(m, cfg, rec_in, frag_out):
     m.d.comb += [new.attr[a].eq(outs[1 + a]) for a in range(RASTER_ATTRS)]
     with m.If(taken):
         with m.If(skid_valid):
-            m.d.sync += frag_out.payload.eq(skid)
+            m.d.sync += out.eq(skid)
         with m.Elif(emit):
-            m.d.sync += frag_out.payload.eq(new)
+            m.d.sync += out.eq(new)
         with m.Else():
             m.d.sync += frag_out.valid.eq(0)
     with m.Elif(emit):
         with m.If(~frag_out.valid):
-            m.d.sync += [frag_out.payload.eq(new), frag_out.valid.eq(1)]
+            m.d.sync += [out.eq(new), frag_out.valid.eq(1)]
         with m.Else():
             m.d.sync += skid.eq(new)
 

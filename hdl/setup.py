@@ -35,7 +35,7 @@ from amaranth.lib.wiring import In, Out
 from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
                        RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
 from .divider import DIVIDER_LATENCY, divider_datapath
-from .pipeline import Stage
+from .pipeline import Stage, payload_register
 
 
 __all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
@@ -260,7 +260,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
                  | ((x0 >= cfg.width) & (x1 >= cfg.width) & (x2 >= cfg.width)),
     }, name="t2_geo")
     vals_layout = ArrayLayout(ArrayLayout(chan_s, 3), RASTER_CHANNELS)
-    vals2 = Signal(vals_layout, name="t2_vals")
+    vals2 = Signal(vals_layout, name="t2_vals", reset_less=True)
     with m.If(t_adv):
         for k, v in enumerate(srt):
             m.d.sync += vals2[0][k].eq(Cat(v.z, Const(0, 1)).as_signed())
@@ -416,7 +416,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # dy - 1) / 2) (lanes 4..6; 0 for an edge with no visible row, whose
     # skip may reach past it); lanes 0 and 7 carry the triangle's own fields
     # instead. The numerator's products.
-    side2 = Signal(side_layout, name="l2_side")
+    side2 = Signal(side_layout, name="l2_side", reset_less=True)
     with m.If(l_adv):
         with m.Switch(lane1.lane):
             with m.Case(0):
@@ -468,8 +468,9 @@ def setup_logic(m, cfg, tri_in, rec_out):
     rounded_q = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
     approx_s1 = lstage.reg(Mux(side.edge.num < 0, -rounded_q, rounded_q), name="s1_approx",
                            shape=signed(EDGE_X.width))
-    recip = Signal(cfg.RECIP_WIDTH, name="s1_recip")
-    gshift = Signal(range(cfg.grad_shift_min, cfg.grad_shift_max + 1), name="s1_gshift")
+    recip = Signal(cfg.RECIP_WIDTH, name="s1_recip", reset_less=True)
+    gshift = Signal(range(cfg.grad_shift_min, cfg.grad_shift_max + 1), name="s1_gshift",
+                    reset_less=True)
     over = quot[cfg.RECIP_WIDTH]
     with m.If(l_adv & lanes.valid & (lanes.lane == 0)):
         m.d.sync += [
@@ -506,7 +507,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     rem_s4 = lstage.reg(rr, name="s4_rem", shape=unsigned(SCREEN.width))
     grad_s4 = lstage.reg((round_s3 >> gshift_s3)[:k_width + 1], name="s4_grad")
     xw_layout = StructLayout({"nx0": signed(SCREEN.width + 1), "w": unsigned(SCREEN.width)})
-    xw = Signal(xw_layout, name="s4_xw")
+    xw = Signal(xw_layout, name="s4_xw", reset_less=True)
     with m.If(l_adv & lane_s3.valid & (lane_s3.lane == 0)):
         m.d.sync += [xw.nx0.eq(-side_s3.tri0.x0), xw.w.eq(side_s3.tri0.w)]
     lane_s4, side_s4, keep_s4 = _carry_lane(lstage, lane_s3, side_s3, keep_s3, 1, step="s4")
@@ -518,7 +519,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
                               "den": EDGE_TERM.shape}),
         "start": StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape}),
     })
-    eres_s5 = Signal(eres_layout, name="s5_edge")
+    eres_s5 = Signal(eres_layout, name="s5_edge", reset_less=True)
     with m.If(l_adv):
         with m.If(~ed.vis):
             m.d.sync += eres_s5.eq(0)
@@ -550,9 +551,10 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # -- gather the lanes into the record register ----------------------
     # The record register is written lane by lane; the lanes advance only
     # when it is free or being taken, so a waiting record never changes.
-    rec = rec_out.payload
+    rec = payload_register(m, rec_out.payload, name="rec")
     m.d.comb += l_adv.eq(~rec_out.valid | rec_out.ready)
-    gx_low = Signal(RASTER_CHANNELS, name="rec_gxlow")     # bit 0 of each x gradient
+    gx_low = Signal(RASTER_CHANNELS, name="rec_gxlow",     # bit 0 of each x gradient
+                    reset_less=True)
     arrive = l_adv & lane_s7.valid
     ln = lane_s7.lane
     with m.If(arrive):

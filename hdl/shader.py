@@ -62,7 +62,7 @@ STATUS_LAYOUT = StructLayout({
     "polygons": 32,          # triangles taken
     "phong_polygons": 32,    # of which shaded Phong
     "fragments": 32,         # fragments written (passed the depth test) since a clear
-    "cycles": 32,            # cycles with something in the pipeline
+    "cycles": 32,            # cycles with "busy" high (each busy spell: the work, +1)
 })
 
 
@@ -163,20 +163,28 @@ class ShadingModule(wiring.Component):
         light_inside = Signal(range(light.latency + 2), name="pixel_light_inside")
         m.d.sync += light_inside.eq(light_inside + (light.i.valid & light.i.ready)
                                     - (light.o.valid & light.o.ready))
+        inside = Signal(name="pipeline_inside")
+        m.d.comb += inside.eq(vertex.busy | raster.busy | raster_skid.busy | (light_inside != 0)
+                              | lit_skid.busy | poly_fifo.r_rdy
+                              | depth.busy | self.frame.valid)
+        # ``busy`` is that OR over every block, registered: the command
+        # decoder's ready and the config register's enable hang on it, and
+        # combinational it was the module's critical path. A command that
+        # brings work in is inside on the next cycle, so the register takes
+        # it in too: busy is high on every cycle with work inside, and low
+        # one cycle after the last.
+        cmd = self.cmd.payload
+        is_tri = cmd.op == Op.TRIANGLE
+        is_buffer_op = (cmd.op == Op.CLEAR) | (cmd.op == Op.READ_OUT)
         busy = Signal(name="pipeline_busy")
-        m.d.comb += busy.eq(vertex.busy | raster.busy | raster_skid.busy | (light_inside != 0)
-                            | lit_skid.busy | poly_fifo.r_rdy
-                            | depth.busy | self.frame.valid)
+        m.d.sync += busy.eq(inside | (self.cmd.valid & self.cmd.ready & (is_tri | is_buffer_op)))
         m.d.comb += status.busy.eq(busy)
         with m.If(busy):
             m.d.sync += status.cycles.eq(status.cycles + 1)
 
         # -- command decoder
-        cmd = self.cmd.payload
         tri = cmd.body.triangle
         poly = Signal(POLY_ID_WIDTH, name="next_poly")
-        is_tri = cmd.op == Op.TRIANGLE
-        is_buffer_op = (cmd.op == Op.CLEAR) | (cmd.op == Op.READ_OUT)
         m.d.comb += [
             vertex.i.payload.v.eq(tri.v),
             vertex.i.payload.face.eq(tri.face),

@@ -12,6 +12,8 @@ from amaranth.hdl import Module, Mux, Signal
 from amaranth.lib import wiring, stream
 from amaranth.lib.wiring import In, Out
 
+from .pipeline import payload_register
+
 
 __all__ = ["SkidBuffer"]
 
@@ -51,12 +53,14 @@ class SkidBuffer(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         held = Signal(name="skid_valid")
-        skid = Signal(self.shape, name="skid")
+        # the payload registers are data: no reset (see hdl.pipeline.Stage)
+        skid = Signal(self.shape, name="skid", reset_less=True)
+        out = payload_register(m, self.o.payload, name="out")
         m.d.comb += [self.i.ready.eq(~held), self.busy.eq(self.o.valid | held)]
         with m.If(~self.o.valid | self.o.ready):
             # the output loads: the waiting item first, else the input's
             m.d.sync += [self.o.valid.eq(held | self.i.valid),
-                         self.o.payload.eq(Mux(held, skid, self.i.payload)),
+                         out.eq(Mux(held, skid, self.i.payload)),
                          held.eq(0)]
         with m.Elif(self.i.valid & ~held):
             m.d.sync += [held.eq(1), skid.eq(self.i.payload)]

@@ -28,6 +28,7 @@ from amaranth.lib.wiring import In, Out
 from ..formats import INTENSITY
 from .layouts import Mode, TRIANGLE_LAYOUT, passes_of
 from .light import CONFIG_LAYOUT, LightUnit
+from .pipeline import payload_register
 
 
 __all__ = ["VertexStage", "VERTEX_OUT_LAYOUT"]
@@ -80,7 +81,7 @@ class VertexStage(wiring.Component):
         m.d.comb += light.setup.eq(self.setup)
 
         # -- sequencer: the current triangle's passes into the light unit
-        cur = Signal(TRIANGLE_LAYOUT, name="seq_tri")
+        cur = Signal(TRIANGLE_LAYOUT, name="seq_tri", reset_less=True)
         left = Signal(range(4), name="seq_passes_left")
         index = Signal(range(3), name="seq_index")
         take = Signal()
@@ -97,6 +98,7 @@ class VertexStage(wiring.Component):
         # that its selection is not in front of the light unit's multipliers
         flat = cur.mode == Mode.FLAT
         to_light = light.i
+        normal_out = payload_register(m, to_light.payload, name="light_in")
         push = (left != 0) & (~to_light.valid | to_light.ready)
         with m.If(to_light.valid & to_light.ready):
             m.d.sync += to_light.valid.eq(0)
@@ -105,14 +107,15 @@ class VertexStage(wiring.Component):
             for k in range(3):
                 vertex_normal = Mux(index == 0, cur.v[0].normal[k],
                                     Mux(index == 1, cur.v[1].normal[k], cur.v[2].normal[k]))
-                m.d.sync += to_light.payload.normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
+                m.d.sync += normal_out.normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
 
         # -- collector: results of the oldest waiting triangle
         head = Signal(TRIANGLE_LAYOUT, name="head_tri")
         m.d.comb += head.as_value().eq(fifo.r_data)
         need = passes_of(head.mode)
         got = Signal(range(4), name="head_results")
-        rgb = Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3), name="head_rgb")
+        rgb = Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3), name="head_rgb",
+                     reset_less=True)
         highlight = Signal(name="head_highlight")
         complete = fifo.r_rdy & (got == need)
         m.d.comb += light.o.ready.eq(fifo.r_rdy & (got != need))
@@ -127,6 +130,7 @@ class VertexStage(wiring.Component):
                     m.d.sync += rgb[k].eq(light.o.payload.rgb)
 
         # -- output register
+        out = payload_register(m, self.o.payload, name="out")
         emit = complete & (~self.o.valid | self.o.ready)
         m.d.comb += fifo.r_en.eq(emit)
         with m.If(self.o.valid & self.o.ready):
@@ -135,14 +139,14 @@ class VertexStage(wiring.Component):
             phong = (head.mode == Mode.PHONG) | ((head.mode == Mode.HTEST) & highlight)
             m.d.sync += [
                 self.o.valid.eq(1),
-                self.o.payload.tri.eq(head),
-                self.o.payload.phong.eq(phong),
+                out.tri.eq(head),
+                out.phong.eq(phong),
                 got.eq(0),
                 highlight.eq(0),
             ]
             for k in range(3):
                 # flat: the one pass's colour at every vertex
-                m.d.sync += self.o.payload.rgb[k].eq(Mux(head.mode == Mode.FLAT, rgb[0], rgb[k]))
+                m.d.sync += out.rgb[k].eq(Mux(head.mode == Mode.FLAT, rgb[0], rgb[k]))
 
         # triangles inside: taken and not yet handed on
         inside = Signal(range(self.fifo_depth + 2), name="inside")

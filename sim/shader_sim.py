@@ -10,13 +10,13 @@ import sys
 import time
 from dataclasses import dataclass, field
 
-from amaranth.hdl import Value
+from amaranth.hdl import ResetInserter, Signal, Value
 from amaranth.sim import Simulator
 
 from .harness import pack, unpack, CosimMismatch, _maybe_vcd
 
 
-__all__ = ["ShaderRun", "Xorshift", "run_shader", "polygon_report", "Progress"]
+__all__ = ["ShaderRun", "ResetPoint", "Xorshift", "run_shader", "polygon_report", "Progress"]
 
 
 @dataclass
@@ -72,78 +72,142 @@ class Progress:
             self.stream.write("\n")
 
 
+@dataclass(frozen=True)
+class ResetPoint:
+    """Where :func:`run_shader` resets the module in the middle of its run:
+    once ``fragments`` fragments have been taken, ``frag.ready`` is held low
+    for ``jam`` more cycles (so that every pipeline step fills up), then the
+    module is reset for one cycle and ``commands`` are run from the start."""
+    fragments: int
+    jam: int = 0
+    commands: tuple = ()
+
+    def __post_init__(self):
+        for name in ("fragments", "jam"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"ResetPoint: {name} must be a whole number >= 0, not {value!r}")
+        object.__setattr__(self, "commands", tuple(self.commands))
+
+
 def run_shader(dut, commands, *, stall=0.0, seed=0, n_fragments=None, max_cycles=None,
-               name="shader", vcd=None, progress=None):
+               name="shader", vcd=None, progress=None, reset=None):
     """Run ``commands`` through ``dut`` (a ShadingModule).
 
     The run ends when every command has been taken and the module is idle
     (``status.busy`` low, no fragment or frame word pending); ``n_fragments``
     (if given) is only used for the progress bar and the timeout, which is
     ``max_cycles`` (default: generous, from the command and fragment counts).
+
+    With ``reset`` (a :class:`ResetPoint`), ``dut`` gets a reset input and
+    ``commands`` run only until ``reset.fragments`` fragments have been
+    taken and ``reset.jam`` more cycles with ``frag.ready`` low have passed
+    (the stalls before are the same ``stall``/``seed`` stream as the rest of
+    the run); then ``cmd.valid`` drops, the module is reset for exactly one
+    cycle, must be idle right after, and ``reset.commands`` run from the
+    start as an ordinary run. The returned :class:`ShaderRun` then reports
+    only what happens after the reset: its fragments, frame words, commands
+    and Phong decisions, with cycles counted from the first cycle after the
+    reset; ``n_fragments`` is that part's count, and ``max_cycles`` bounds
+    each part (the first, plus the jam). If ``commands`` are done before the
+    reset point, that is a :class:`CosimMismatch`.
     """
     rng = Xorshift(seed)
     stall16 = int(stall * 65536)
     cmd_shape = dut.cmd.payload.shape()
     frag_shape = dut.frag.payload.shape()
     frame_shape = dut.frame.payload.shape()
-    raws = [pack(cmd_shape, c) for c in commands]
     expected = n_fragments if n_fragments is not None else 0
-    frame_words = sum(dut.width * dut.height for c in commands if c["op"] == 3)
-    if max_cycles is None:
-        max_cycles = int((2000 + 64 * len(commands) + 4 * expected + 2 * frame_words
-                          + 2 * dut.width * dut.height) / max(0.05, 1 - stall))
+
+    def limit(cmds, fragments):
+        if max_cycles is not None:
+            return max_cycles
+        frame_words = sum(dut.width * dut.height for c in cmds if c["op"] == 3)
+        return int((2000 + 64 * len(cmds) + 4 * fragments + 2 * frame_words
+                    + 2 * dut.width * dut.height) / max(0.05, 1 - stall))
+
+    after = commands if reset is None else reset.commands    # the part the run reports
+    before = 0 if reset is None else reset.fragments + len(commands)     # for the progress bar
     run = ShaderRun()
     cmd_payload = Value.cast(dut.cmd.payload)
     frag_payload = Value.cast(dut.frag.payload)
     frame_payload = Value.cast(dut.frame.payload)
-    bar = Progress(expected + len(commands), f"{name}") if progress else None
+    bar = Progress(before + expected + len(after), f"{name}") if progress else None
     vertex_out = dut.vertex.o      # watched for the per-polygon Phong decision
+    rst = Signal()
 
-    async def bench(ctx):
-        # hold reset low: the module starts idle
+    async def drive(ctx, cmds, record, timeout, label, stop=None, done=0):
+        """One part of the run: offer ``cmds`` and note what comes out in
+        ``record`` until the module is idle, or (``stop``, a ResetPoint) until
+        that point has passed; return the cycles it took. ``done`` is what the
+        progress bar counts from."""
+        raws = [pack(cmd_shape, c) for c in cmds]
         sent = 0
         cycle = 0
         held = None
-        ctx.set(dut.frame.ready, 1)
+        # the cycle the reset point's last fragment was taken (-1: at the start)
+        jammed = -1 if stop is not None and stop.fragments == 0 else None
         while True:
-            if cycle >= max_cycles:
-                raise CosimMismatch(f"{name}: timeout after {cycle} cycles with {sent} of "
-                                    f"{len(raws)} commands in, {len(run.fragments)} fragments out")
+            if cycle >= timeout:
+                raise CosimMismatch(f"{label}: timeout after {cycle} cycles with {sent} of "
+                                    f"{len(raws)} commands in, "
+                                    f"{len(record.fragments)} fragments out")
+            if jammed is not None and cycle - jammed > stop.jam:
+                return cycle
             offer = sent < len(raws)
             ctx.set(dut.cmd.valid, offer)
             if offer:
                 ctx.set(cmd_payload, raws[sent])
             f_valid = ctx.get(dut.frag.valid)
-            if (not offer and not f_valid and not ctx.get(dut.status.busy)
+            if (jammed is None and not offer and not f_valid and not ctx.get(dut.status.busy)
                     and not ctx.get(dut.frame.valid)):
-                break       # every command taken (at an earlier edge) and all done
-            ready = rng.draw16() >= stall16
+                if stop is not None:
+                    raise CosimMismatch(f"{label}: idle after {len(record.fragments)} "
+                                        f"fragments, so the reset point ({stop.fragments} "
+                                        f"fragments) was never reached")
+                return cycle    # every command taken (at an earlier edge) and all done
+            ready = rng.draw16() >= stall16 and jammed is None
             ctx.set(dut.frag.ready, ready)
             if held is not None and (not f_valid or ctx.get(frag_payload) != held):
-                raise CosimMismatch(f"{name}: cycle {cycle}: a stalled fragment changed")
+                raise CosimMismatch(f"{label}: cycle {cycle}: a stalled fragment changed")
             held = None
             if f_valid:
                 raw = ctx.get(frag_payload)
                 if ready:
-                    run.fragments.append(unpack(frag_shape, raw))
-                    run.frag_cycles.append(cycle)
+                    record.fragments.append(unpack(frag_shape, raw))
+                    record.frag_cycles.append(cycle)
+                    if stop is not None and len(record.fragments) == stop.fragments:
+                        jammed = cycle
                 else:
                     held = raw
             if ctx.get(dut.frame.valid):
-                run.frames.append(unpack(frame_shape, ctx.get(frame_payload)))
+                record.frames.append(unpack(frame_shape, ctx.get(frame_payload)))
             if ctx.get(vertex_out.valid) and ctx.get(vertex_out.ready):
-                run.phong.append(bool(ctx.get(vertex_out.payload.phong)))
+                record.phong.append(bool(ctx.get(vertex_out.payload.phong)))
             if offer and ctx.get(dut.cmd.ready):
-                run.cmd_cycles.append(cycle)
+                record.cmd_cycles.append(cycle)
                 sent += 1
             await ctx.tick()
             cycle += 1
             if bar is not None and cycle % 256 == 0:
-                bar.update(len(run.fragments) + sent)
-        run.cycles = cycle
+                bar.update(done + len(record.fragments) + sent)
+
+    async def bench(ctx):
+        # hold reset low: the module starts idle
+        ctx.set(dut.frame.ready, 1)
+        if reset is not None:
+            await drive(ctx, commands, ShaderRun(), limit(commands, reset.fragments) + reset.jam,
+                        f"{name} (before the reset)", reset, 0)
+            ctx.set(dut.cmd.valid, 0)
+            ctx.set(rst, 1)
+            await ctx.tick()    # one cycle, the strictest: a longer reset
+            ctx.set(rst, 0)     # lets stale state drain from reset inputs
+            if ctx.get(dut.status.busy):
+                raise CosimMismatch(f"{name}: still busy right after the reset")
+        run.cycles = await drive(ctx, after, run, limit(after, expected), name, done=before)
         run.status = unpack(dut.status.shape(), ctx.get(Value.cast(dut.status)))
 
-    sim = Simulator(dut)
+    sim = Simulator(dut if reset is None else ResetInserter(rst)(dut))
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
     try:

@@ -2,29 +2,25 @@
 model, fragments and final buffers, with random stalls on the fragment
 output; and 300 random triangles in random modes."""
 
+import re
+
 import numpy as np
 import pytest
-from amaranth.hdl import ResetInserter, Signal, Value
-from amaranth.sim import Simulator
 
 from hshade.hdl.shader import ShadingModule
 from hshade.model.shader import (ShaderParams, shade, triangle_command, OP_CONFIG, OP_READ_OUT,
                                  OP_CLEAR)
 from hshade.formats import NORMAL, SCREEN_DEPTH
-from hshade.sim.harness import CosimMismatch, pack, unpack
+from hshade.sim.harness import CosimMismatch
 from hshade.sim.render import prepare, MODES
-from hshade.sim.shader_sim import run_shader
+from hshade.sim.shader_sim import ResetPoint, run_shader
 from hshade.sim.verilator_shader import run_verilated_shader
 
 
-def cosim_frame(commands, *, name, stall=0.2, seed=0, size=64):
-    """Run ``commands`` + READ_OUT through model and RTL; compare fragments
-    (order, x, y, z, rgb, passed, polygon) and the read-out buffers."""
-    commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    model = shade(commands, ShaderParams(width=size, height=size))
-    dut = ShadingModule(width=size, height=size)
-    run = run_shader(dut, commands, stall=stall, seed=seed, name=name,
-                     n_fragments=len(model.fragments))
+def check_run(name, model, run):
+    """``run`` (a ShaderRun) against ``model`` (the model's result for the same
+    commands): fragments (order, x, y, z, rgb, passed, polygon), the read-out
+    buffers, the Phong decisions and the status counters."""
     for k, (want, got) in enumerate(zip(model.fragments, run.fragments)):
         if want != got:
             raise CosimMismatch(f"{name}: fragment {k} (polygon {want['poly']}, cycle "
@@ -37,6 +33,17 @@ def cosim_frame(commands, *, name, stall=0.2, seed=0, size=64):
     assert status["polygons"] == model.polygons
     assert status["phong_polygons"] == model.phong_polygons
     assert status["fragments"] == model.written
+
+
+def cosim_frame(commands, *, name, stall=0.2, seed=0, size=64):
+    """Run ``commands`` + READ_OUT through model and RTL; compare them
+    (:func:`check_run`), and the RTL with the Verilator engine."""
+    commands = commands + [{"op": OP_READ_OUT, "body": {}}]
+    model = shade(commands, ShaderParams(width=size, height=size))
+    dut = ShadingModule(width=size, height=size)
+    run = run_shader(dut, commands, stall=stall, seed=seed, name=name,
+                     n_fragments=len(model.fragments))
+    check_run(name, model, run)
     # the generated Verilog under Verilator, with the same stalls: the same
     # fragments, buffers, counters, and every event on the same cycle
     fast = run_verilated_shader(commands, width=size, height=size, stall=stall, seed=seed)
@@ -95,67 +102,39 @@ def test_config_and_clear_between_triangles():
 def test_reset_mid_frame(reset_after, jam):
     """A reset in the middle of a frame drops everything in flight: a frame
     sent after it comes out exactly as the model draws it alone. The reset
-    leaves the depth and colour buffers as they are (memories), so that frame
-    starts with a CLEAR."""
+    (one cycle) comes once ``reset_after`` fragments of the first frame have
+    come out and the fragment output has then been stalled ``jam`` cycles
+    (so that every step fills up). It leaves the depth and colour buffers as
+    they are (memories), so the frame after it starts with a CLEAR."""
     size = 32
     _, _, before = prepare("sphere", "phong", size)
     _, _, after = prepare("cube", "gouraud", size)
     after = [{"op": OP_CLEAR, "body": {}}] + after + [{"op": OP_READ_OUT, "body": {}}]
     model = shade(after, ShaderParams(width=size, height=size))
-    dut = ShadingModule(width=size, height=size)
-    rst = Signal()
-    sim = Simulator(ResetInserter(rst)(dut))
-    sim.add_clock(1e-6)
-    cmd_payload, frag_payload = Value.cast(dut.cmd.payload), Value.cast(dut.frag.payload)
-    frag_shape, frame_shape = dut.frag.payload.shape(), dut.frame.payload.shape()
-    fragments, frames = [], []
+    name = f"reset_{reset_after}_{jam}"
+    run = run_shader(ShadingModule(width=size, height=size), before, stall=0.33, seed=7,
+                     name=name, n_fragments=len(model.fragments),
+                     reset=ResetPoint(reset_after, jam, after))
+    check_run(name, model, run)
 
-    async def feed(ctx, commands, *, stop_after_fragments=None, jam=0):
-        """Offer ``commands``, take fragments (every third cycle stalled) and
-        frame words; until ``stop_after_fragments`` have come out and then
-        ``jam`` more cycles with the fragment output stalled (so that every
-        step fills up), or until all is done."""
-        raws = [pack(dut.cmd.payload.shape(), c) for c in commands]
-        sent, out, cycle, jammed = 0, 0, 0, None
-        while cycle < 200_000:
-            offer = sent < len(raws)
-            ctx.set(dut.cmd.valid, offer)
-            if offer:
-                ctx.set(cmd_payload, raws[sent])
-            if jammed is not None and cycle - jammed >= jam:
-                return
-            ready = cycle % 3 != 0 and jammed is None
-            ctx.set(dut.frag.ready, ready)
-            f_valid, w_valid = ctx.get(dut.frag.valid), ctx.get(dut.frame.valid)
-            if not offer and not f_valid and not w_valid and not ctx.get(dut.status.busy):
-                return
-            if f_valid and ready:
-                out += 1
-                if stop_after_fragments is None:
-                    fragments.append(unpack(frag_shape, ctx.get(frag_payload)))
-                elif out == stop_after_fragments:
-                    jammed = cycle
-            if w_valid and stop_after_fragments is None:
-                frames.append(unpack(frame_shape, ctx.get(Value.cast(dut.frame.payload))))
-            if offer and ctx.get(dut.cmd.ready):
-                sent += 1
-            await ctx.tick()
-            cycle += 1
-        raise AssertionError("timeout")
 
-    async def bench(ctx):
-        ctx.set(dut.frame.ready, 1)
-        await feed(ctx, before, stop_after_fragments=reset_after, jam=jam)
-        ctx.set(dut.cmd.valid, 0)
-        ctx.set(rst, 1)
-        await ctx.tick()         # one cycle, the strictest: a longer reset
-        ctx.set(rst, 0)          # lets stale state drain from reset inputs
-        assert not ctx.get(dut.status.busy)
-        await feed(ctx, after)
+def test_reset_point_never_reached():
+    """A reset point past the end of the first command list is an error, not
+    a run without a reset."""
+    size = 16
+    _, _, commands = prepare("square10", "flat", size)
+    with pytest.raises(CosimMismatch, match="never reached"):
+        run_shader(ShadingModule(width=size, height=size), commands,
+                   reset=ResetPoint(fragments=10**6))
 
-    sim.add_testbench(bench)
-    sim.run()
-    assert len(fragments) == len(model.fragments)
-    for k, (want, got) in enumerate(zip(model.fragments, fragments)):
-        assert want == got, f"fragment {k} after the reset: RTL {got}, model {want}"
-    assert frames == [w for frame in model.frames for w in frame]
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"fragments": -1}, "fragments must be a whole number >= 0, not -1"),
+    ({"fragments": 2.5}, "fragments must be a whole number >= 0, not 2.5"),
+    ({"fragments": True}, "fragments must be a whole number >= 0, not True"),
+    ({"fragments": 3, "jam": -4}, "jam must be a whole number >= 0, not -4"),
+    ({"fragments": 3, "jam": "5"}, "jam must be a whole number >= 0, not '5'"),
+])
+def test_reset_point_validation(kwargs, message):
+    with pytest.raises(ValueError, match=re.escape(message)):
+        ResetPoint(**kwargs)
