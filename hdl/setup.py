@@ -24,7 +24,10 @@ Lane 0's reciprocal is caught in a register at the step after the divider
 for the lanes behind it; lanes 0 and 7 carry the triangle's own fields (x0,
 the rows, the tag) in the place of an edge's. The lanes are gathered into
 the record register, lane by lane. Both pipelines are global-stall: the
-lanes advance when the record register is free or being taken.
+lanes advance when the record register is free or being taken, the triangle
+steps when their last step is empty or has issued its last lane. A skid
+register in front of the lanes' first step takes a lane while they stall,
+so the triangle steps' enable does not wait for the lanes' one.
 """
 
 from amaranth.hdl import Module, Signal, Mux, Cat, Const, Value, signed, unsigned
@@ -103,6 +106,23 @@ def _bundle(stage, layout, fields, *, name, control=False):
     sig = Signal(layout, name=name, reset_less=not control)
     with stage.m.If(stage.advance):
         stage.m.d.sync += [sig[k].eq(v) for k, v in fields.items()]
+    return sig
+
+
+def _skid_bundle(stage, held, layout, fields, *, name, control=False):
+    """Like :func:`_bundle`, for a stage's first register fed through a
+    skid register (``held``, set and cleared by the caller): when the stage
+    advances it loads the waiting copy if one is held, else ``fields``; when
+    it does not and nothing is held, ``fields`` are parked in the copy."""
+    m = stage.m
+    sig = Signal(layout, name=name, reset_less=not control)
+    copy = Signal(layout, name=f"{name}_skid", reset_less=True)
+    fresh = Signal(layout, name=f"{name}_in")
+    m.d.comb += [fresh[k].eq(v) for k, v in fields.items()]
+    with m.If(stage.advance):
+        m.d.sync += sig.eq(Mux(held, copy.as_value(), fresh.as_value()))
+    with m.Elif(~held):
+        m.d.sync += copy.eq(fresh)
     return sig
 
 
@@ -329,11 +349,23 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # -- the serializer: RASTER_LANES lanes per triangle ------------------
     lane = Signal(range(RASTER_LANES), name="lane")
     last_lane = lane == RASTER_LANES - 1
-    issue = valid6 & ~empty6 & l_adv
-    taken = valid6 & (empty6 | (last_lane & l_adv))
+    # the lane stage's first registers have a skid register: a lane issues
+    # whenever none is held, so that the triangle pipeline's enable (and
+    # ``tri_in.ready``) depends on registers only, not on the lane
+    # pipeline's, which the walker's record intake drives
+    held = Signal(name="l0_held")
+    issue = valid6 & ~empty6 & ~held
+    taken = valid6 & (empty6 | (last_lane & ~held))
     m.d.comb += [t_adv.eq(~valid6 | taken), tri_in.ready.eq(t_adv)]
     with m.If(issue):
         m.d.sync += lane.eq(Mux(last_lane, 0, lane + 1))
+    with m.If(l_adv):
+        m.d.sync += held.eq(0)
+    with m.Elif(issue):
+        m.d.sync += held.eq(1)
+
+    def issued(layout, fields, *, name, control=False):
+        return _skid_bundle(lstage, held, layout, fields, name=name, control=control)
 
     g = geo6
     # an edge on the divider: lanes 1..3 its step, lanes 4..6 its start
@@ -365,9 +397,8 @@ def setup_logic(m, cfg, tri_in, rec_out):
     side_layout = UnionLayout({"edge": edge_side, "tri0": tri0_layout, "tri7": tri7_layout})
     lane_layout = StructLayout({"valid": 1, "lane": range(RASTER_LANES)})
 
-    lane0 = _bundle(lstage, lane_layout, {"valid": issue, "lane": lane}, name="l0_lane",
-                    control=True)
-    op0 = _bundle(lstage, StructLayout({
+    lane0 = issued(lane_layout, {"valid": issue, "lane": lane}, name="l0_lane", control=True)
+    op0 = issued(StructLayout({
         "xt": SCREEN.shape, "dx": delta, "dy": unsigned(SCREEN.width), "vis": 1,
         "skip": unsigned(SCREEN.width), "jump": 1, "area_n": unsigned(cfg.AREA_NORM_BITS),
     }), {
@@ -375,13 +406,13 @@ def setup_logic(m, cfg, tri_in, rec_out):
         "dy": by_edge([op[2] for op in edge_ops]), "vis": by_edge([e.vis for e in edges6]),
         "skip": by_edge([e.skip for e in edges6]), "jump": lane >= 4, "area_n": area_n6,
     }, name="l0_op")
-    tri0 = _bundle(lstage, tri0_layout, {
+    tri0 = issued(tri0_layout, {
         "x0": g.x0, "w": (g.y_start - g.y0)[:SCREEN.width], "ashift": shift6,
         "left_long": ~neg6, "tag": tag6,
     }, name="l0_tri0")
-    tri7 = _bundle(lstage, tri7_layout, {"y_start": g.y_start, "y_switch": y_switch6,
-                                         "y_end": g.y_end}, name="l0_tri7")
-    ch0 = _bundle(lstage, StructLayout({
+    tri7 = issued(tri7_layout, {"y_start": g.y_start, "y_switch": y_switch6,
+                                "y_end": g.y_end}, name="l0_tri7")
+    ch0 = issued(StructLayout({
         "a": ArrayLayout(chan_s, 3), "u": delta, "v": delta, "axis": 1, "flip": 1,
     }), {
         "a": by_channel([vals6[c].as_value() for c in range(RASTER_CHANNELS)]),
