@@ -12,16 +12,17 @@ schedule):
 
 - depth 0: the operands of six multiplications N_k * L_k and N_k * H_k
   into registers (the *dot phase*); depth 1: the products;
-- depth 2: two 3-input additions, the exact L.N and N.H;
-- depth 3: rounding and clamping to DOT; the flags back-facing (L.N <= 0)
-  and highlight (N.H > T);
-- depth 4 on: the power unit, (N.H)^n = 2^(n log2 N.H); with ``normalize``
+- depth 2: the two 3-input sums L.N and N.H, rounded and clamped to DOT in
+  the same step (the rounding constant is a fourth term of the sum, so the
+  limits are a sign bit and the bits above the result); depth 3: the flags
+  back-facing (L.N <= 0) and highlight (N.H > T);
+- depth 3 on: the power unit, (N.H)^n = 2^(n log2 N.H); with ``normalize``
   the logs of L.N, N.H and N.N, 2 log2(x / |N|) = 2 log2 x - log2 N.N, the
   scaling by n and two antilogs;
 - depth C (odd): the operands of six multiplications diffuse_c * d and
   specular_c * s (the *colour phase*); C + 1: the products;
-- depth C + 2: three 3-input additions ambient + diffuse + specular;
-- depth C + 3: rounding off the guard bits, saturation; C + 4: the output.
+- depth C + 2: the three 3-input sums ambient + diffuse + specular, rounded
+  off the guard bits and saturated; C + 3: the output.
 
 Sharing: a phase bit toggles on every step and a normal is accepted only on
 phase 0, so every item in flight sits at a depth of the parity of the phase.
@@ -38,7 +39,7 @@ from amaranth.lib import wiring, stream
 from amaranth.lib.data import ArrayLayout, StructLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (NORMAL, DOT, COEF, DOT_SUM, NORM_DOT, COLOR_SUM, INTENSITY,
+from ..formats import (NORMAL, DOT, COEF, NORM_DOT, COLOR_SUM, INTENSITY,
                        LIGHT_MAX_EXPONENT, LightConfig)
 from .arith import round_shift_right
 from .exp2 import EXP2_LATENCY, exp2_datapath
@@ -65,8 +66,9 @@ CONFIG_LAYOUT = StructLayout({
 #: Steps of a multiplication: the operand registers, the product register.
 MULTIPLY_STEPS = 2
 
-#: Depth of the clamped dot products: products, sums, round and clamp.
-DOT_STEPS = MULTIPLY_STEPS + 2
+#: Depth of the clamped dot products: the products, then their sums rounded
+#: and clamped in one step.
+DOT_STEPS = MULTIPLY_STEPS + 1
 
 
 def terms_depth(*, normalize, shared):
@@ -90,18 +92,26 @@ def colour_depth(normalize):
     return max(terms_depth(normalize=normalize, shared=s) for s in (False, True)) | 1
 
 
-def _round_clamp(value, bits, hi):
-    """``floor(value / 2**bits + 1/2)`` limited to ``0..hi``.
+def _rounded_sum(terms, bits):
+    """``terms[0] + terms[1] + terms[2] + 2**(bits - 1)``, exact, as two
+    additions in parallel and one after them (two carry chains deep, as a
+    plain 3-input sum): with the rounding constant in the sum, rounding and
+    clamping it need no carry chain of their own (:func:`_clamp_rounded`)."""
+    a, b, c = terms
+    return (a + b) + (c + (1 << (bits - 1)))
 
-    The limits are compared on ``value`` itself, beside the rounding adder
-    rather than after it (one carry chain deep, not two); no comparison
-    with 0 for an unsigned ``value`` (it would be constant).
-    """
+
+def _clamp_rounded(value, bits, hi):
+    """``floor(value / 2**bits)`` limited to ``0..hi``, ``hi + 1`` a power
+    of two, for a ``value`` from :func:`_rounded_sum`: so ``round(sum /
+    2**bits)`` clamped, and a sign bit and the bits above ``hi``, not
+    comparisons, decide the limits."""
+    width = hi.bit_length()
+    assert hi == (1 << width) - 1, hi
     value = Value.cast(value)
-    half = 1 << (bits - 1)
-    result = Mux(value >= ((hi + 1) << bits) - half, hi, round_shift_right(value, bits))
+    result = Mux(value[bits + width:].any(), hi, value[bits:bits + width])
     if value.shape().signed:
-        result = Mux(value < -half, 0, result)
+        result = Mux(value[-1], 0, result)
     return result
 
 
@@ -161,7 +171,7 @@ class LightUnit(wiring.Component):
     @property
     def latency(self):
         """Cycles from an accepted normal to its output, with no stall."""
-        return colour_depth(self.cfg.normalize) + MULTIPLY_STEPS + 2
+        return colour_depth(self.cfg.normalize) + MULTIPLY_STEPS + 1
 
     @property
     def initiation_interval(self):
@@ -194,23 +204,24 @@ class LightUnit(wiring.Component):
         return shared, shared
 
     def _plain_terms(self, stage, ln, nh):
-        """From the sums at depth ``DOT_STEPS - 1``: the diffuse and specular
-        terms (DOT) at ``terms_depth``."""
+        """From the rounded sums at depth ``DOT_STEPS - 1`` (comb): the
+        diffuse and specular terms (DOT) at ``terms_depth``."""
         cfg = self.cfg
-        ln_dot = stage.reg(_round_clamp(ln, cfg.dot_round_bits, DOT.raw_max), name="ln_dot",
+        ln_dot = stage.reg(_clamp_rounded(ln, cfg.dot_round_bits, DOT.raw_max), name="ln_dot",
                            shape=DOT.shape)
-        nh_dot = stage.reg(_round_clamp(nh, cfg.dot_round_bits, DOT.raw_max), name="nh_dot",
+        nh_dot = stage.reg(_clamp_rounded(nh, cfg.dot_round_bits, DOT.raw_max), name="nh_dot",
                            shape=DOT.shape)
         # depth DOT_STEPS: the power unit
         spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow")
         return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
 
     def _norm_dot(self, value):
-        return _round_clamp(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
+        return _clamp_rounded(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
 
-    def _normalized_terms(self, m, stage, phase, normal, ln, nh):
-        """From the normal (depth 0) and the sums (depth ``DOT_STEPS - 1``): the normalized
-        diffuse and specular terms (DOT) at ``terms_depth``.
+    def _normalized_terms(self, m, stage, phase, normal, ln, nh, nh_terms):
+        """From the normal (depth 0), the rounded sums and N.H's products
+        (depth ``DOT_STEPS - 1``, comb): the normalized diffuse and specular
+        terms (DOT) at ``terms_depth``.
 
         ``lane(a, b, depth_a)`` selects ``a`` on the steps where the item at
         ``depth_a`` is there, and ``b`` (one step deeper) on the others.
@@ -238,17 +249,18 @@ class LightUnit(wiring.Component):
         else:
             n1 = [x1] + [stage.reg(normal[k], name=f"normal{k}_1") for k in (1, 2)]
             squares = [stage.reg(n1[k] * n1[k], name=f"square{k}") for k in range(3)]
-        nn = stage.reg(squares[0] + squares[1] + squares[2], name="nn_sum",
-                       shape=unsigned(DOT_SUM.width - 1))       # depth DOT_STEPS - 1 + shared
+        # their sum at depth DOT_STEPS - 1 + shared
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
         w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
         log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
         if shared:
-            # one register takes N.H, then N.N: the selection sits before it,
-            # not in front of the log2's leading-one detector
-            x = lane(self._norm_dot(nh), self._norm_dot(nn), DOT_STEPS - 1, "nh_nn_norm_in",
-                     NORM_DOT.shape)
-            x = stage.reg(x, name="nh_nn_norm")
+            # one register takes N.H, then N.N: the selection of their terms
+            # sits before the rounded sum, not after it or in front of the
+            # log2's leading-one detector
+            terms = [lane(a, b, DOT_STEPS - 1, f"nh_nn_term{k}", signed(len(a) + 1))
+                     for k, (a, b) in enumerate(zip(nh_terms, squares))]
+            x = stage.reg(self._norm_dot(_rounded_sum(terms, cfg.norm_round_bits)),
+                          name="nh_nn_norm", shape=NORM_DOT.shape)
             log_x, zero_x = log2_datapath(cfg.norm_log2, stage, x, name="nh_nn_log2")
             # N.H's log a step after it left, N.N's as it leaves; L.N's waits
             log_nh, zero_nh = (stage.reg(log_x, name="nh_log_d"),
@@ -257,6 +269,7 @@ class LightUnit(wiring.Component):
             log_ln, zero_ln = (stage.reg(log_ln, name="ln_log_d"),
                                stage.reg(zero_ln, name="ln_zero_d"))
         else:
+            nn = _rounded_sum(squares, cfg.norm_round_bits)
             w_nh = stage.reg(self._norm_dot(nh), name="nh_norm", shape=NORM_DOT.shape)
             w_nn = stage.reg(self._norm_dot(nn), name="nn_norm", shape=NORM_DOT.shape)
             log_nh, zero_nh = log2_datapath(cfg.norm_log2, stage, w_nh, name="nh_log2")
@@ -318,22 +331,27 @@ class LightUnit(wiring.Component):
                    + [(normal[k], config.half[k]) for k in range(3)])
         dot_p, col_p = self._multipliers(m, stage, phase, dot_ops, list(zip(coef, term)))
 
-        # depth 2: two 3-input additions, exact
-        ln = stage.reg(dot_p[0] + dot_p[1] + dot_p[2], name="ln_sum", shape=DOT_SUM.shape)
-        nh = stage.reg(dot_p[3] + dot_p[4] + dot_p[5], name="nh_sum", shape=DOT_SUM.shape)
-
-        # depth 3: the flags, and the diffuse and specular terms from there
-        back = stage.reg(ln <= 0, name="back")
-        highlight = stage.reg(nh > (config.threshold << cfg.dot_round_bits), name="highlight")
+        # depth 2: the inner products' sums, rounded (in the format the terms
+        # take) and clamped in the step after the products. The flags, a
+        # step later, compare the rounded sums with the rounding constant
+        # added to their limits.
+        bits = cfg.norm_round_bits if cfg.normalize else cfg.dot_round_bits
+        half = 1 << (bits - 1)
+        ln, nh = _rounded_sum(dot_p[:3], bits), _rounded_sum(dot_p[3:], bits)
+        ln_r = stage.reg(ln, name="ln_sum")
+        nh_r = stage.reg(nh, name="nh_sum")
+        back = stage.reg(ln_r <= half, name="back")                       # L.N <= 0
+        highlight = stage.reg(nh_r > (config.threshold << cfg.dot_round_bits) + half,
+                              name="highlight")                           # N.H > T
         if cfg.normalize:
-            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh)
+            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh, dot_p[3:])
         else:
             diffuse, spec = self._plain_terms(stage, ln, nh)
         # to the colour phase
         pad = c_depth - terms_depth(normalize=cfg.normalize, shared=not cfg.per_cycle)
         diffuse = stage.delay(diffuse, pad, name="diffuse_pad")
         spec = stage.delay(spec, pad, name="specular_pad")
-        back = stage.delay(back, c_depth - DOT_STEPS, name="back")
+        back = stage.delay(back, c_depth - (DOT_STEPS + 1), name="back")
         spec = Mux(back, 0, spec)        # back-facing: no specular term
 
         # depth C: the colour phase's six multiplications (products at C + 2)
@@ -341,16 +359,15 @@ class LightUnit(wiring.Component):
             m.d.comb += [coef[k].eq(config.diffuse[k]), term[k].eq(diffuse),
                          coef[3 + k].eq(config.specular[k]), term[3 + k].eq(spec)]
 
-        # depth C + 2: three 3-input additions, exact
+        # depth C + 2: ambient + diffuse + specular (COLOR_SUM), rounded off
+        # the guard bits and saturated, in one step
         width = COEF.width + DOT.width
         amb_shift = COLOR_SUM.frac_bits - COEF.frac_bits
-        sums = [stage.reg((config.ambient[k] << amb_shift) + col_p[k][:width]
-                          + col_p[3 + k][:width], name=f"colour{k}_sum", shape=COLOR_SUM.shape)
-                for k in range(3)]
-        # depth C + 3: round off the guard bits, saturate
         rgb = []
-        for k, total in enumerate(sums):
-            rgb.append(stage.reg(_round_clamp(total, cfg.out_round_bits, INTENSITY.raw_max),
+        for k in range(3):
+            total = _rounded_sum([col_p[k][:width], col_p[3 + k][:width],
+                                  config.ambient[k] << amb_shift], cfg.out_round_bits)
+            rgb.append(stage.reg(_clamp_rounded(total, cfg.out_round_bits, INTENSITY.raw_max),
                                  name=f"rgb{k}", shape=INTENSITY.shape))
 
         # the outputs, the flag, the tag and the valid bits
@@ -358,7 +375,7 @@ class LightUnit(wiring.Component):
         for k in range(3):
             m.d.comb += self.o.payload.rgb[k].eq(rgb[k])
         m.d.comb += self.o.payload.highlight.eq(
-            stage.delay(highlight, latency - DOT_STEPS, name="highlight"))
+            stage.delay(highlight, latency - (DOT_STEPS + 1), name="highlight"))
         if cfg.tag_width:
             m.d.comb += self.o.payload.tag.eq(stage.delay(self.i.payload.tag, latency, name="tag"))
         taken = self.i.valid if cfg.per_cycle else self.i.valid & ~phase

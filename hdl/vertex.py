@@ -94,20 +94,18 @@ class VertexStage(wiring.Component):
         with m.If(take):
             m.d.sync += [cur.eq(self.i.payload), left.eq(passes_of(self.i.payload.mode)),
                          index.eq(0)]
-        # the pass's normal goes through a register into the light unit, so
-        # that its selection is not in front of the light unit's multipliers
+        # the pass's normal straight into the light unit, which registers its
+        # multipliers' operands itself
         flat = cur.mode == Mode.FLAT
         to_light = light.i
-        normal_out = payload_register(m, to_light.payload, name="light_in")
-        push = (left != 0) & (~to_light.valid | to_light.ready)
-        with m.If(to_light.valid & to_light.ready):
-            m.d.sync += to_light.valid.eq(0)
+        push = (left != 0) & to_light.ready
+        m.d.comb += to_light.valid.eq(left != 0)
+        for k in range(3):
+            vertex_normal = Mux(index == 0, cur.v[0].normal[k],
+                                Mux(index == 1, cur.v[1].normal[k], cur.v[2].normal[k]))
+            m.d.comb += to_light.payload.normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
         with m.If(push):
-            m.d.sync += [to_light.valid.eq(1), left.eq(left - 1), index.eq(index + 1)]
-            for k in range(3):
-                vertex_normal = Mux(index == 0, cur.v[0].normal[k],
-                                    Mux(index == 1, cur.v[1].normal[k], cur.v[2].normal[k]))
-                m.d.sync += normal_out.normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
+            m.d.sync += [left.eq(left - 1), index.eq(index + 1)]
 
         # -- collector: results of the oldest waiting triangle
         head = Signal(TRIANGLE_LAYOUT, name="head_tri")
