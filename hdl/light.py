@@ -218,10 +218,10 @@ class LightUnit(wiring.Component):
     def _norm_dot(self, value):
         return _clamp_rounded(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
 
-    def _normalized_terms(self, m, stage, phase, normal, ln, nh, nh_terms):
-        """From the normal (depth 0), the rounded sums and N.H's products
-        (depth ``DOT_STEPS - 1``, comb): the normalized diffuse and specular
-        terms (DOT) at ``terms_depth``.
+    def _normalized_terms(self, m, stage, phase, normal, ln, nh):
+        """From the normal (depth 0) and the rounded sums (depth ``DOT_STEPS
+        - 1``, comb): the normalized diffuse and specular terms (DOT) at
+        ``terms_depth``.
 
         ``lane(a, b, depth_a)`` selects ``a`` on the steps where the item at
         ``depth_a`` is there, and ``b`` (one step deeper) on the others.
@@ -249,18 +249,19 @@ class LightUnit(wiring.Component):
         else:
             n1 = [x1] + [stage.reg(normal[k], name=f"normal{k}_1") for k in (1, 2)]
             squares = [stage.reg(n1[k] * n1[k], name=f"square{k}") for k in range(3)]
-        # their sum at depth DOT_STEPS - 1 + shared
+        # their rounded sum at depth DOT_STEPS - 1 + shared
+        nn = _rounded_sum(squares, cfg.norm_round_bits)
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
         w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
         log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
         if shared:
-            # one register takes N.H, then N.N: the selection of their terms
-            # sits before the rounded sum, not after it or in front of the
-            # log2's leading-one detector
-            terms = [lane(a, b, DOT_STEPS - 1, f"nh_nn_term{k}", signed(len(a) + 1))
-                     for k, (a, b) in enumerate(zip(nh_terms, squares))]
-            x = stage.reg(self._norm_dot(_rounded_sum(terms, cfg.norm_round_bits)),
-                          name="nh_nn_norm", shape=NORM_DOT.shape)
+            # one register takes N.H, then N.N: the selection sits after
+            # their clamps (not before the sums, where the phase bit's long
+            # wires were the whole module's critical path, and not in front
+            # of the log2's leading-one detector)
+            x = lane(self._norm_dot(nh), self._norm_dot(nn), DOT_STEPS - 1, "nh_nn_norm_in",
+                     NORM_DOT.shape)
+            x = stage.reg(x, name="nh_nn_norm")
             log_x, zero_x = log2_datapath(cfg.norm_log2, stage, x, name="nh_nn_log2")
             # N.H's log a step after it left, N.N's as it leaves; L.N's waits
             log_nh, zero_nh = (stage.reg(log_x, name="nh_log_d"),
@@ -269,7 +270,6 @@ class LightUnit(wiring.Component):
             log_ln, zero_ln = (stage.reg(log_ln, name="ln_log_d"),
                                stage.reg(zero_ln, name="ln_zero_d"))
         else:
-            nn = _rounded_sum(squares, cfg.norm_round_bits)
             w_nh = stage.reg(self._norm_dot(nh), name="nh_norm", shape=NORM_DOT.shape)
             w_nn = stage.reg(self._norm_dot(nn), name="nn_norm", shape=NORM_DOT.shape)
             log_nh, zero_nh = log2_datapath(cfg.norm_log2, stage, w_nh, name="nh_log2")
@@ -344,7 +344,7 @@ class LightUnit(wiring.Component):
         highlight = stage.reg(nh_r > (config.threshold << cfg.dot_round_bits) + half,
                               name="highlight")                           # N.H > T
         if cfg.normalize:
-            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh, dot_p[3:])
+            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh)
         else:
             diffuse, spec = self._plain_terms(stage, ln, nh)
         # to the colour phase
