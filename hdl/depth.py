@@ -18,7 +18,7 @@ zeroes the counter of written fragments; *read out* streams every pixel's
 depth and colour on ``frame`` in raster order. Fragments wait meanwhile.
 """
 
-from amaranth.hdl import Module, Signal, Mux, Cat, unsigned
+from amaranth.hdl import Module, Signal, Mux, unsigned
 from amaranth.lib import enum, wiring, stream
 from amaranth.lib.data import StructLayout, ArrayLayout
 from amaranth.lib.memory import Memory

@@ -29,9 +29,10 @@ phase 0, so every item in flight sits at a depth of the parity of the phase.
 The item at depth 0 (dot phase) and the item at depth C (colour phase, C
 odd) are then never there on the same step: the six multipliers take the
 dot operands on phase 0 and the colour operands on phase 1, and one set of
-operand and product registers serves both consumers (depths 2 and C + 2). With ``normalize`` the
-same parity rule lets one log2 take N.H and, a step later, N.N; one exp2
-the diffuse and then the specular log; one squarer y^2 and then z^2.
+operand and product registers serves both consumers (depths 2 and C + 2).
+With ``normalize`` the same parity rule lets one log2 take N.H and, a step
+later, N.N; one exp2 the diffuse and then the specular log; one squarer y^2
+and then z^2.
 """
 
 from amaranth.hdl import Module, Signal, Mux, Value, signed, unsigned
@@ -41,14 +42,14 @@ from amaranth.lib.wiring import In, Out
 
 from ..formats import (NORMAL, DOT, COEF, NORM_DOT, COLOR_SUM, INTENSITY,
                        LIGHT_MAX_EXPONENT, LightConfig)
-from .arith import round_shift_right
 from .exp2 import EXP2_LATENCY, exp2_datapath
 from .log2 import LOG2_LATENCY, log2_datapath
 from .pipeline import Stage
 from .power import POWER_LATENCY, SCALE_LOG_LATENCY, power_datapath, scale_log
 
 
-__all__ = ["CONFIG_LAYOUT", "MULTIPLY_STEPS", "DOT_STEPS", "terms_depth", "colour_depth", "LightUnit"]
+__all__ = ["CONFIG_LAYOUT", "MULTIPLY_STEPS", "DOT_STEPS", "terms_depth", "colour_depth",
+           "LightUnit"]
 
 #: The ``config`` port: L and H (NORMAL, unit length), the per-channel
 #: coefficients ambient = Ia*ka, diffuse = Il*kd, specular = Il*ks (COEF),
