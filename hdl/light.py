@@ -42,6 +42,7 @@ from amaranth.lib.wiring import In, Out
 
 from ..formats import (NORMAL, DOT, COEF, NORM_DOT, COLOR_SUM, INTENSITY,
                        LIGHT_MAX_EXPONENT, LightConfig)
+from .dsp import registered_product
 from .exp2 import EXP2_LATENCY, exp2_datapath
 from .log2 import LOG2_LATENCY, log2_datapath
 from .pipeline import Stage
@@ -181,7 +182,7 @@ class LightUnit(wiring.Component):
 
     # -- the blocks ---------------------------------------------------------
 
-    def _multipliers(self, m, stage, phase, dot_ops, colour_ops):
+    def _multipliers(self, stage, phase, dot_ops, colour_ops, platform):
         """The products of ``dot_ops`` and of ``colour_ops`` (lists of six
         operand pairs), one step later: ``(dot_products, colour_products)``.
 
@@ -192,9 +193,7 @@ class LightUnit(wiring.Component):
         products are ready two steps after the operands.
         """
         def product(a, b, name, shape=None):
-            a = stage.reg(a, name=f"{name}_a", shape=shape)
-            b = stage.reg(b, name=f"{name}_b", shape=shape)
-            return stage.reg(a * b, name=f"{name}_prod")
+            return registered_product(stage, a, b, name=name, shape=shape, platform=platform)
 
         if self.cfg.per_cycle:
             return ([product(a, b, f"dot{k}") for k, (a, b) in enumerate(dot_ops)],
@@ -219,7 +218,7 @@ class LightUnit(wiring.Component):
     def _norm_dot(self, value):
         return _clamp_rounded(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
 
-    def _normalized_terms(self, m, stage, phase, normal, ln, nh):
+    def _normalized_terms(self, m, stage, phase, normal, ln, nh, platform):
         """From the normal (depth 0) and the rounded sums (depth ``DOT_STEPS
         - 1``, comb): the normalized diffuse and specular terms (DOT) at
         ``terms_depth``.
@@ -237,19 +236,19 @@ class LightUnit(wiring.Component):
 
         # N.N: three squarers, or two: x^2, and y^2 then z^2 a step later;
         # like the shared multipliers, each squares a register
-        x1 = stage.reg(normal[0], name="normal_x1")
+        def square(x, name):
+            return registered_product(stage, x, x, name=name, platform=platform)
+
         if shared:
             z1 = stage.reg(normal[2], name="normal_z1")
             # y of the item at depth 1, or z of the one at depth 2
-            yz = stage.reg(lane(normal[1], z1, 0, "square_yz_in", NORMAL.shape),
-                           name="square_yz_op")
-            sq_x = stage.delay(x1 * x1, 2, name="square_x")
-            sq_yz = stage.reg(yz * yz, name="square_yz")                   # y^2 at depth 2
+            sq_yz = square(lane(normal[1], z1, 0, "square_yz_in", NORMAL.shape),
+                           "square_yz")                                    # y^2 at depth 2
+            sq_x = stage.reg(square(normal[0], "square_x"), name="square_x_d")
             sq_y = stage.reg(sq_yz, name="square_y2")
             squares = [sq_x, sq_y, sq_yz]                                  # all at depth 3
         else:
-            n1 = [x1] + [stage.reg(normal[k], name=f"normal{k}_1") for k in (1, 2)]
-            squares = [stage.reg(n1[k] * n1[k], name=f"square{k}") for k in range(3)]
+            squares = [square(normal[k], f"square{k}") for k in range(3)]
         # their rounded sum at depth DOT_STEPS - 1 + shared
         nn = _rounded_sum(squares, cfg.norm_round_bits)
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
@@ -330,7 +329,7 @@ class LightUnit(wiring.Component):
         normal = self.i.payload.normal
         dot_ops = ([(normal[k], config.light[k]) for k in range(3)]
                    + [(normal[k], config.half[k]) for k in range(3)])
-        dot_p, col_p = self._multipliers(m, stage, phase, dot_ops, list(zip(coef, term)))
+        dot_p, col_p = self._multipliers(stage, phase, dot_ops, list(zip(coef, term)), platform)
 
         # depth 2: the inner products' sums, rounded (in the format the terms
         # take) and clamped in the step after the products. The flags, a
@@ -345,7 +344,7 @@ class LightUnit(wiring.Component):
         highlight = stage.reg(nh_r > (config.threshold << cfg.dot_round_bits) + half,
                               name="highlight")                           # N.H > T
         if cfg.normalize:
-            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh)
+            diffuse, spec = self._normalized_terms(m, stage, phase, normal, ln, nh, platform)
         else:
             diffuse, spec = self._plain_terms(stage, ln, nh)
         # to the colour phase

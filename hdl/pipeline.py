@@ -13,13 +13,13 @@ builder, so a larger unit (the divider, the power unit, the light unit) can
 embed a smaller one's datapath under its own ``advance``.
 """
 
-from amaranth.hdl import Module, Signal, Value
-from amaranth.lib import wiring, stream
+from amaranth.hdl import Cat, Module, Shape, Signal, Value
+from amaranth.lib import data, wiring, stream
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 
-__all__ = ["Stage", "StreamPipeline", "payload_register"]
+__all__ = ["Stage", "StreamPipeline", "field_registers", "payload_register"]
 
 
 def payload_register(m, payload, *, name):
@@ -29,6 +29,36 @@ def payload_register(m, payload, *, name):
     reg = Signal(payload.shape(), name=name, reset_less=True)
     m.d.comb += payload.eq(reg)
     return reg
+
+
+def _leaves(layout, offset=0, path=()):
+    """``(offset, width, path)`` of each field of ``layout`` that is not a
+    struct or an array (a union is one leaf: its members overlap)."""
+    if isinstance(layout, (data.StructLayout, data.ArrayLayout)):
+        for key, field in layout:
+            yield from _leaves(field.shape, offset + field.offset, path + (str(key),))
+    else:
+        yield offset, Shape.cast(layout).width, path
+
+
+def field_registers(m, payload, *, name):
+    """Like :func:`payload_register`, but one register for each field: a
+    record written field by field under different conditions then has a
+    multiplexer per field, not one as wide as the record for each
+    condition (which a simulator evaluates whole, word by word). Returns a
+    :class:`~amaranth.lib.data.View` of the registers; assign its fields."""
+    layout = payload.shape()
+    parts, at = [], 0
+    for offset, width, path in sorted(_leaves(layout)):
+        if offset > at:                    # padding: bits no field owns
+            parts.append(Signal(offset - at, name=f"{name}_pad{at}", reset_less=True))
+        parts.append(Signal(width, name="_".join((name,) + path), reset_less=True))
+        at = offset + width
+    if layout.size > at:
+        parts.append(Signal(layout.size - at, name=f"{name}_pad{at}", reset_less=True))
+    view = data.View(layout, Cat(*parts))
+    m.d.comb += payload.eq(view)
+    return view
 
 
 class Stage:

@@ -38,7 +38,7 @@ from amaranth.lib.wiring import In, Out
 from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
                        RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
 from .divider import DIVIDER_LATENCY, divider_datapath
-from .pipeline import Stage, payload_register
+from .pipeline import Stage, field_registers
 
 
 __all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
@@ -582,7 +582,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # -- gather the lanes into the record register ----------------------
     # The record register is written lane by lane; the lanes advance only
     # when it is free or being taken, so a waiting record never changes.
-    rec = payload_register(m, rec_out.payload, name="rec")
+    rec = field_registers(m, rec_out.payload, name="rec")
     m.d.comb += l_adv.eq(~rec_out.valid | rec_out.ready)
     gx_low = Signal(RASTER_CHANNELS, name="rec_gxlow",     # bit 0 of each x gradient
                     reset_less=True)

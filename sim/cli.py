@@ -80,7 +80,8 @@ def _cmd_synth(args):
     unit = build_unit(args.unit, parse_params(args.param))
     try:
         figures = synthesize(unit, device=args.device, freq_mhz=args.freq, seed=args.seed,
-                             lut_mul_width=args.lut_mul_width, keep=args.keep)
+                             lut_mul_width=args.lut_mul_width,
+                             dsp_registers=args.dsp_registers, keep=args.keep)
     except SynthError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
     figures["unit"] = args.unit
@@ -222,7 +223,7 @@ def build_parser():
     gen.add_argument("--name", help="Verilog module name (default: the output file's stem)")
     gen.set_defaults(func=_cmd_generate)
 
-    from .synth import LUT_MUL_WIDTH
+    from .synth import DSP_REGISTERS, LUT_MUL_WIDTH
     syn = sub.add_parser("synth", help="synthesize, place and route: Fmax and resources")
     syn.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME")
     syn.add_argument("--device", default="ecp5-25k", choices=["ecp5-25k", "ecp5-45k",
@@ -233,6 +234,9 @@ def build_parser():
     syn.add_argument("--lut-mul-width", type=int, default=LUT_MUL_WIDTH, metavar="BITS",
                      help="build a multiplier from logic, not a DSP block, when an operand "
                           f"is narrower than BITS (default {LUT_MUL_WIDTH}; 0: all in DSP)")
+    syn.add_argument("--dsp-registers", default="all", choices=DSP_REGISTERS,
+                     help="which registers of a light unit's multiplication go into its "
+                          "MULT18X18D on ECP5: all (default), output, or none")
     syn.add_argument("--keep", metavar="DIR",
                      help="keep the build (Verilog, netlist, yosys.log, nextpnr.log) in DIR")
     syn.add_argument("--json", action="store_true", help="print JSON")

@@ -49,6 +49,20 @@ static inline void odec(long long v) {
   while (n) obuf[olen++] = t[--n];
 }
 static inline void ochar(char c) { obuf[olen++] = c; }
+static inline void ocycle(long long v) {   // a cycle number in hex, no leading zeros
+  int digits = 1;
+  while (digits < 16 && (v >> (4 * digits))) digits++;
+  ohex((uint64_t)v, digits);
+}
+
+// The loop's evaluations call the model's own evaluation, not eval(): per
+// call, eval() also locks a mutex (its garbage list of class objects, and
+// the messages of other threads: neither exists in this design), 4 % of a
+// run. The first eval() runs the initial blocks; the symbol is Verilator's
+// (a newer one that renames it fails to link, it cannot run wrongly).
+class Vtop___024root;
+void Vtop___024root___eval(Vtop___024root* vlSelf);
+static inline void step(Vtop* top) { Vtop___024root___eval(top->rootp); }
 
 """
 
@@ -93,7 +107,7 @@ int main(int argc, char** argv) {{
   top->clk = 0; top->rst = 1; top->{v['cmd__valid']} = 0; top->{v['frag__ready']} = 0;
   top->{v['frame__ready']} = 1;
   for (int k = 0; k < 4; k++) {{ top->clk = 0; top->eval(); top->clk = 1; top->eval(); }}
-  top->rst = 0; top->clk = 0; top->eval();
+  top->rst = 0; top->clk = 0; step(top);
   size_t sent = 0; long long cycle = 0;
   const auto start = std::chrono::steady_clock::now();
   while (true) {{
@@ -104,19 +118,19 @@ int main(int argc, char** argv) {{
 {_setter("cmd__payload", cmd_width)}    }}
     bool ready = rnd16() >= stall;
     top->{v['frag__ready']} = ready;
-    top->eval();           // clk low: the falling edge, and the inputs settled
+    step(top);             // clk low: the falling edge, and the inputs settled
     bool f_valid = top->{v['frag__valid']};
     if (!offer && !f_valid && !{busy} && !top->{v['frame__valid']}) break;
     if (f_valid && ready) {{
-      otag('F'); odec(cycle); ochar(' ');
+      otag('F'); ocycle(cycle); ochar(' ');
 {_writer("frag__payload", port_map["frag__payload"][1])}      ochar('\\n');
     }}
     if (top->{v['frame__valid']}) {{
       otag('R');
 {_writer("frame__payload", port_map["frame__payload"][1])}      ochar('\\n');
     }}
-    if (offer && top->{v['cmd__ready']}) {{ otag('C'); odec(cycle); ochar('\\n'); sent++; }}
-    top->clk = 1; top->eval(); top->clk = 0;
+    if (offer && top->{v['cmd__ready']}) {{ otag('C'); ocycle(cycle); ochar('\\n'); sent++; }}
+    top->clk = 1; step(top); top->clk = 0;
     cycle++;
   }}
   const long long ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -195,12 +209,12 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
         tag = line[0]
         if tag == "F":
             cycle, raw = line[2:].split()
-            run.frag_cycles.append(int(cycle))
+            run.frag_cycles.append(int(cycle, 16))
             run.fragments.append(frag(int(raw, 16) & frag_mask))
         elif tag == "R":
             run.frames.append(frame(int(line[2:], 16) & frame_mask))
         elif tag == "C":
-            run.cmd_cycles.append(int(line[2:]))
+            run.cmd_cycles.append(int(line[2:], 16))
         elif tag == "S":
             run.status = unpacker(STATUS_LAYOUT)(int(line[2:], 16) & masks["status"])
         elif tag == "N":

@@ -6,7 +6,8 @@ import re
 from amaranth.back import verilog
 
 from hshade.hdl.log2 import Log2Unit
-from hshade.sim.synth import RegisteredIO, synthesize
+from hshade.hdl.dsp import DspTarget
+from hshade.sim.synth import DEVICES, RegisteredIO, _platform, synthesize
 
 
 def _wrapper_verilog(reset_buffer):
@@ -47,10 +48,24 @@ def test_reset_on_the_pin_without_a_buffer():
 def test_bad_device_and_width():
     # checked before the unit is looked at (so no unit is built and dropped)
     for kwargs, words in (({"device": "xc7"}, "device must be one of"),
-                          ({"lut_mul_width": -1}, "lut_mul_width must be")):
+                          ({"lut_mul_width": -1}, "lut_mul_width must be"),
+                          ({"dsp_registers": "input"}, "dsp_registers must be one of")):
         try:
             synthesize(None, **kwargs)
         except ValueError as e:
             assert words in str(e)
         else:
             raise AssertionError(f"{kwargs} accepted")
+
+
+def test_dsp_target_per_device():
+    """ECP5 builds get the light units' MULT18X18D blocks with their
+    registers packed, narrow products staying in logic; iCE40 has no such
+    block, and ``none`` leaves the inference to Yosys."""
+    has_dsp = {name: spec[-1] for name, spec in DEVICES.items()}
+    assert has_dsp == {"ecp5-25k": True, "ecp5-45k": True, "ice40-up5k": False}
+    assert _platform(True, "all", 12) == DspTarget(registers="all", min_width=12)
+    assert _platform(True, "output", 18) == DspTarget(registers="output", min_width=18)
+    assert _platform(True, "all", 19) is None
+    assert _platform(True, "none", 12) is None
+    assert _platform(False, "all", 12) is None

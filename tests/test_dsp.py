@@ -1,0 +1,124 @@
+"""The synthesis form of the registered multiplications (hdl/dsp.py): which
+products become MULT18X18D blocks, with which registers, and that the light
+unit so built computes the model's integers when the block does what the
+ECP5 sysDSP documentation says (a behavioural model of the block, below,
+under Verilator, with random gaps and stalls)."""
+
+import numpy as np
+import pytest
+from amaranth.hdl import signed, unsigned
+
+from hshade.hdl.dsp import DspTarget, fits_dsp
+from hshade.hdl.light import CONFIG_LAYOUT, LightUnit
+from hshade.model.light import corner_normals, normal_set, setup_normals, setup_set
+from hshade.sim.harness import compare, pack
+from hshade.sim.verilator import run_verilated
+
+from test_light import light_case
+
+
+def test_target_validation():
+    with pytest.raises(ValueError, match="registers must be one of all, output, not 'input'"):
+        DspTarget(registers="input")
+    with pytest.raises(ValueError, match="min_width must be an integer from 0 to 18, not 19"):
+        DspTarget(min_width=19)
+
+
+@pytest.mark.parametrize("a,b,fits", [
+    (signed(17), signed(17), True),           # the shared multiplier's operands
+    (signed(16), signed(16), True),           # a square of a NORMAL component
+    (signed(18), signed(18), True),
+    (signed(16), unsigned(17), True),         # unsigned 17 extends to signed 18
+    (signed(16), unsigned(18), False),        # unsigned 18 with a signed one: 19 bits
+    (unsigned(18), unsigned(18), True),
+    (signed(19), signed(8), False),
+    (unsigned(24), unsigned(16), False),
+])
+def test_which_products_fit(a, b, fits):
+    assert fits_dsp(a, b, DspTarget()) == fits
+    assert not fits_dsp(a, b, None)
+
+
+def test_narrow_products_stay_generic():
+    target = DspTarget(min_width=12)
+    assert not fits_dsp(unsigned(11), signed(17), target)
+    assert fits_dsp(unsigned(12), signed(17), target)
+
+
+def _verilog(unit, target):
+    from amaranth.back import verilog
+    return verilog.convert(unit, name="light", platform=target, emit_src=False)
+
+
+@pytest.mark.parametrize("normalize,blocks", [(False, 6), (True, 8)])
+def test_light_unit_blocks(normalize, blocks):
+    """Six shared multipliers, and the normalized build's two squarers; in
+    the generic Verilog, none."""
+    assert "MULT18X18D" not in _verilog(LightUnit(normalize=normalize), None)
+    for registers, input_clk in (("all", "CLK0"), ("output", "NONE")):
+        text = _verilog(LightUnit(normalize=normalize), DspTarget(registers=registers))
+        assert text.count("MULT18X18D #(") == blocks
+        assert text.count(f'.REG_INPUTA_CLK("{input_clk}")') == blocks
+        assert text.count('.REG_OUTPUT_CLK("CLK0")') == blocks
+
+
+def _block_model():
+    """The MULT18X18D as far as hdl/dsp.py uses it: 18 x 18 bits, each
+    operand signed or not, optional input and output registers on CLK0
+    with CE0 and a synchronous RST0."""
+    bits = lambda p, n: ", ".join(f"{p}{k}" for k in reversed(range(n)))
+    ports = ([f"A{k}" for k in range(18)] + [f"B{k}" for k in range(18)]
+             + [f"C{k}" for k in range(18)]
+             + ["SIGNEDA", "SIGNEDB", "SOURCEA", "SOURCEB", "CLK0", "CE0", "RST0"])
+    params = [f"REG_{r}_{s}" for r in ("INPUTA", "INPUTB", "OUTPUT") for s in ("CLK", "CE", "RST")]
+    return f"""
+module MULT18X18D #(
+  {", ".join(f'parameter {p} = "NONE"' for p in params)},
+  parameter GSR = "ENABLED", parameter RESETMODE = "SYNC"
+) (
+  {", ".join(f"input {p}" for p in ports)},
+  {", ".join(f"output P{k}" for k in range(36))}
+);
+  wire [17:0] a_in = {{{bits("A", 18)}}};
+  wire [17:0] b_in = {{{bits("B", 18)}}};
+  reg [17:0] a_reg, b_reg;
+  reg [35:0] p_reg;
+  wire [17:0] a = REG_INPUTA_CLK == "NONE" ? a_in : a_reg;
+  wire [17:0] b = REG_INPUTB_CLK == "NONE" ? b_in : b_reg;
+  wire [35:0] a_ext = {{{{18{{SIGNEDA & a[17]}}}}, a}};
+  wire [35:0] b_ext = {{{{18{{SIGNEDB & b[17]}}}}, b}};
+  wire [35:0] product = a_ext * b_ext;
+  always @(posedge CLK0) begin
+    if (RST0) begin
+      a_reg <= 18'd0; b_reg <= 18'd0; p_reg <= 36'd0;
+    end else if (CE0) begin
+      a_reg <= a_in; b_reg <= b_in; p_reg <= product;
+    end
+  end
+  wire [35:0] p = REG_OUTPUT_CLK == "NONE" ? product : p_reg;
+  assign {{{bits("P", 36)}}} = p;
+endmodule
+"""
+
+
+@pytest.mark.parametrize("registers", ["all", "output"])
+@pytest.mark.parametrize("normalize", [False, True], ids=["plain", "normalize"])
+def test_light_unit_with_blocks_matches_model(registers, normalize):
+    """A slice of the test normals and every corner case under two
+    configurations, through the light unit built with MULT18X18D blocks:
+    the model's outputs, and the generic unit's latency."""
+    setups = setup_set()
+    for k, setup in enumerate(setups[:2]):
+        normals = np.concatenate([normal_set()[k::16], setup_normals(corner_normals(), setup)])
+        dut, inputs, expected, _ = light_case(normals, setup, seed=k, normalize=normalize,
+                                              tag_width=12)
+        text = _verilog(dut, DspTarget(registers=registers, min_width=12)) + _block_model()
+        shapes = dict(in_shape=dut.i.payload.shape(), out_shape=dut.o.payload.shape())
+        constants = {"setup": pack(CONFIG_LAYOUT, setup.port_value())}
+        run = run_verilated(text, top="light", items=inputs, gap=0.25, stall=0.25, seed=k,
+                            constants=constants, **shapes)
+        compare(f"light with blocks ({registers})", inputs, expected, run)
+        run = run_verilated(text, top="light", items=inputs[:200], constants=constants,
+                            **shapes)
+        compare(f"light with blocks ({registers}), full rate", inputs, expected[:200], run)
+        assert set(run.latencies) == {dut.latency}
