@@ -8,9 +8,10 @@ what the simulators, the Verilog and the tests see.
 For synthesis, ``sim/synth.py`` elaborates with a :class:`DspTarget` as
 Amaranth's ``platform``. Then a product whose operands fit an ECP5
 ``MULT18X18D`` becomes one such block with the same registers packed into
-it: the operand registers as its input registers (``registers="all"``;
-``"output"`` keeps them in the fabric) and the product register as its
-output register, all clocked by ``sync`` and enabled by the stage's
+it: the operand registers as its input registers (``registers="all"`` or
+``"input"``; ``"output"`` keeps them in the fabric) and the product register
+as its output register (``"all"`` or ``"output"``; ``"input"`` keeps it in
+the fabric), all clocked by ``sync`` and enabled by the stage's
 ``advance`` on ``CE0``. Yosys infers the block but never packs its
 registers on ECP5, so the registers would sit in slices, where placement
 puts them far from the block (the whole module's critical path was such a
@@ -31,7 +32,7 @@ __all__ = ["DspTarget", "DSP_WIDTH", "registered_product", "fits_dsp"]
 #: Operand width of a MULT18X18D.
 DSP_WIDTH = 18
 
-_REGISTERS = ("all", "output")
+_REGISTERS = ("all", "input", "output")
 
 
 @dataclass(frozen=True)
@@ -39,8 +40,9 @@ class DspTarget:
     """The ``platform`` of a synthesis elaboration that maps products to
     MULT18X18D blocks with packed registers.
 
-    registers : ``"all"`` (operand and product registers in the block) or
-        ``"output"`` (the product register only).
+    registers : ``"all"`` (operand and product registers in the block),
+        ``"input"`` (the operand registers; the product register stays in the
+        fabric) or ``"output"`` (the product register only).
     min_width : a product with an operand narrower than this stays generic
         (the flow builds such products from logic to save DSP blocks).
     """
@@ -88,8 +90,12 @@ def registered_product(stage, a, b, *, name, shape=None, platform=None):
         return stage.reg(a * b, name=f"{name}_prod")
     if platform.registers == "output":
         a, b = _operand_registers(stage, a, b, name=name, shape=shape)
-    return _mult18x18d(stage, a, b, a_shape, b_shape, name=name,
-                       input_registers=platform.registers == "all")
+    product = _mult18x18d(stage, a, b, a_shape, b_shape, name=name,
+                          input_registers=platform.registers != "output",
+                          output_register=platform.registers != "input")
+    if platform.registers == "input":
+        product = stage.reg(product, name=f"{name}_prod_q")
+    return product
 
 
 def _operand_registers(stage, a, b, *, name, shape):
@@ -98,7 +104,7 @@ def _operand_registers(stage, a, b, *, name, shape):
     return ra, (ra if b is a else stage.reg(b, name=f"{name}_b", shape=shape))
 
 
-def _mult18x18d(stage, a, b, a_shape, b_shape, *, name, input_registers):
+def _mult18x18d(stage, a, b, a_shape, b_shape, *, name, input_registers, output_register):
     is_signed, _ = _operand_signedness(a_shape, b_shape)
     wide = signed(DSP_WIDTH) if is_signed else unsigned(DSP_WIDTH)
     a18, b18 = Signal(wide, name=f"{name}_dsp_a"), Signal(wide, name=f"{name}_dsp_b")
@@ -107,11 +113,12 @@ def _mult18x18d(stage, a, b, a_shape, b_shape, *, name, input_registers):
     p = Signal(2 * DSP_WIDTH, name=f"{name}_dsp_p")
     stage.m.d.comb += [a_in.eq(a), b_in.eq(b), a18.eq(a_in), b18.eq(b_in)]
     reg = "CLK0" if input_registers else "NONE"
+    out_reg = "CLK0" if output_register else "NONE"
     stage.m.submodules[f"{name}_dsp"] = Instance(
         "MULT18X18D",
         p_REG_INPUTA_CLK=reg, p_REG_INPUTA_CE="CE0", p_REG_INPUTA_RST="RST0",
         p_REG_INPUTB_CLK=reg, p_REG_INPUTB_CE="CE0", p_REG_INPUTB_RST="RST0",
-        p_REG_OUTPUT_CLK="CLK0", p_REG_OUTPUT_CE="CE0", p_REG_OUTPUT_RST="RST0",
+        p_REG_OUTPUT_CLK=out_reg, p_REG_OUTPUT_CE="CE0", p_REG_OUTPUT_RST="RST0",
         p_GSR="DISABLED", p_RESETMODE="SYNC",
         **{f"i_A{k}": a18[k] for k in range(DSP_WIDTH)},
         **{f"i_B{k}": b18[k] for k in range(DSP_WIDTH)},

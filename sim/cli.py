@@ -236,7 +236,7 @@ def build_parser():
                           f"is narrower than BITS (default {LUT_MUL_WIDTH}; 0: all in DSP)")
     syn.add_argument("--dsp-registers", default="all", choices=DSP_REGISTERS,
                      help="which registers of a light unit's multiplication go into its "
-                          "MULT18X18D on ECP5: all (default), output, or none")
+                          "MULT18X18D on ECP5: all (default), input, output, or none")
     syn.add_argument("--keep", metavar="DIR",
                      help="keep the build (Verilog, netlist, yosys.log, nextpnr.log) in DIR")
     syn.add_argument("--json", action="store_true", help="print JSON")

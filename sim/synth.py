@@ -161,9 +161,10 @@ def _run(cmd, cwd, what):
 
 
 #: Which registers of a :func:`~hshade.hdl.dsp.registered_product` go into
-#: its MULT18X18D: ``all``, ``output`` (the product's), or ``none`` (Yosys
-#: infers a bare block, the registers stay in slices).
-DSP_REGISTERS = ("all", "output", "none")
+#: its MULT18X18D: ``all``, ``input`` (the operands'), ``output`` (the
+#: product's), or ``none`` (Yosys infers a bare block, the registers stay in
+#: slices).
+DSP_REGISTERS = ("all", "input", "output", "none")
 
 
 def _platform(has_dsp, dsp_registers, lut_mul_width):

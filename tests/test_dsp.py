@@ -18,8 +18,8 @@ from test_light import light_case
 
 
 def test_target_validation():
-    with pytest.raises(ValueError, match="registers must be one of all, output, not 'input'"):
-        DspTarget(registers="input")
+    with pytest.raises(ValueError, match="registers must be one of all, input, output, not 'none'"):
+        DspTarget(registers="none")
     with pytest.raises(ValueError, match="min_width must be an integer from 0 to 18, not 19"):
         DspTarget(min_width=19)
 
@@ -50,16 +50,20 @@ def _verilog(unit, target):
     return verilog.convert(unit, name="light", platform=target, emit_src=False)
 
 
-@pytest.mark.parametrize("normalize,blocks", [(False, 6), (True, 8)])
-def test_light_unit_blocks(normalize, blocks):
-    """Six shared multipliers, and the normalized build's two squarers; in
-    the generic Verilog, none."""
-    assert "MULT18X18D" not in _verilog(LightUnit(normalize=normalize), None)
-    for registers, input_clk in (("all", "CLK0"), ("output", "NONE")):
-        text = _verilog(LightUnit(normalize=normalize), DspTarget(registers=registers))
+@pytest.mark.parametrize("per_cycle,normalize,blocks", [(False, False, 6), (False, True, 8),
+                                                        (True, False, 12), (True, True, 15)])
+def test_light_unit_blocks(per_cycle, normalize, blocks):
+    """Six shared multipliers or twelve, and the normalized build's two or
+    three squarers; in the generic Verilog, none."""
+    params = dict(per_cycle=per_cycle, normalize=normalize)
+    assert "MULT18X18D" not in _verilog(LightUnit(**params), None)
+    for registers, input_clk, output_clk in (("all", "CLK0", "CLK0"), ("input", "CLK0", "NONE"),
+                                             ("output", "NONE", "CLK0")):
+        text = _verilog(LightUnit(**params), DspTarget(registers=registers))
         assert text.count("MULT18X18D #(") == blocks
         assert text.count(f'.REG_INPUTA_CLK("{input_clk}")') == blocks
-        assert text.count('.REG_OUTPUT_CLK("CLK0")') == blocks
+        assert text.count(f'.REG_INPUTB_CLK("{input_clk}")') == blocks
+        assert text.count(f'.REG_OUTPUT_CLK("{output_clk}")') == blocks
 
 
 def _block_model():
@@ -101,17 +105,24 @@ endmodule
 """
 
 
-@pytest.mark.parametrize("registers", ["all", "output"])
-@pytest.mark.parametrize("normalize", [False, True], ids=["plain", "normalize"])
-def test_light_unit_with_blocks_matches_model(registers, normalize):
+# every register placement on the shared builds; the per-cycle builds (whose
+# colour products are unsigned x unsigned) with all of them in the block
+BLOCK_BUILDS = [pytest.param(False, nz, r, id=f"shared-{'normalize' if nz else 'plain'}-{r}")
+                for nz in (False, True) for r in ("all", "input", "output")]
+BLOCK_BUILDS += [pytest.param(True, nz, "all", id=f"per_cycle-{'normalize' if nz else 'plain'}-all")
+                 for nz in (False, True)]
+
+
+@pytest.mark.parametrize("per_cycle,normalize,registers", BLOCK_BUILDS)
+def test_light_unit_with_blocks_matches_model(per_cycle, normalize, registers):
     """A slice of the test normals and every corner case under two
     configurations, through the light unit built with MULT18X18D blocks:
     the model's outputs, and the generic unit's latency."""
     setups = setup_set()
     for k, setup in enumerate(setups[:2]):
         normals = np.concatenate([normal_set()[k::16], setup_normals(corner_normals(), setup)])
-        dut, inputs, expected, _ = light_case(normals, setup, seed=k, normalize=normalize,
-                                              tag_width=12)
+        dut, inputs, expected, _ = light_case(normals, setup, seed=k, per_cycle=per_cycle,
+                                              normalize=normalize, tag_width=12)
         text = _verilog(dut, DspTarget(registers=registers, min_width=12)) + _block_model()
         shapes = dict(in_shape=dut.i.payload.shape(), out_shape=dut.o.payload.shape())
         constants = {"setup": pack(CONFIG_LAYOUT, setup.port_value())}

@@ -49,7 +49,7 @@ def test_bad_device_and_width():
     # checked before the unit is looked at (so no unit is built and dropped)
     for kwargs, words in (({"device": "xc7"}, "device must be one of"),
                           ({"lut_mul_width": -1}, "lut_mul_width must be"),
-                          ({"dsp_registers": "input"}, "dsp_registers must be one of")):
+                          ({"dsp_registers": "inputs"}, "dsp_registers must be one of")):
         try:
             synthesize(None, **kwargs)
         except ValueError as e:
