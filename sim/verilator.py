@@ -166,9 +166,10 @@ int main(int argc, char** argv) {{
 #: than a few huge ones (40 % without ``-fdfg-synthesize-all``, 5-8 % with
 #: it; 50 gains another 5 %, but splits the frame buffers' initial values of
 #: a 256 x 256 module into 13,000 functions and doubles its first build);
-#: ``-O3`` (Verilator's or the C++ compiler's) and ``-march=native`` gained
-#: nothing, profile-guided optimization 3 %; ``-flto`` lost 30 % and
-#: ``--threads 2`` (on 2 cores) four fifths.
+#: ``-O3`` (Verilator's or the C++ compiler's), ``-Os`` and ``-march=native``
+#: gained nothing, profile-guided optimization 0-3 % (within the noise, and
+#: it doubles the build); ``-flto`` lost 30 % and ``--threads 2`` (on 2
+#: cores) four fifths.
 _BUILD_FLAGS = ["--cc", "--exe", "--build", "-j", "2", "-O2", "--x-assign", "fast",
                 "--x-initial", "fast", "--noassert", "-Wno-fatal", "-Wno-lint", "-Wno-style",
                 "--output-split-cfuncs", "500",
