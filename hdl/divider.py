@@ -4,7 +4,8 @@ from amaranth.hdl import Mux, signed, unsigned
 from amaranth.lib.data import StructLayout
 
 from ..formats import DividerConfig
-from .arith import shift_round
+from .arith import shift_round, sum_parts
+from .dsp import DSP_WIDTH
 from .exp2 import EXP2_MANTISSA_LATENCY, exp2_mantissa_datapath, output_shift
 from .log2 import LOG2_LATENCY, log2_datapath
 from .pipeline import StreamPipeline
@@ -37,11 +38,17 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
     b_zero = stage.delay(b_zero, steps, name=f"{name}_bzero")
     mant, exp, _ = exp2_mantissa_datapath(cfg.exp2, stage, neg_log, name=f"{name}_exp2")
     # |A| * reciprocal as |A| * 2^mant_frac + |A| * (mantissa - 1): the
-    # multiplier is |A| by mant_frac bits, one DSP block, and the sum is the
-    # next step
-    low = stage.reg(a_mag * mant[:cfg.mant_frac], name=f"{name}_prodlow")
+    # multiplier is |A| by mant_frac bits, and the sum is the next step. An
+    # |A| wider than a DSP block's operand is split, each part's product in
+    # a register of its own: built as one product, it was two blocks and
+    # their sum in one step (11.5 ns on an ECP5)
+    frac = mant[:cfg.mant_frac]
+    cut = min(len(a_mag), DSP_WIDTH)
+    lows = [(stage.reg(a_mag[:cut] * frac, name=f"{name}_prodlow"), 0)]
+    if len(a_mag) > cut:
+        lows.append((stage.reg(a_mag[cut:] * frac, name=f"{name}_prodhigh"), cut))
     a_mag_p = stage.reg(a_mag, name=f"{name}_amag_p")
-    prod = stage.reg((a_mag_p << cfg.mant_frac) + low, name=f"{name}_prod")
+    prod = stage.reg(sum_parts(lows, a_mag_p << cfg.mant_frac), name=f"{name}_prod")
     exp = stage.reg(exp, name=f"{name}_exp_p")
     # the shift that puts the product at the quotient's scale
     right, left = output_shift(cfg.exp2, stage, exp, bias=cfg.quot_frac - cfg.mant_frac,
