@@ -146,7 +146,11 @@ class ShadingModule(wiring.Component):
         m.submodules.pixel_light = light = self.pixel_light
         m.submodules.depth = depth = self.depth
         # register slices where the ready path would otherwise run from the
-        # depth unit through the pixel light unit into the rasterizer
+        # depth unit through the pixel light unit into the rasterizer, and
+        # from the rasterizer's set-up into the vertex stage's FIFO (12.3 ns
+        # on an ECP5, the units placed apart)
+        m.submodules.tri_skid = tri_skid = SkidBuffer(shape=vertex.o.payload.shape())
+        wiring.connect(m, vertex.o, tri_skid.i)
         m.submodules.raster_skid = raster_skid = SkidBuffer(shape=raster.o.payload.shape())
         m.submodules.lit_skid = lit_skid = SkidBuffer(shape=light.o.payload.shape())
         wiring.connect(m, raster.o, raster_skid.i)
@@ -164,7 +168,8 @@ class ShadingModule(wiring.Component):
         m.d.sync += light_inside.eq(light_inside + (light.i.valid & light.i.ready)
                                     - (light.o.valid & light.o.ready))
         inside = Signal(name="pipeline_inside")
-        m.d.comb += inside.eq(vertex.busy | raster.busy | raster_skid.busy | (light_inside != 0)
+        m.d.comb += inside.eq(vertex.busy | tri_skid.busy | raster.busy | raster_skid.busy
+                              | (light_inside != 0)
                               | lit_skid.busy | poly_fifo.r_rdy
                               | depth.busy | self.frame.valid)
         # ``busy`` is that OR over every block, registered: the command
@@ -209,11 +214,11 @@ class ShadingModule(wiring.Component):
                 m.d.sync += config.eq(cmd.body.config)
 
         # -- vertex stage to rasterizer: normals for Phong, colours otherwise
-        done = vertex.o.payload
+        done = tri_skid.o.payload
         tag = Signal(_raster_tag(), name="raster_tag")
         m.d.comb += [
-            raster.i.valid.eq(vertex.o.valid),
-            vertex.o.ready.eq(raster.i.ready),
+            raster.i.valid.eq(tri_skid.o.valid),
+            tri_skid.o.ready.eq(raster.i.ready),
             tag.phong.eq(done.phong), tag.poly.eq(done.tri.poly),
             raster.i.payload.tag.eq(tag.as_value()),
         ]
@@ -224,7 +229,7 @@ class ShadingModule(wiring.Component):
             for c in range(RASTER_ATTRS):
                 m.d.comb += v.attr[c].eq(Mux(done.phong, done.tri.v[k].normal[c],
                                              done.rgb[k][c]))
-        with m.If(vertex.o.valid & vertex.o.ready & done.phong):
+        with m.If(tri_skid.o.valid & tri_skid.o.ready & done.phong):
             m.d.sync += status.phong_polygons.eq(status.phong_polygons + 1)
 
         # -- rasterizer to the pixel light unit

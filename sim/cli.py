@@ -234,9 +234,9 @@ def build_parser():
     syn.add_argument("--lut-mul-width", type=int, default=LUT_MUL_WIDTH, metavar="BITS",
                      help="build a multiplier from logic, not a DSP block, when an operand "
                           f"is narrower than BITS (default {LUT_MUL_WIDTH}; 0: all in DSP)")
-    syn.add_argument("--dsp-registers", default="all", choices=DSP_REGISTERS,
+    syn.add_argument("--dsp-registers", default="input", choices=DSP_REGISTERS,
                      help="which registers of a light unit's multiplication go into its "
-                          "MULT18X18D on ECP5: all (default), input, output, or none")
+                          "MULT18X18D on ECP5: all, input (default), output, or none")
     syn.add_argument("--keep", metavar="DIR",
                      help="keep the build (Verilog, netlist, yosys.log, nextpnr.log) in DIR")
     syn.add_argument("--json", action="store_true", help="print JSON")

@@ -176,7 +176,7 @@ def _platform(has_dsp, dsp_registers, lut_mul_width):
 
 
 def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
-               lut_mul_width=LUT_MUL_WIDTH, dsp_registers="all"):
+               lut_mul_width=LUT_MUL_WIDTH, dsp_registers="input"):
     """Synthesize and place and route ``unit``; returns the figures
     ``{fmax_mhz, lut4, ff, dsp, bram, lut_multipliers, device}``
     (``lut_multipliers``: how many multipliers were built from logic)."""
