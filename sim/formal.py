@@ -103,12 +103,12 @@ TOP_STREAMS = ("cmd", "frag")
 #: which at 20 cycles covers its command side only.
 BLOCK_DEPTH = 20
 #: The top's with ``--deep`` (``make formal-deep``): past the first fragment
-#: of a Phong triangle on the 4 x 4 module (76 cycles after reset when the
+#: of a Phong triangle on the 4 x 4 module (78 cycles after reset when the
 #: triangle follows a CONFIG command at once; ``tests/test_formal.py``
 #: measures it), so that the fragment side is checked on real fragments
 #: too. Not in CI: at depth 60 the proof takes 32 s, at 90 the solver had
 #: not finished after 25 minutes. (Flat and Gouraud triangles, which pass
-#: through the vertex light unit first, have theirs at 94 to 98 cycles.)
+#: through the vertex light unit first, have theirs at 96 to 100 cycles.)
 TOP_DEPTH = 90
 
 
