@@ -40,13 +40,13 @@ class DspTarget:
     """The ``platform`` of a synthesis elaboration that maps products to
     MULT18X18D blocks with packed registers.
 
-    registers : ``"all"`` (operand and product registers in the block),
-        ``"input"`` (the operand registers; the product register stays in the
-        fabric) or ``"output"`` (the product register only).
+    registers : ``"input"`` (the operand registers; the product register
+        stays in the fabric), ``"all"`` (operand and product registers in
+        the block) or ``"output"`` (the product register only).
     min_width : a product with an operand narrower than this stays generic
         (the flow builds such products from logic to save DSP blocks).
     """
-    registers: str = "all"
+    registers: str = "input"
     min_width: int = 0
 
     def __post_init__(self):
