@@ -11,7 +11,7 @@ from amaranth.hdl import signed, unsigned
 from hshade.hdl.dsp import DspTarget, fits_dsp
 from hshade.hdl.light import CONFIG_LAYOUT, LightUnit
 from hshade.model.light import corner_normals, normal_set, setup_normals, setup_set
-from hshade.sim.harness import compare, pack
+from hshade.sim.harness import CosimMismatch, compare, pack
 from hshade.sim.verilator import run_verilated
 
 from test_light import light_case
@@ -66,10 +66,12 @@ def test_light_unit_blocks(per_cycle, normalize, blocks):
         assert text.count(f'.REG_OUTPUT_CLK("{output_clk}")') == blocks
 
 
-def _block_model():
+def _block_model(*, signed_operands=True):
     """The MULT18X18D as far as hdl/dsp.py uses it: 18 x 18 bits, each
     operand signed or not, optional input and output registers on CLK0
-    with CE0 and a synchronous RST0."""
+    with CE0 and a synchronous RST0. ``signed_operands=False`` breaks it:
+    the block ignores SIGNEDA and SIGNEDB."""
+    sign_a, sign_b = ("SIGNEDA", "SIGNEDB") if signed_operands else ("1'b0", "1'b0")
     bits = lambda p, n: ", ".join(f"{p}{k}" for k in reversed(range(n)))
     ports = ([f"A{k}" for k in range(18)] + [f"B{k}" for k in range(18)]
              + [f"C{k}" for k in range(18)]
@@ -89,8 +91,8 @@ module MULT18X18D #(
   reg [35:0] p_reg;
   wire [17:0] a = REG_INPUTA_CLK == "NONE" ? a_in : a_reg;
   wire [17:0] b = REG_INPUTB_CLK == "NONE" ? b_in : b_reg;
-  wire [35:0] a_ext = {{{{18{{SIGNEDA & a[17]}}}}, a}};
-  wire [35:0] b_ext = {{{{18{{SIGNEDB & b[17]}}}}, b}};
+  wire [35:0] a_ext = {{{{18{{{sign_a} & a[17]}}}}, a}};
+  wire [35:0] b_ext = {{{{18{{{sign_b} & b[17]}}}}, b}};
   wire [35:0] product = a_ext * b_ext;
   always @(posedge CLK0) begin
     if (RST0) begin
@@ -133,3 +135,17 @@ def test_light_unit_with_blocks_matches_model(per_cycle, normalize, registers):
                             **shapes)
         compare(f"light with blocks ({registers}), full rate", inputs, expected[:200], run)
         assert set(run.latencies) == {dut.latency}
+
+
+def test_a_wrong_block_is_caught():
+    """The comparison above can fail: a block that multiplies its operands
+    as unsigned gives the light unit the wrong products."""
+    setup = setup_set()[0]
+    normals = setup_normals(corner_normals(), setup)
+    dut, inputs, expected, _ = light_case(normals, setup, tag_width=12)
+    text = _verilog(dut, DspTarget(min_width=12)) + _block_model(signed_operands=False)
+    shapes = dict(in_shape=dut.i.payload.shape(), out_shape=dut.o.payload.shape())
+    run = run_verilated(text, top="light", items=inputs,
+                        constants={"setup": pack(CONFIG_LAYOUT, setup.port_value())}, **shapes)
+    with pytest.raises(CosimMismatch):
+        compare("light with a wrong block", inputs, expected, run)
