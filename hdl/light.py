@@ -180,6 +180,14 @@ class LightUnit(wiring.Component):
         """Cycles between accepted normals at full rate."""
         return 1 if self.cfg.per_cycle else 2
 
+    @property
+    def _dot_bits(self):
+        """The fractional bits the inner products' sums are rounded off:
+        to DOT, or to NORM_DOT with ``normalize``. One choice for the
+        rounding constant in the sums and for their clamps."""
+        cfg = self.cfg
+        return cfg.norm_round_bits if cfg.normalize else cfg.dot_round_bits
+
     # -- the blocks ---------------------------------------------------------
 
     def _multipliers(self, stage, phase, dot_ops, colour_ops, platform):
@@ -207,16 +215,16 @@ class LightUnit(wiring.Component):
         """From the rounded sums at depth ``DOT_STEPS - 1`` (comb): the
         diffuse and specular terms (DOT) at ``terms_depth``."""
         cfg = self.cfg
-        ln_dot = stage.reg(_clamp_rounded(ln, cfg.dot_round_bits, DOT.raw_max), name="ln_dot",
+        ln_dot = stage.reg(_clamp_rounded(ln, self._dot_bits, DOT.raw_max), name="ln_dot",
                            shape=DOT.shape)
-        nh_dot = stage.reg(_clamp_rounded(nh, cfg.dot_round_bits, DOT.raw_max), name="nh_dot",
+        nh_dot = stage.reg(_clamp_rounded(nh, self._dot_bits, DOT.raw_max), name="nh_dot",
                            shape=DOT.shape)
         # depth DOT_STEPS: the power unit
         spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow")
         return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
 
     def _norm_dot(self, value):
-        return _clamp_rounded(value, self.cfg.norm_round_bits, NORM_DOT.raw_max)
+        return _clamp_rounded(value, self._dot_bits, NORM_DOT.raw_max)
 
     def _normalized_terms(self, m, stage, phase, normal, ln, nh, platform):
         """From the normal (depth 0) and the rounded sums (depth ``DOT_STEPS
@@ -250,7 +258,7 @@ class LightUnit(wiring.Component):
         else:
             squares = [square(normal[k], f"square{k}") for k in range(3)]
         # their rounded sum at depth DOT_STEPS - 1 + shared
-        nn = _rounded_sum(squares, cfg.norm_round_bits)
+        nn = _rounded_sum(squares, self._dot_bits)
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
         w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
         log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
@@ -335,7 +343,7 @@ class LightUnit(wiring.Component):
         # take) and clamped in the step after the products. The flags, a
         # step later, compare the rounded sums with the rounding constant
         # added to their limits.
-        bits = cfg.norm_round_bits if cfg.normalize else cfg.dot_round_bits
+        bits = self._dot_bits
         half = 1 << (bits - 1)
         ln, nh = _rounded_sum(dot_p[:3], bits), _rounded_sum(dot_p[3:], bits)
         ln_r = stage.reg(ln, name="ln_sum")

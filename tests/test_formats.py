@@ -2,7 +2,6 @@
 
 import math
 
-import numpy as np
 import pytest
 
 from hshade.formats import (DOT, NORMAL, Log2Config, Exp2Config, DividerConfig, PowerConfig,

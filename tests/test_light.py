@@ -24,7 +24,7 @@ from hshade.formats import NORMAL, DOT, COEF, INTENSITY, LightConfig
 from hshade.hdl.arith import product_split
 from hshade.hdl.light import CONFIG_LAYOUT, LightUnit
 from hshade.model.light import (LightSetup, corner_normals, light, light_accuracy, light_ideal,
-                                light_terms, normal_set, setup_corner_normals, setup_normals,
+                                light_terms, normal_set, setup_normals,
                                 setup_set)
 from hshade.sim.harness import cosim, run_stream
 
