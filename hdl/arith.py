@@ -8,7 +8,7 @@ from amaranth.hdl import Value, Mux
 
 
 __all__ = ["LOGIC_PRODUCT_WIDTH", "leading_one", "product_parts", "product_split", "sum_parts",
-           "round_shift_right", "shift_amounts", "shift_round"]
+           "round_shift_right", "floor_at_min", "shift_amounts", "shift_round"]
 
 #: A product with an operand narrower than this is built from logic, not a
 #: DSP block (``sim/synth.py`` maps it so): the log2 and exp2 interpolations
@@ -71,6 +71,21 @@ def round_shift_right(value, bits):
     return (value + (1 << (bits - 1))) >> bits
 
 
+def floor_at_min(value, width):
+    """``max(value, -2**(width - 1))`` as a ``signed(width)`` value, for a
+    signed ``value`` below ``2**(width - 1)``.
+
+    Whether the bits from ``width - 1`` up are all equal (a sign extension)
+    decides, not a comparison: the value comes out of an adder, and a
+    comparison with a constant would be a second carry chain after it.
+    """
+    value = Value.cast(value)
+    assert value.shape().signed, "floor_at_min takes a signed value"
+    if len(value) <= width:
+        return value
+    top = value[width - 1:]
+    in_range = top.all() | ~top.any()
+    return Mux(in_range, value[:width].as_signed(), -(1 << (width - 1)))
 
 
 def shift_amounts(shift, *, shift_min, shift_max):

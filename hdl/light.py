@@ -42,6 +42,7 @@ from amaranth.lib.wiring import In, Out
 
 from ..formats import (NORMAL, DOT, COEF, NORM_DOT, COLOR_SUM, INTENSITY,
                        LIGHT_MAX_EXPONENT, LightConfig)
+from .arith import floor_at_min
 from .dsp import registered_product
 from .exp2 import EXP2_LATENCY, exp2_datapath
 from .log2 import LOG2_LATENCY, log2_datapath
@@ -252,13 +253,14 @@ class LightUnit(wiring.Component):
             # y of the item at depth 1, or z of the one at depth 2
             sq_yz = square(lane(normal[1], z1, 0, "square_yz_in", NORMAL.shape),
                            "square_yz")                                    # y^2 at depth 2
-            sq_x = stage.reg(square(normal[0], "square_x"), name="square_x_d")
-            sq_y = stage.reg(sq_yz, name="square_y2")
-            squares = [sq_x, sq_y, sq_yz]                                  # all at depth 3
+            # x^2 + y^2 + the rounding constant while z^2 is squared, so
+            # that N.N at depth 3 is one addition, not a three-input sum
+            xy = stage.reg(square(normal[0], "square_x") + sq_yz + (1 << (self._dot_bits - 1)),
+                           name="square_xy")
+            nn = xy + sq_yz                                                # depth 3
         else:
             squares = [square(normal[k], f"square{k}") for k in range(3)]
-        # their rounded sum at depth DOT_STEPS - 1 + shared
-        nn = _rounded_sum(squares, self._dot_bits)
+            nn = _rounded_sum(squares, self._dot_bits)                     # depth 2
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
         w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
         log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
@@ -287,10 +289,13 @@ class LightUnit(wiring.Component):
         shape = signed(cfg.norm_exp2.in_width)
         d_l = (log_ln << 1) - log_nn
         d_h = (log_nh << 1) - log_nn
-        y_d = stage.reg(Mux(d_l > 0, 0, Mux(d_l < cfg.norm_floor, cfg.norm_floor, d_l)),
+        # (norm_floor is the least value of the shape: the floors test the
+        # differences' top bits, and d_l > 0 compares their operands, so that
+        # no comparison waits for a subtraction)
+        assert cfg.norm_floor == -(1 << (shape.width - 1))
+        y_d = stage.reg(Mux((log_ln << 1) > log_nn, 0, floor_at_min(d_l, shape.width)),
                         name="diffuse_log", shape=shape)
-        d_h = stage.reg(Mux(d_h < cfg.norm_floor, cfg.norm_floor, d_h),
-                        name="specular_log_x", shape=shape)
+        d_h = stage.reg(floor_at_min(d_h, shape.width), name="specular_log_x", shape=shape)
         zero_d = stage.reg(zero_ln | zero_nn, name="diffuse_zero")
         zero_s = stage.reg(zero_nh | zero_nn, name="specular_zero")
         # n times (the power unit's scaling), then the antilogs

@@ -4,7 +4,7 @@ from amaranth.hdl import Mux, Value, signed, unsigned
 from amaranth.lib.data import StructLayout
 
 from ..formats import PowerConfig, DOT
-from .arith import product_parts, sum_parts
+from .arith import floor_at_min, product_parts, sum_parts
 from .exp2 import EXP2_LATENCY, exp2_datapath
 from .log2 import LOG2_LATENCY, log2_datapath
 from .pipeline import StreamPipeline
@@ -38,9 +38,12 @@ def scale_log(cfg, stage, log_x, n, *, name):
         low = product_parts(stage, n, log_x[:_LOW_BITS], name=f"{name}_scaled_low")
         high = stage.reg(n * log_x[_LOW_BITS:].as_signed(), name=f"{name}_scaled_high")
         scaled = sum_parts(low, high << _LOW_BITS)
-    floor = -cfg.exp_clamp << cfg.log_frac
-    clamped = Mux(positive, 0, Mux(scaled < floor, floor, scaled))
-    return stage.reg(clamped, name=f"{name}_clamped", shape=signed(cfg.exp2.in_width))
+    # -exp_clamp is the least value of exp2's input: the clamp is a test of
+    # the sum's top bits, in the step of the sum
+    width = cfg.exp2.in_width
+    assert -cfg.exp_clamp << cfg.log_frac == -(1 << (width - 1))
+    clamped = Mux(positive, 0, floor_at_min(scaled, width))
+    return stage.reg(clamped, name=f"{name}_clamped", shape=signed(width))
 
 
 def power_datapath(cfg, stage, x, n, *, name="pow"):

@@ -7,7 +7,7 @@ All arrays are ``np.int64``; the configurations keep every intermediate below
 import numpy as np
 
 
-__all__ = ["as_int", "leading_one", "round_shift_right", "shift_round"]
+__all__ = ["as_int", "leading_one", "round_shift_right", "floor_at_min", "shift_round"]
 
 
 def as_int(x):
@@ -30,6 +30,12 @@ def round_shift_right(value, bits):
     return (as_int(value) + (1 << (bits - 1))) >> bits
 
 
+def floor_at_min(value, width):
+    """``max(value, -2**(width - 1))``, for ``value`` below ``2**(width - 1)``."""
+    value = as_int(value)
+    if np.any(value >= 1 << (width - 1)):
+        raise ValueError(f"floor_at_min: a value is {width} bits or wider above 0")
+    return np.maximum(value, -(1 << (width - 1)))
 
 
 def shift_round(value, shift, *, out_width):

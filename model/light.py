@@ -23,7 +23,7 @@ import numpy as np
 
 from ..formats import (NORMAL, DOT, COEF, DOT_SUM, NORM_DOT, COLOR_SUM, INTENSITY,
                        LIGHT_MAX_EXPONENT, LightConfig)
-from .arith import as_int, round_shift_right
+from .arith import as_int, floor_at_min, round_shift_right
 from .exp2 import exp2
 from .log2 import log2
 from .power import power, scale_log
@@ -144,8 +144,9 @@ def light_terms(normals, setup, cfg=LightConfig()):
             logs[k], zeros[k] = log2(v, cfg.norm_log2)
             t[f"{k}_norm"], t[f"{k}_log"] = v, logs[k]
         # 2 log2(x / |N|) = 2 log2 x - log2(N.N), with log_frac + 1 fraction bits
-        y_d = np.clip(2 * logs["ln"] - logs["nn"], cfg.norm_floor, 0)
-        d_h = np.maximum(2 * logs["nh"] - logs["nn"], cfg.norm_floor)
+        width = cfg.norm_exp2.in_width          # its least value is norm_floor
+        y_d = floor_at_min(np.minimum(2 * logs["ln"] - logs["nn"], 0), width)
+        d_h = floor_at_min(2 * logs["nh"] - logs["nn"], width)
         y_s = scale_log(d_h, n, cfg.norm_power)
         t.update(diffuse_log=y_d, specular_log=y_s)
         diffuse = np.where(zeros["ln"] | zeros["nn"], 0, exp2(y_d, cfg.norm_exp2)[0])

@@ -3,7 +3,7 @@
 import numpy as np
 
 from ..formats import PowerConfig, DOT
-from .arith import as_int
+from .arith import as_int, floor_at_min
 from .exp2 import exp2
 from .log2 import log2
 
@@ -14,7 +14,7 @@ __all__ = ["scale_log", "power", "power_ideal"]
 def scale_log(log_x, n, cfg):
     """``max(n * min(log_x, 0), -exp_clamp)``, as :func:`hshade.hdl.power.scale_log`."""
     scaled = as_int(n) * np.minimum(as_int(log_x), 0)
-    return np.maximum(scaled, -cfg.exp_clamp << cfg.log_frac)
+    return floor_at_min(scaled, cfg.exp2.in_width)      # -exp_clamp, exp2's least input
 
 
 def power(x, n, cfg=PowerConfig()):

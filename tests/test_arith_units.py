@@ -85,3 +85,30 @@ def test_power_narrow_log():
     cfg = PowerConfig(log_frac=12)
     cosim(PowerUnit(log_frac=12), records(x=x, n=n), [int(p) for p in power(x, n, cfg)],
           name="power_log12", seed=16)
+
+
+def test_floor_at_min_every_value_of_its_domain():
+    """The top-bits test of :func:`hshade.hdl.arith.floor_at_min` against
+    its model, for every 10-bit value below the 6-bit maximum (the boundary
+    -32 and -33 among them)."""
+    from amaranth.hdl import Module, Signal, signed
+    from amaranth.sim import Simulator
+    from hshade.hdl.arith import floor_at_min as rtl_floor
+    from hshade.model.arith import floor_at_min as model_floor
+    values = np.arange(-512, 32)
+    m = Module()
+    value, out = Signal(signed(10)), Signal(signed(6))
+    m.d.comb += out.eq(rtl_floor(value, 6))
+    seen = []
+
+    async def bench(ctx):
+        for v in values:
+            ctx.set(value, int(v))
+            seen.append(ctx.get(out))
+    sim = Simulator(m)
+    sim.add_testbench(bench)
+    sim.run()
+    np.testing.assert_array_equal(seen, model_floor(values, 6))
+    assert model_floor(-33, 6) == -32 and model_floor(-32, 6) == -32
+    with pytest.raises(ValueError, match="6 bits"):
+        model_floor(32, 6)
