@@ -192,13 +192,30 @@ def walker_logic(m, cfg, rec_in, frag_out):
         m.d.sync += nxt_valid.eq(0)
 
     # -- 1: row: the edges' DDA, the channels' column-0 values --------------
+    # The row's control registers load on `load`; its data registers (the
+    # record, the edges, the column-0 values) on `fill`, which is also high
+    # while the walker is idle with no record waiting, when nothing reads
+    # them. Being another function, it is another LUT: `load` stays beside
+    # the control registers instead of amid the data's hundreds of enables,
+    # where the round trip from row_last and back was the walker's
+    # critical path.
+    fill = ~active | (row_go & last_row & nxt_valid)
     with m.If(load):
         m.d.sync += [
-            active.eq(1), y.eq(nxt.y_start), cur.eq(nxt), long.eq(nxt.edge[0]),
-            short.eq(Mux(nxt.y_start < nxt.y_switch, nxt.edge[1].as_value(),
-                         nxt.edge[2].as_value())),
+            active.eq(1), y.eq(nxt.y_start),
             last_row.eq(nxt.y_start + 1 == nxt.y_end),
             switch.eq(nxt.y_start + 1 == nxt.y_switch),
+        ]
+    with m.Elif(row_go):
+        m.d.sync += [y.eq(y + 1), last_row.eq(y + 2 == cur.y_end),
+                     switch.eq(y + 2 == cur.y_switch)]
+        with m.If(last_row):
+            m.d.sync += active.eq(0)
+    with m.If(fill):
+        m.d.sync += [
+            cur.eq(nxt), long.eq(nxt.edge[0]),
+            short.eq(Mux(nxt.y_start < nxt.y_switch, nxt.edge[1].as_value(),
+                         nxt.edge[2].as_value())),
         ] + [v0[c].eq(nxt.chan[c].start) for c in range(RASTER_CHANNELS)]
     with m.Elif(row_go):
         _step(m, long, long)
@@ -207,10 +224,6 @@ def walker_logic(m, cfg, rec_in, frag_out):
         with m.Else():
             _step(m, short, short)
         m.d.sync += [v0[c].eq(v0[c] + cur.chan[c].dy) for c in range(RASTER_CHANNELS)]
-        m.d.sync += [y.eq(y + 1), last_row.eq(y + 2 == cur.y_end),
-                     switch.eq(y + 2 == cur.y_switch)]
-        with m.If(last_row):
-            m.d.sync += active.eq(0)
 
     # -- 2: clip: the row's span within the viewport --------------------------
     left = EDGE(Mux(cur.left_long, long.as_value(), short.as_value()))
