@@ -98,6 +98,12 @@ class RegisteredIO(Elaboratable):
     ``sin``, outputs load into a chain that shifts out to ``sout`` (when
     ``load`` is low).
 
+    Each port has a register of its own between it and the chain (loaded
+    every cycle), so that the placer can put it beside the logic it feeds or
+    is fed by: a chain's bit is held near its neighbours in the chain, and an
+    input straight from one (the fragment output's ``ready``, into the depth
+    unit's write enable) crossed the chip twice in one cycle.
+
     ``reset_buffer`` (an ECP5 ``DCCA``, or None) puts the unit's reset on a
     global network, as a board design would for a reset that reaches every
     flip-flop: on the fabric's own wires, that one net of some 18,000 sinks
@@ -129,13 +135,17 @@ class RegisteredIO(Elaboratable):
         out_width = sum(len(v) for v in outs)
         chain_in = Signal(max(1, in_width), name="chain_in")
         m.d.sync += chain_in.eq(Cat(self.sin, chain_in[:-1]) if in_width > 1 else self.sin)
+        port_in = Signal(max(1, in_width), name="port_in")
+        m.d.sync += port_in.eq(chain_in)
         offset = 0
         for v in ins:
-            m.d.comb += v.eq(chain_in[offset:offset + len(v)])
+            m.d.comb += v.eq(port_in[offset:offset + len(v)])
             offset += len(v)
+        port_out = Signal(out_width, name="port_out")
+        m.d.sync += port_out.eq(Cat(*outs))
         captured = Signal(out_width, name="chain_out")
         with m.If(self.load):
-            m.d.sync += captured.eq(Cat(*outs))
+            m.d.sync += captured.eq(port_out)
         with m.Else():
             m.d.sync += captured.eq(captured >> 1)
         m.d.comb += self.sout.eq(captured[0])

@@ -69,3 +69,44 @@ def test_dsp_target_per_device():
     assert _platform(True, "all", 19) is None
     assert _platform(True, "none", 12) is None
     assert _platform(False, "all", 12) is None
+
+
+def test_wrapper_shifts_a_value_through_the_unit():
+    """A value shifted in on ``sin`` reaches the unit through the input
+    chain and its port register; the unit's output, through its port
+    register and the loaded output chain, shifts out on ``sout``."""
+    from amaranth.hdl import Module
+    from amaranth.lib import wiring
+    from amaranth.lib.wiring import In, Out
+    from amaranth.sim import Simulator
+
+    class Increment(wiring.Component):
+        a: In(8)
+        y: Out(8)
+
+        def elaborate(self, platform):
+            m = Module()
+            m.d.comb += self.y.eq(self.a + 1)
+            return m
+
+    top = RegisteredIO(Increment())
+    value, seen = 0xA5, []
+
+    async def bench(ctx):
+        for k in reversed(range(8)):         # the first bit in ends up last
+            ctx.set(top.sin, (value >> k) & 1)
+            await ctx.tick()
+        await ctx.tick()                     # chain -> port register
+        await ctx.tick()                     # unit -> output port register
+        ctx.set(top.load, 1)
+        await ctx.tick()
+        ctx.set(top.load, 0)
+        for _ in range(8):
+            seen.append(ctx.get(top.sout))
+            await ctx.tick()
+
+    sim = Simulator(top)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+    assert sum(bit << k for k, bit in enumerate(seen)) == value + 1
