@@ -41,12 +41,9 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
     # multiplier is |A| by mant_frac bits, and the sum is the next step. An
     # |A| wider than a DSP block's operand is split, each part's product in
     # a register of its own: built as one product, it was two blocks and
-    # their sum in one step (11.5 ns on an ECP5). It is split in halves, not
-    # at the block's width: the 6 bits above that were a multiplier in logic
-    # (some 500 LUT4, 18 levels deep: the rasterizer's critical path), and
-    # halves of 12 bits are two blocks, neither narrow enough for logic
+    # their sum in one step (11.5 ns on an ECP5)
     frac = mant[:cfg.mant_frac]
-    cut = len(a_mag) if len(a_mag) <= DSP_WIDTH else (len(a_mag) + 1) // 2
+    cut = min(len(a_mag), DSP_WIDTH)
     lows = [(stage.reg(a_mag[:cut] * frac, name=f"{name}_prodlow"), 0)]
     if len(a_mag) > cut:
         lows.append((stage.reg(a_mag[cut:] * frac, name=f"{name}_prodhigh"), cut))
