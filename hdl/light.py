@@ -221,7 +221,8 @@ class LightUnit(wiring.Component):
         nh_dot = stage.reg(_clamp_rounded(nh, self._dot_bits, DOT.raw_max), name="nh_dot",
                            shape=DOT.shape)
         # depth DOT_STEPS: the power unit
-        spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow")
+        spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow",
+                              n_held=True)
         return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
 
     def _norm_dot(self, value):
@@ -299,7 +300,10 @@ class LightUnit(wiring.Component):
         zero_d = stage.reg(zero_ln | zero_nn, name="diffuse_zero")
         zero_s = stage.reg(zero_nh | zero_nn, name="specular_zero")
         # n times (the power unit's scaling), then the antilogs
-        y_s = scale_log(cfg.norm_power, stage, d_h, self.setup.exponent, name="specular")
+        # (n is held stable, like all of setup: one register, beside the
+        # scaling's multiplier)
+        y_s = scale_log(cfg.norm_power, stage, d_h,
+                        stage.reg(self.setup.exponent, name="specular_n"), name="specular")
         spec_in = DOT_STEPS + LOG2_LATENCY + shared + 1 + SCALE_LOG_LATENCY   # depth of y_s
         zero_d = stage.delay(zero_d, SCALE_LOG_LATENCY + EXP2_LATENCY, name="diffuse_zero")
         zero_s = stage.delay(zero_s, SCALE_LOG_LATENCY + EXP2_LATENCY, name="specular_zero")

@@ -98,11 +98,14 @@ class RegisteredIO(Elaboratable):
     ``sin``, outputs load into a chain that shifts out to ``sout`` (when
     ``load`` is low).
 
-    Each port has a register of its own between it and the chain (loaded
-    every cycle), so that the placer can put it beside the logic it feeds or
-    is fed by: a chain's bit is held near its neighbours in the chain, and an
-    input straight from one (the fragment output's ``ready``, into the depth
-    unit's write enable) crossed the chip twice in one cycle.
+    Each one-bit port (a stream's ``valid`` or ``ready``) has a register of
+    its own between it and the chain (loaded every cycle), so that the
+    placer can put it beside the enables it drives or is driven by: a
+    chain's bit is held near its neighbours in the chain, and an input
+    straight from one (the fragment output's ``ready``, into the depth
+    unit's write enable) crossed the chip twice in one cycle. (For every
+    port bit, the 225 more flip-flops left a seed the placer could not
+    legalize.)
 
     ``reset_buffer`` (an ECP5 ``DCCA``, or None) puts the unit's reset on a
     global network, as a board design would for a reset that reaches every
@@ -120,6 +123,15 @@ class RegisteredIO(Elaboratable):
             (ins if member.flow == wiring.In else outs).append(Value.cast(value))
         return ins, outs
 
+    @staticmethod
+    def _port_register(m, value):
+        """``value`` through a register if it is one bit, else as it is."""
+        if len(value) != 1:
+            return value
+        reg = Signal(name="port_reg")
+        m.d.sync += reg.eq(value)
+        return reg
+
     def elaborate(self, platform):
         m = Module()
         if self.reset_buffer is None:
@@ -135,17 +147,14 @@ class RegisteredIO(Elaboratable):
         out_width = sum(len(v) for v in outs)
         chain_in = Signal(max(1, in_width), name="chain_in")
         m.d.sync += chain_in.eq(Cat(self.sin, chain_in[:-1]) if in_width > 1 else self.sin)
-        port_in = Signal(max(1, in_width), name="port_in")
-        m.d.sync += port_in.eq(chain_in)
         offset = 0
         for v in ins:
-            m.d.comb += v.eq(port_in[offset:offset + len(v)])
+            m.d.comb += v.eq(self._port_register(m, chain_in[offset:offset + len(v)]))
             offset += len(v)
-        port_out = Signal(out_width, name="port_out")
-        m.d.sync += port_out.eq(Cat(*outs))
+        registered = Cat(*(self._port_register(m, v) for v in outs))    # outside the If
         captured = Signal(out_width, name="chain_out")
         with m.If(self.load):
-            m.d.sync += captured.eq(port_out)
+            m.d.sync += captured.eq(registered)
         with m.Else():
             m.d.sync += captured.eq(captured >> 1)
         m.d.comb += self.sout.eq(captured[0])

@@ -71,37 +71,37 @@ def test_dsp_target_per_device():
     assert _platform(False, "all", 12) is None
 
 
-def test_wrapper_shifts_a_value_through_the_unit():
-    """A value shifted in on ``sin`` reaches the unit through the input
-    chain and its port register; the unit's output, through its port
-    register and the loaded output chain, shifts out on ``sout``."""
+def _through_wrapper(width, value, op, waits):
+    """Shift ``value`` into a ``width``-bit unit computing ``op`` through
+    :class:`RegisteredIO`, load its output ``waits`` cycles after the last
+    bit is in, and return what shifts out."""
     from amaranth.hdl import Module
     from amaranth.lib import wiring
     from amaranth.lib.wiring import In, Out
     from amaranth.sim import Simulator
 
-    class Increment(wiring.Component):
-        a: In(8)
-        y: Out(8)
+    class Unit(wiring.Component):
+        a: In(width)
+        y: Out(width)
 
         def elaborate(self, platform):
             m = Module()
-            m.d.comb += self.y.eq(self.a + 1)
+            m.d.comb += self.y.eq(op(self.a))
             return m
 
-    top = RegisteredIO(Increment())
-    value, seen = 0xA5, []
+    top, seen = RegisteredIO(Unit()), []
 
     async def bench(ctx):
-        for k in reversed(range(8)):         # the first bit in ends up last
+        for k in reversed(range(width)):     # the first bit in ends up last
             ctx.set(top.sin, (value >> k) & 1)
             await ctx.tick()
-        await ctx.tick()                     # chain -> port register
-        await ctx.tick()                     # unit -> output port register
+        ctx.set(top.sin, 0)
+        for _ in range(waits):
+            await ctx.tick()
         ctx.set(top.load, 1)
         await ctx.tick()
         ctx.set(top.load, 0)
-        for _ in range(8):
+        for _ in range(width):
             seen.append(ctx.get(top.sout))
             await ctx.tick()
 
@@ -109,4 +109,14 @@ def test_wrapper_shifts_a_value_through_the_unit():
     sim.add_clock(1e-6)
     sim.add_testbench(bench)
     sim.run()
-    assert sum(bit << k for k, bit in enumerate(seen)) == value + 1
+    return sum(bit << k for k, bit in enumerate(seen))
+
+
+def test_wrapper_shifts_a_value_through_the_unit():
+    """A value shifted in on ``sin`` reaches the unit and its result shifts
+    out on ``sout``: a wide port straight from and to the chains, a one-bit
+    port through a register each way (two cycles more)."""
+    assert _through_wrapper(8, 0xA5, lambda a: a + 1, waits=0) == 0xA6
+    assert _through_wrapper(1, 1, lambda a: ~a, waits=2) == 0
+    assert _through_wrapper(1, 0, lambda a: ~a, waits=2) == 1
+    assert _through_wrapper(1, 1, lambda a: ~a, waits=1) == 1     # not there yet
