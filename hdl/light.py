@@ -377,13 +377,16 @@ class LightUnit(wiring.Component):
                          coef[3 + k].eq(config.specular[k]), term[3 + k].eq(spec)]
 
         # depth C + 2: ambient + diffuse + specular (COLOR_SUM), rounded off
-        # the guard bits and saturated, in one step
+        # the guard bits and saturated, in one step. The ambient term plus
+        # the rounding constant is held in a register (setup is held stable):
+        # added in the sum, it was a carry chain of its own before the sum's
         width = COEF.width + DOT.width
         amb_shift = COLOR_SUM.frac_bits - COEF.frac_bits
         rgb = []
         for k in range(3):
-            total = _rounded_sum([col_p[k][:width], col_p[3 + k][:width],
-                                  config.ambient[k] << amb_shift], cfg.out_round_bits)
+            ambient = stage.reg((config.ambient[k] << amb_shift)
+                                + (1 << (cfg.out_round_bits - 1)), name=f"ambient{k}")
+            total = (col_p[k][:width] + col_p[3 + k][:width]) + ambient
             rgb.append(stage.reg(_clamp_rounded(total, cfg.out_round_bits, INTENSITY.raw_max),
                                  name=f"rgb{k}", shape=INTENSITY.shape))
 

@@ -98,14 +98,15 @@ class RegisteredIO(Elaboratable):
     ``sin``, outputs load into a chain that shifts out to ``sout`` (when
     ``load`` is low).
 
-    Each one-bit port (a stream's ``valid`` or ``ready``) has a register of
-    its own between it and the chain (loaded every cycle), so that the
-    placer can put it beside the enables it drives or is driven by: a
-    chain's bit is held near its neighbours in the chain, and an input
-    straight from one (the fragment output's ``ready``, into the depth
-    unit's write enable) crossed the chip twice in one cycle. (For every
-    port bit, the 225 more flip-flops left a seed the placer could not
-    legalize.)
+    Every input bit and every one-bit output (a stream's ``ready`` or
+    ``valid``) has a register of its own between it and the chain (loaded
+    every cycle), so that the placer can put it beside the logic it feeds
+    or is fed by: a chain's bit is held near its neighbours in the chain,
+    and inputs straight from one (the fragment output's ``ready`` into the
+    depth unit's write enable, a command's ``op`` into the vertex stage)
+    crossed the chip in one cycle. The wider outputs come from registers of
+    the unit's already. (With a register for every output bit too, one seed
+    of the whole module could not be legalized by the placer.)
 
     ``reset_buffer`` (an ECP5 ``DCCA``, or None) puts the unit's reset on a
     global network, as a board design would for a reset that reaches every
@@ -125,7 +126,8 @@ class RegisteredIO(Elaboratable):
 
     @staticmethod
     def _port_register(m, value):
-        """``value`` through a register if it is one bit, else as it is."""
+        """An output ``value`` through a register if it is one bit, else as
+        it is."""
         if len(value) != 1:
             return value
         reg = Signal(name="port_reg")
@@ -147,9 +149,11 @@ class RegisteredIO(Elaboratable):
         out_width = sum(len(v) for v in outs)
         chain_in = Signal(max(1, in_width), name="chain_in")
         m.d.sync += chain_in.eq(Cat(self.sin, chain_in[:-1]) if in_width > 1 else self.sin)
+        port_in = Signal(max(1, in_width), name="port_in")
+        m.d.sync += port_in.eq(chain_in)
         offset = 0
         for v in ins:
-            m.d.comb += v.eq(self._port_register(m, chain_in[offset:offset + len(v)]))
+            m.d.comb += v.eq(port_in[offset:offset + len(v)])
             offset += len(v)
         registered = Cat(*(self._port_register(m, v) for v in outs))    # outside the If
         captured = Signal(out_width, name="chain_out")

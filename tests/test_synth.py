@@ -114,9 +114,9 @@ def _through_wrapper(width, value, op, waits):
 
 def test_wrapper_shifts_a_value_through_the_unit():
     """A value shifted in on ``sin`` reaches the unit and its result shifts
-    out on ``sout``: a wide port straight from and to the chains, a one-bit
-    port through a register each way (two cycles more)."""
-    assert _through_wrapper(8, 0xA5, lambda a: a + 1, waits=0) == 0xA6
+    out on ``sout``: an input through a register, a wide output straight
+    to the chain, a one-bit output through a register (a cycle more)."""
+    assert _through_wrapper(8, 0xA5, lambda a: a + 1, waits=1) == 0xA6
     assert _through_wrapper(1, 1, lambda a: ~a, waits=2) == 0
     assert _through_wrapper(1, 0, lambda a: ~a, waits=2) == 1
     assert _through_wrapper(1, 1, lambda a: ~a, waits=1) == 1     # not there yet
