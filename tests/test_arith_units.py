@@ -28,6 +28,22 @@ def test_divider_random_and_edges():
     cosim(*divider_case(*divider_operands()), name="divider", seed=13)
 
 
+def test_divider_wide_dividend():
+    """The set-up's divider: a 24-bit |A|, whose bits above a DSP block's 18
+    are multiplied in logic (hdl.divider), with every high bit pattern at
+    the edges."""
+    from dataclasses import asdict
+    from hshade.formats import RasterConfig
+    params = asdict(RasterConfig().divider)
+    rng = np.random.default_rng(6)
+    edges = [0, 1, (1 << 18) - 1, 1 << 18, (1 << 18) + 1, (1 << 23), (1 << 24) - 1]
+    edges += [h << 18 | low for h in range(64) for low in (0, (1 << 18) - 1)]
+    b_max = (1 << params["b_width"]) - 1
+    a = np.concatenate([edges, rng.integers(0, 1 << 24, 3000)])
+    b = np.concatenate([rng.integers(1, b_max + 1, len(edges)), rng.integers(0, b_max + 1, 3000)])
+    cosim(*divider_case(a, b, **params), name="divider_u24", seed=15)
+
+
 def test_divider_unsigned_narrow():
     rng = np.random.default_rng(5)
     a, b = rng.integers(0, 256, 3000), rng.integers(0, 64, 3000)
