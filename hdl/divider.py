@@ -45,28 +45,10 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
     frac = mant[:cfg.mant_frac]
     cut = min(len(a_mag), DSP_WIDTH)
     lows = [(stage.reg(a_mag[:cut] * frac, name=f"{name}_prodlow"), 0)]
-    base = a_mag << cfg.mant_frac
     if len(a_mag) > cut:
-        # the bits above the block's width times the mantissa, from logic:
-        # each half of them a sum of shifted copies of it, the first with
-        # |A| 2^mant_frac in it, so that the next step still adds three
-        # terms. (As one product, `booth` gave some 500 LUT4 in one step,
-        # 11.2 ns on an ECP5; a multiplier narrower than 4 bits would
-        # have gone to a DSP block, and there is none left.)
-        high = a_mag[cut:]
-        half = (len(high) + 1) // 2
-        def shifted(ks, shift):
-            return [Mux(high[k], frac << (k - shift), 0) for k in ks]
-        first = shifted(range(half), 0)
-        if cfg.mant_frac >= cut:
-            first.append(base >> cut)
-            base = None
-        lows += [(stage.reg(sum(first), name=f"{name}_prodhigh_lo"), cut),
-                 (stage.reg(sum(shifted(range(half, len(high)), half)),
-                            name=f"{name}_prodhigh_hi"), cut + half)]
-    if base is not None:
-        base = stage.reg(base, name=f"{name}_base_p")
-    prod = stage.reg(sum_parts(lows, base), name=f"{name}_prod")
+        lows.append((stage.reg(a_mag[cut:] * frac, name=f"{name}_prodhigh"), cut))
+    a_mag_p = stage.reg(a_mag, name=f"{name}_amag_p")
+    prod = stage.reg(sum_parts(lows, a_mag_p << cfg.mant_frac), name=f"{name}_prod")
     exp = stage.reg(exp, name=f"{name}_exp_p")
     # the shift that puts the product at the quotient's scale
     right, left = output_shift(cfg.exp2, stage, exp, bias=cfg.quot_frac - cfg.mant_frac,
