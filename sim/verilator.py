@@ -167,7 +167,7 @@ int main(int argc, char** argv) {{
 #: it; 50 gains another 5 %, but splits the frame buffers' initial values of
 #: a 256 x 256 module into 13,000 functions and doubles its first build);
 #: ``-O3`` (Verilator's or the C++ compiler's), ``-Os`` and ``-march=native``
-#: gained nothing, profile-guided optimization 0-3 % (within the noise, and
+#: gained nothing, profile-guided optimization 0-5 % (within the noise, and
 #: it doubles the build); ``-flto`` lost 30 % and ``--threads 2`` (on 2
 #: cores) four fifths.
 _BUILD_FLAGS = ["--cc", "--exe", "--build", "-j", "2", "-O2", "--x-assign", "fast",
