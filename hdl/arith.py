@@ -48,7 +48,7 @@ def product_parts(stage, a, b, *, name):
     a, b = Value.cast(a), Value.cast(b)
     half = product_split(len(a), len(b))
     if half is None:
-        return [(stage.reg(a * b, name=name), 0)]
+        return [(stage.product(a, b, name=name), 0)]
     wide, narrow = (a, b) if len(b) <= len(a) else (b, a)
     assert not narrow.shape().signed, "the split operand must be unsigned"
     return [(stage.reg(wide * narrow[:half], name=f"{name}_lo"), 0),

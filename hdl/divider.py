@@ -13,8 +13,8 @@ from .pipeline import StreamPipeline
 
 __all__ = ["DIVIDER_LATENCY", "divider_datapath", "DividerUnit"]
 
-#: log2 B, negate, 2^(-log2 B), |A| times the mantissa (2), shift (2), sign.
-DIVIDER_LATENCY = LOG2_LATENCY + 1 + EXP2_MANTISSA_LATENCY + 2 + 2 + 1
+#: log2 B, negate, 2^(-log2 B), |A| times the mantissa (3), shift (2), sign.
+DIVIDER_LATENCY = LOG2_LATENCY + 1 + EXP2_MANTISSA_LATENCY + 3 + 2 + 1
 
 
 def divider_datapath(cfg, stage, a, b, *, name="div"):
@@ -37,25 +37,26 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
                     stage.delay(a_neg, steps, name=f"{name}_aneg_r"))
     b_zero = stage.delay(b_zero, steps, name=f"{name}_bzero")
     mant, exp, _ = exp2_mantissa_datapath(cfg.exp2, stage, neg_log, name=f"{name}_exp2")
-    # |A| * reciprocal as |A| * 2^mant_frac + |A| * (mantissa - 1): the
-    # multiplier is |A| by mant_frac bits, and the sum is the next step. An
-    # |A| wider than a DSP block's operand is split, each part's product in
-    # a register of its own: built as one product, it was two blocks and
-    # their sum in one step (11.5 ns on an ECP5)
+    # |A| * reciprocal as |A| * 2^mant_frac + |A| * (mantissa - 1), in
+    # three steps: the products; the low part's sum and the high product's
+    # rows summed; the whole
     frac = mant[:cfg.mant_frac]
     cut = min(len(a_mag), DSP_WIDTH)
-    lows = [(stage.reg(a_mag[:cut] * frac, name=f"{name}_prodlow"), 0)]
-    if len(a_mag) > cut:
-        lows.append((stage.reg(a_mag[cut:] * frac, name=f"{name}_prodhigh"), cut))
+    low = stage.product(a_mag[:cut], frac, name=f"{name}_prodlow")
     a_mag_p = stage.reg(a_mag, name=f"{name}_amag_p")
-    prod = stage.reg(sum_parts(lows, a_mag_p << cfg.mant_frac), name=f"{name}_prod")
-    exp = stage.reg(exp, name=f"{name}_exp_p")
+    low = stage.reg(low + (a_mag_p << cfg.mant_frac), name=f"{name}_prodlow_sum")
+    if len(a_mag) > cut:
+        high = stage.reg(_high_product(stage, a_mag[cut:], frac, name=name),
+                         name=f"{name}_prodhigh")
+        low = low + (high << cut)
+    prod = stage.reg(low, name=f"{name}_prod")
+    exp = stage.delay(exp, 2, name=f"{name}_exp_p")
     # the shift that puts the product at the quotient's scale
     right, left = output_shift(cfg.exp2, stage, exp, bias=cfg.quot_frac - cfg.mant_frac,
                                shift_min=cfg.product_shift_min,
                                shift_max=cfg.product_shift_max, name=name)
-    a_neg, b_zero = stage.delay(a_neg, 3, name=f"{name}_aneg_p"), stage.delay(b_zero, 3, name=f"{name}_bzero_p")
-    a_zero = stage.delay(a_mag == 0, 3, name=f"{name}_azero_p")
+    a_neg, b_zero = stage.delay(a_neg, 4, name=f"{name}_aneg_p"), stage.delay(b_zero, 4, name=f"{name}_bzero_p")
+    a_zero = stage.delay(a_mag == 0, 4, name=f"{name}_azero_p")
     mag, _ = shift_round(stage, prod, right, left, out_width=cfg.quot_mag_width, name=name)
     # B = 0 saturates to the largest magnitude, with the sign of A
     mag = Mux(b_zero, Mux(a_zero, 0, cfg.quot_max), mag)
@@ -64,6 +65,21 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
     quot_shape = signed(cfg.quot_width) if cfg.a_signed else unsigned(cfg.quot_width)
     quot = stage.reg(Mux(a_neg, -mag, mag), name=f"{name}_quot", shape=quot_shape)
     return quot, stage.reg(b_zero, name=f"{name}_divzero")
+
+
+def _high_product(stage, a_high, frac, *, name):
+    """``a_high * frac`` for the few bits of |A| above a DSP block's operand,
+    in logic over two steps: the rows in pairs, ``frac`` gated by two bits
+    of ``a_high`` (one carry chain each), registered; their sum returned
+    (the caller registers it). Yosys's Booth tree of the whole product was
+    seven logic levels and a carry chain in one step, the whole module's
+    critical path on an ECP5 (10.2 ns); it leaves a 3-bit operand to a DSP
+    block, so the rows are written out."""
+    pairs = []
+    for k in range(0, len(a_high), 2):
+        rows = [Mux(a_high[i], frac << (i - k), 0) for i in range(k, min(k + 2, len(a_high)))]
+        pairs.append((stage.reg(sum(rows[1:], rows[0]), name=f"{name}_prodhigh{k}"), k))
+    return sum_parts(pairs)
 
 
 class DividerUnit(StreamPipeline):

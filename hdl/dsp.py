@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from amaranth.hdl import ClockSignal, Instance, Signal, Value, signed, unsigned
 
 
-__all__ = ["DspTarget", "DSP_WIDTH", "registered_product", "fits_dsp"]
+__all__ = ["DspTarget", "DSP_WIDTH", "registered_product", "product_register", "fits_dsp"]
 
 #: Operand width of a MULT18X18D.
 DSP_WIDTH = 18
@@ -96,6 +96,21 @@ def registered_product(stage, a, b, *, name, shape=None, platform=None):
     if platform.registers == "input":
         product = stage.reg(product, name=f"{name}_prod_q")
     return product
+
+
+def product_register(stage, a, b, *, name, platform=None):
+    """``a * b`` one step after ``a`` and ``b``, in a register; on a
+    :class:`DspTarget` ``platform`` where the operands fit, a MULT18X18D
+    with that register as its output register (whatever ``registers``
+    says: the operands' registers belong to the caller, only the product's
+    can move into the block). Yosys would infer the same block bare, its
+    register in a slice: the product's 3.9 ns and the routes to and from a
+    block far from its logic were then one path (10.6 ns on an ECP5)."""
+    a, b = Value.cast(a), Value.cast(b)
+    if not fits_dsp(a.shape(), b.shape(), platform):
+        return stage.reg(a * b, name=name)
+    return _mult18x18d(stage, a, b, a.shape(), b.shape(), name=name,
+                       input_registers=False, output_register=True)
 
 
 def _operand_registers(stage, a, b, *, name, shape):

@@ -323,7 +323,7 @@ class LightUnit(wiring.Component):
         m = Module()
         advance = Signal()
         m.d.comb += advance.eq(~self.o.valid | self.o.ready)
-        stage = Stage(m, advance)
+        stage = Stage(m, advance, platform=platform)
         config = self.setup
 
         # the phase: 0 on the steps where a normal may enter (the dot phase)

@@ -18,8 +18,17 @@ from amaranth.lib import data, wiring, stream
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
+from .dsp import product_register
 
-__all__ = ["Stage", "StreamPipeline", "field_registers", "payload_register"]
+
+__all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage", "StreamPipeline", "field_registers", "payload_register"]
+
+#: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
+MEMORY_DELAY_MIN = 8
+#: ... and at least this many bits wide (a narrower one is a few registers).
+MEMORY_DELAY_WIDTH = 8
+#: Width of a stage's step counter: delays up to 2^MEMORY_DELAY_BITS steps.
+MEMORY_DELAY_BITS = 8
 
 
 def payload_register(m, payload, *, name):
@@ -78,11 +87,25 @@ class Stage:
     m : Module
     advance : Value
         The pipeline's enable.
+    platform : the elaboration's platform; on a
+        :class:`~hshade.hdl.dsp.DspTarget`, :meth:`product` is a DSP block.
     """
-    def __init__(self, m, advance):
+    def __init__(self, m, advance, *, platform=None):
         self.m = m
         self.advance = advance
-        self._n_memories = 0
+        self.platform = platform
+        self._step = None
+
+    def _step_counter(self):
+        """Counts the stage's steps (modulo 2^MEMORY_DELAY_BITS), for the
+        memory delays' rings; built once, on first use. Its value never
+        matters, only that every ring's ports move with it, so it does not
+        reset."""
+        if self._step is None:
+            self._step = Signal(MEMORY_DELAY_BITS, name="delay_step", reset_less=True)
+            with self.m.If(self.advance):
+                self.m.d.sync += self._step.eq(self._step + 1)
+        return self._step
 
     def reg(self, value, *, name, shape=None, control=False):
         """A register loaded with ``value`` when the pipeline advances."""
@@ -93,11 +116,56 @@ class Stage:
             self.m.d.sync += sig.eq(value)
         return sig
 
+    def product(self, a, b, *, name):
+        """``a * b`` in a register, one step later: in the generic RTL a
+        ``*`` and a register; on a :class:`~hshade.hdl.dsp.DspTarget`, where
+        the operands fit, a MULT18X18D whose output register is that
+        register (see :func:`~hshade.hdl.dsp.product_register`)."""
+        return product_register(self, a, b, name=name, platform=self.platform)
+
     def delay(self, value, cycles, *, name, control=False):
-        """``value`` delayed by ``cycles`` pipeline steps."""
+        """``value`` delayed by ``cycles`` pipeline steps.
+
+        A data delay of :data:`MEMORY_DELAY_MIN` steps or more is a memory
+        (see :meth:`_memory_delay`); a shorter one, or a control one (whose
+        registers reset), is a chain of registers.
+        """
+        value = Value.cast(value)
+        if not control and cycles >= MEMORY_DELAY_MIN and len(value) >= MEMORY_DELAY_WIDTH:
+            return self._memory_delay(value, cycles, name=name)
         for i in range(cycles):
             value = self.reg(value, name=f"{name}_d{i + 1}", control=control)
         return value
+
+    def _memory_delay(self, value, cycles, *, name):
+        """``cycles - 1`` steps in a memory, then one register.
+
+        The memory is a ring written at the stage's step counter and read,
+        through a synchronous port, ``cycles - 2`` entries behind it: that
+        port's register is step ``cycles - 1``. Both ports move on
+        ``advance``, so a stall holds the ring and the read data. The last
+        register lets the memory sit anywhere on the chip (a block RAM's
+        read data is slow) and holds the value beside its consumers. The
+        ring asks for a block RAM (``ram_style``): on an ECP5 a 20-step
+        delay of 69 bits is then two block RAMs and 69 flip-flops instead
+        of 1,380 flip-flops (as LUT RAM, the whole module's rings took
+        some 550 LUT4 more, docs/arithmetic.md).
+        """
+        behind = cycles - 2
+        depth = 1 << behind.bit_length()        # more entries than `behind`
+        if depth > 1 << MEMORY_DELAY_BITS:
+            raise ValueError(f"{name}: a delay of {cycles} steps exceeds the step counter's "
+                             f"{1 << MEMORY_DELAY_BITS}")
+        mem = Memory(shape=value.shape(), depth=depth, init=[], attrs={"ram_style": "block"})
+        self.m.submodules[f"{name}_ring"] = mem
+        step = self._step_counter()
+        write = mem.write_port()
+        read = mem.read_port(domain="sync")
+        width = (depth - 1).bit_length()
+        self.m.d.comb += [write.addr.eq(step[:width]), write.data.eq(value),
+                          write.en.eq(self.advance),
+                          read.addr.eq((step - behind)[:width]), read.en.eq(self.advance)]
+        return self.reg(read.data, name=f"{name}_d{cycles}")
 
     def lookup(self, words, width, addr, *, name):
         """A synchronous table read: ``words[addr]``, one step later.
@@ -147,7 +215,7 @@ class StreamPipeline(wiring.Component):
         m = Module()
         advance = Signal()
         m.d.comb += advance.eq(~self.o.valid | self.o.ready)
-        stage = Stage(m, advance)
+        stage = Stage(m, advance, platform=platform)
 
         result = self.datapath(stage, self.i.payload)
         if isinstance(result, dict):

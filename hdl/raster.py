@@ -337,7 +337,7 @@ class Rasterizer(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         records = stream.Signature(record_layout(self.cfg)).create(path=("rec",))
-        setup_busy = setup_logic(m, self.cfg, self.i, records)
+        setup_busy = setup_logic(m, self.cfg, self.i, records, platform=platform)
         walker_busy = walker_logic(m, self.cfg, records, self.o)
         m.d.comb += self.busy.eq(setup_busy | walker_busy)
         return m

@@ -219,11 +219,11 @@ class TriangleSetup(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        m.d.comb += self.busy.eq(setup_logic(m, self.cfg, self.i, self.o))
+        m.d.comb += self.busy.eq(setup_logic(m, self.cfg, self.i, self.o, platform=platform))
         return m
 
 
-def setup_logic(m, cfg, tri_in, rec_out):
+def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     """Build the set-up into module ``m`` between streams ``tri_in``
     (triangles) and ``rec_out`` (records); returns its busy signal. (A
     function, so that the rasterizer holds the set-up and the walker in one
@@ -236,7 +236,7 @@ def setup_logic(m, cfg, tri_in, rec_out):
     div = cfg.divider
 
     t_adv, l_adv = Signal(name="tri_adv"), Signal(name="lane_adv")
-    tstage, lstage = Stage(m, t_adv), Stage(m, l_adv)
+    tstage, lstage = Stage(m, t_adv, platform=platform), Stage(m, l_adv, platform=platform)
 
     # -- triangle pipeline ------------------------------------------------
     tri = tri_in.payload
@@ -300,8 +300,8 @@ def setup_logic(m, cfg, tri_in, rec_out):
             "vis": (yt < yb) & (yb > 0) & (yt < cfg.height),
             "skip": Mux(yt < 0, -yt, 0),
         }, name=f"t3_edge{e}"))
-    p1 = tstage.reg(g.dx1 * g.dy2, name="t3_p1")
-    p2 = tstage.reg(g.dx2 * g.dy1, name="t3_p2")
+    p1 = tstage.product(g.dx1, g.dy2, name="t3_p1")
+    p2 = tstage.product(g.dx2, g.dy1, name="t3_p2")
     y_sw = Mux(g.y1 < g.y_start, g.y_start, Mux(g.y1 > g.y_end, g.y_end, g.y1))
     y_switch3 = tstage.reg(y_sw, name="t3_yswitch", shape=signed(SCREEN.width))
     empty3 = tstage.reg(g.off_x | (g.y_start >= g.y_end), name="t3_empty")
@@ -426,11 +426,12 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # 1: m's product and half-term; the channel's differences and range end
     e = op0
     op1 = _bundle(lstage, StructLayout({
-        "prod": signed(2 * SCREEN.width + 1), "half": signed(SCREEN.width + 2), "dx": delta,
+        "half": signed(SCREEN.width + 2), "dx": delta,
         "dy": unsigned(SCREEN.width), "xt": SCREEN.shape, "vis": 1, "even": 1, "jump": 1,
-    }), {"prod": e.skip * e.dx, "half": (e.dx - e.dy - 1) >> 1, "dx": e.dx, "dy": e.dy,
+    }), {"half": (e.dx - e.dy - 1) >> 1, "dx": e.dx, "dy": e.dy,
          "xt": e.xt, "vis": e.vis, "even": ~(e.dx - e.dy)[0], "jump": e.jump},
         name="l1_op")
+    mprod1 = lstage.product(e.skip, e.dx, name="l1_mprod")
     tri0_1, tri7_1 = _carry(lstage, tri0, 1, name="l1_tri0"), _carry(lstage, tri7, 1, name="l1_tri7")
     area_n1 = lstage.reg(e.area_n, name="l1_arean")
     c0 = ch0
@@ -456,13 +457,13 @@ def setup_logic(m, cfg, tri_in, rec_out):
                 m.d.sync += side2.tri7.eq(tri7_1)
             with m.Default():
                 o1 = op1
-                m.d.sync += [side2.edge.num.eq(Mux(o1.jump, Mux(o1.vis, o1.prod + o1.half, 0),
+                m.d.sync += [side2.edge.num.eq(Mux(o1.jump, Mux(o1.vis, mprod1 + o1.half, 0),
                                                    o1.dx)),
                              side2.edge.dy.eq(o1.dy), side2.edge.xt.eq(o1.xt),
                              side2.edge.vis.eq(o1.vis), side2.edge.even.eq(o1.even)]
     area_n2 = lstage.reg(area_n1, name="l2_arean")
-    pa = lstage.reg(chan1.da1 * chan1.u, name="l2_pa")
-    pb = lstage.reg(chan1.da2 * chan1.v, name="l2_pb")
+    pa = lstage.product(chan1.da1, chan1.u, name="l2_pa")
+    pb = lstage.product(chan1.da2, chan1.v, name="l2_pb")
     flip2 = lstage.reg(chan1.flip, name="l2_flip")
     # the channel's range end: the smallest vertex value (x lanes) or the
     # largest (y lanes)
@@ -514,11 +515,11 @@ def setup_logic(m, cfg, tri_in, rec_out):
     # S + 2: the correction's product; the gradient's product, in two halves
     # of the numerator (two 18 x 18 multipliers)
     edge = side_s1.edge
-    qprod_s2 = lstage.reg(approx_s1 * edge.dy, name="s2_qprod")
+    qprod_s2 = lstage.product(approx_s1, edge.dy, name="s2_qprod")
     approx_s2 = lstage.reg(approx_s1, name="s2_approx")
     split = (cfg.numer_width + 1) // 2
-    plo_s2 = lstage.reg(numer_s1[:split] * recip, name="s2_plo")
-    phi_s2 = lstage.reg(numer_s1[split:].as_signed() * recip, name="s2_phi")
+    plo_s2 = lstage.product(numer_s1[:split], recip, name="s2_plo")
+    phi_s2 = lstage.product(numer_s1[split:].as_signed(), recip, name="s2_phi")
     gshift_s2 = lstage.reg(gshift, name="s2_gshift")
     lane_s2, side_s2, keep_s2 = _carry_lane(lstage, lane_s1, side_s1, keep_s1, 1, step="s2")
 

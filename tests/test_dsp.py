@@ -50,20 +50,25 @@ def _verilog(unit, target):
     return verilog.convert(unit, name="light", platform=target, emit_src=False)
 
 
-@pytest.mark.parametrize("per_cycle,normalize,blocks", [(False, False, 6), (False, True, 8),
-                                                        (True, False, 12), (True, True, 15)])
-def test_light_unit_blocks(per_cycle, normalize, blocks):
+@pytest.mark.parametrize("per_cycle,normalize,blocks,log_blocks", [
+    (False, False, 6, 0), (False, True, 8, 2), (True, False, 12, 0), (True, True, 15, 3)])
+def test_light_unit_blocks(per_cycle, normalize, blocks, log_blocks):
     """Six shared multipliers or twelve, and the normalized build's two or
-    three squarers; in the generic Verilog, none."""
+    three squarers, with the registers ``registers`` says; the normalized
+    build's log2 interpolations (one per log2) with their product register
+    in the block whatever it says (``product_register``); in the generic
+    Verilog, none."""
     params = dict(per_cycle=per_cycle, normalize=normalize)
     assert "MULT18X18D" not in _verilog(LightUnit(**params), None)
     for registers, input_clk, output_clk in (("all", "CLK0", "CLK0"), ("input", "CLK0", "NONE"),
                                              ("output", "NONE", "CLK0")):
         text = _verilog(LightUnit(**params), DspTarget(registers=registers))
-        assert text.count("MULT18X18D #(") == blocks
-        assert text.count(f'.REG_INPUTA_CLK("{input_clk}")') == blocks
-        assert text.count(f'.REG_INPUTB_CLK("{input_clk}")') == blocks
-        assert text.count(f'.REG_OUTPUT_CLK("{output_clk}")') == blocks
+        assert text.count("MULT18X18D #(") == blocks + log_blocks
+        inputs = blocks + (log_blocks if input_clk == "NONE" else 0)
+        assert text.count(f'.REG_INPUTA_CLK("{input_clk}")') == inputs
+        assert text.count(f'.REG_INPUTB_CLK("{input_clk}")') == inputs
+        outputs = blocks + (log_blocks if output_clk == "CLK0" else 0)
+        assert text.count(f'.REG_OUTPUT_CLK("{output_clk}")') == outputs
 
 
 def _block_model(*, signed_operands=True):
@@ -149,3 +154,38 @@ def test_a_wrong_block_is_caught():
                         constants={"setup": pack(CONFIG_LAYOUT, setup.port_value())}, **shapes)
     with pytest.raises(CosimMismatch):
         compare("light with a wrong block", inputs, expected, run)
+
+
+def test_shading_module_with_blocks_matches_the_generic_one():
+    """The whole module as ``hshade synth`` elaborates it (every product that
+    fits a block a MULT18X18D: the light units' with their operand
+    registers in the block, the set-up's, the divider's and the log2
+    interpolations' with their product register in it), under Verilator
+    with the block model and random stalls: the model's fragments, buffers
+    and counters, on the same cycles as the generic Verilog."""
+    from amaranth.back import verilog
+    from hshade.hdl.shader import ShadingModule
+    from hshade.model.shader import OP_READ_OUT, ShaderParams, shade
+    from hshade.sim.render import prepare
+    from hshade.sim.verilator_shader import TOP, run_verilated_shader
+
+    size = 32
+    _, _, commands = prepare("sphere", "htest", size=size)
+    commands = commands + [{"op": OP_READ_OUT, "body": {}}]
+    model = shade(commands, ShaderParams(width=size, height=size))
+    target = DspTarget(registers="input", min_width=12)
+    text = verilog.convert(ShadingModule(width=size, height=size), name=TOP, platform=target,
+                           emit_src=False)
+    assert text.count(".REG_OUTPUT_CLK(\"CLK0\")") >= 10     # the product registers moved in
+    blocks = run_verilated_shader(commands, width=size, height=size, stall=0.2, seed=3,
+                                  verilog_text=text + _block_model())
+    for k, (want, got) in enumerate(zip(model.fragments, blocks.fragments)):
+        if want != got:
+            raise CosimMismatch(f"with blocks: fragment {k} (polygon {want['poly']}, cycle "
+                                f"{blocks.frag_cycles[k]}): RTL {got}, model {want}")
+    assert len(blocks.fragments) == len(model.fragments) > 500
+    assert blocks.frames == [w for frame in model.frames for w in frame]
+    assert blocks.status["phong_polygons"] == model.phong_polygons > 0
+    generic = run_verilated_shader(commands, width=size, height=size, stall=0.2, seed=3)
+    for field in ("frag_cycles", "cmd_cycles", "cycles", "status"):
+        assert getattr(blocks, field) == getattr(generic, field), field

@@ -1,12 +1,16 @@
-"""hdl.pipeline.field_registers: one register per field, the port's payload
-their concatenation, fields written under different conditions."""
+"""hdl.pipeline: field_registers (one register per field, the port's payload
+their concatenation, fields written under different conditions) and
+Stage.delay's memory rings."""
 
-from amaranth.hdl import Module, Signal, unsigned
+import random
+
+import pytest
+from amaranth.hdl import Fragment, Module, Signal, signed, unsigned
 from amaranth.lib import stream
 from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.sim import Simulator
 
-from hshade.hdl.pipeline import _leaves, field_registers
+from hshade.hdl.pipeline import MEMORY_DELAY_MIN, MEMORY_DELAY_WIDTH, Stage, _leaves, field_registers
 from hshade.sim.harness import pack, unpack
 
 LAYOUT = StructLayout({
@@ -49,3 +53,49 @@ def test_fields_written_apart_read_as_one_payload():
     assert seen[0] == seen[1] == pack(LAYOUT, first)
     assert seen[2] == pack(LAYOUT, expected)
     assert unpack(LAYOUT, seen[2])["u"]["y"] == 41
+
+
+@pytest.mark.parametrize("cycles", [MEMORY_DELAY_MIN, 9, 15, 16, 17, 18, 20, 34])
+def test_memory_delay_matches_a_register_chain_under_stalls(cycles):
+    """A data delay long enough to be a memory ring gives, at every cycle,
+    what a chain of ``cycles`` registers on the same enable gives, with
+    random stalls (seeded), a signed value, rings of a power-of-two length
+    and not."""
+    m = Module()
+    advance, value = Signal(), Signal(signed(MEMORY_DELAY_WIDTH + 1))
+    stage = Stage(m, advance)
+    ring = stage.delay(value, cycles, name="ring")
+    chain = value
+    for i in range(cycles):                # the reference: registers only
+        chain = stage.reg(chain, name=f"chain{i}")
+    assert ring.shape() == chain.shape() == value.shape()
+    assert "ring_ring" in m._named_submodules
+    sim = Simulator(m)
+    sim.add_clock(1e-6)
+    rng = random.Random(cycles)
+
+    async def bench(ctx):
+        for cycle in range(12 * cycles):
+            ctx.set(advance, rng.random() < 0.7)
+            ctx.set(value, rng.randrange(-1 << MEMORY_DELAY_WIDTH, 1 << MEMORY_DELAY_WIDTH))
+            await ctx.tick()
+            assert ctx.get(ring) == ctx.get(chain), f"cycle {cycle}"
+    sim.add_testbench(bench)
+    sim.run()
+
+
+def test_short_and_control_delays_stay_registers():
+    m = Module()
+    stage = Stage(m, Signal())
+    stage.delay(Signal(MEMORY_DELAY_WIDTH), MEMORY_DELAY_MIN - 1, name="short")
+    stage.delay(Signal(MEMORY_DELAY_WIDTH - 1), MEMORY_DELAY_MIN, name="narrow")
+    stage.delay(Signal(MEMORY_DELAY_WIDTH), MEMORY_DELAY_MIN + 4, name="valid", control=True)
+    assert not m._named_submodules
+    Fragment.get(m, None)
+
+
+def test_a_delay_longer_than_the_step_counter_is_refused():
+    m = Module()
+    with pytest.raises(ValueError, match="a delay of 300 steps exceeds"):
+        Stage(m, Signal()).delay(Signal(MEMORY_DELAY_WIDTH), 300, name="long")
+    Fragment.get(m, None)
