@@ -35,7 +35,7 @@ later, N.N; one exp2 the diffuse and then the specular log; one squarer y^2
 and then z^2.
 """
 
-from amaranth.hdl import Module, Signal, Mux, Value, signed, unsigned
+from amaranth.hdl import Const, Module, Signal, Mux, Value, signed, unsigned
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import ArrayLayout, StructLayout
 from amaranth.lib.wiring import In, Out
@@ -104,18 +104,24 @@ def _rounded_sum(terms, bits):
     return (a + b) + (c + (1 << (bits - 1)))
 
 
+def _clamp_parts(value, bits, hi):
+    """``(x, over, under)`` of :func:`_clamp_rounded` before its
+    multiplexers: the bits of ``floor(value / 2**bits)`` in ``hi``'s width,
+    whether it lies above ``hi`` and whether below 0 (never both)."""
+    width = hi.bit_length()
+    assert hi == (1 << width) - 1, hi
+    value = Value.cast(value)
+    under = value[-1] if value.shape().signed else Const(0, 1)
+    return value[bits:bits + width], value[bits + width:].any() & ~under, under
+
+
 def _clamp_rounded(value, bits, hi):
     """``floor(value / 2**bits)`` limited to ``0..hi``, ``hi + 1`` a power
     of two, for a ``value`` from :func:`_rounded_sum`: so ``round(sum /
     2**bits)`` clamped, and a sign bit and the bits above ``hi``, not
     comparisons, decide the limits."""
-    width = hi.bit_length()
-    assert hi == (1 << width) - 1, hi
-    value = Value.cast(value)
-    result = Mux(value[bits + width:].any(), hi, value[bits:bits + width])
-    if value.shape().signed:
-        result = Mux(value[-1], 0, result)
-    return result
+    x, over, under = _clamp_parts(value, bits, hi)
+    return Mux(under, 0, Mux(over, hi, x))
 
 
 class LightUnit(wiring.Component):
@@ -225,8 +231,17 @@ class LightUnit(wiring.Component):
                               n_held=True)
         return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
 
-    def _norm_dot(self, value):
-        return _clamp_rounded(value, self._dot_bits, NORM_DOT.raw_max)
+    def _norm_dot(self, stage, value, name):
+        """A sum rounded to NORM_DOT for a log2, registered: its bits and
+        its two limit flags, which the log2 applies (``over``, ``under``),
+        so that no multiplexer sits between the sum and the registers."""
+        x, over, under = _clamp_parts(value, self._dot_bits, NORM_DOT.raw_max)
+        return (stage.reg(x, name=name, shape=NORM_DOT.shape),
+                stage.reg(over, name=f"{name}_over"), stage.reg(under, name=f"{name}_under"))
+
+    def _norm_log2(self, stage, parts, name):
+        x, over, under = parts
+        return log2_datapath(self.cfg.norm_log2, stage, x, over=over, under=under, name=name)
 
     def _normalized_terms(self, m, stage, phase, normal, ln, nh, platform):
         """From the normal (depth 0) and the rounded sums (depth ``DOT_STEPS
@@ -263,17 +278,20 @@ class LightUnit(wiring.Component):
             squares = [square(normal[k], f"square{k}") for k in range(3)]
             nn = _rounded_sum(squares, self._dot_bits)                     # depth 2
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
-        w_ln = stage.reg(self._norm_dot(ln), name="ln_norm", shape=NORM_DOT.shape)
-        log_ln, zero_ln = log2_datapath(cfg.norm_log2, stage, w_ln, name="ln_log2")
+        log_ln, zero_ln = self._norm_log2(stage, self._norm_dot(stage, ln, "ln_norm"), "ln_log2")
         if shared:
-            # one register takes N.H, then N.N: the selection sits after
-            # their clamps (not before the sums, where the phase bit's long
-            # wires were the whole module's critical path, and not in front
-            # of the log2's leading-one detector)
-            x = lane(self._norm_dot(nh), self._norm_dot(nn), DOT_STEPS - 1, "nh_nn_norm_in",
-                     NORM_DOT.shape)
-            x = stage.reg(x, name="nh_nn_norm")
-            log_x, zero_x = log2_datapath(cfg.norm_log2, stage, x, name="nh_nn_log2")
+            # one set of registers takes N.H, then N.N: the selection sits
+            # after the sums (not before them, where the phase bit's long
+            # wires were the whole module's critical path), and the clamps
+            # in the log2, after its leading-one detector
+            parts = [lane(a, b, DOT_STEPS - 1, f"nh_nn_norm_in{k}", shape)
+                     for k, (a, b, shape) in enumerate(zip(
+                         _clamp_parts(nh, self._dot_bits, NORM_DOT.raw_max),
+                         _clamp_parts(nn, self._dot_bits, NORM_DOT.raw_max),
+                         (NORM_DOT.shape, 1, 1)))]
+            parts = [stage.reg(p, name=f"nh_nn_norm{suffix}")
+                     for p, suffix in zip(parts, ("", "_over", "_under"))]
+            log_x, zero_x = self._norm_log2(stage, parts, "nh_nn_log2")
             # N.H's log a step after it left, N.N's as it leaves; L.N's waits
             log_nh, zero_nh = (stage.reg(log_x, name="nh_log_d"),
                                stage.reg(zero_x, name="nh_zero_d"))
@@ -281,10 +299,10 @@ class LightUnit(wiring.Component):
             log_ln, zero_ln = (stage.reg(log_ln, name="ln_log_d"),
                                stage.reg(zero_ln, name="ln_zero_d"))
         else:
-            w_nh = stage.reg(self._norm_dot(nh), name="nh_norm", shape=NORM_DOT.shape)
-            w_nn = stage.reg(self._norm_dot(nn), name="nn_norm", shape=NORM_DOT.shape)
-            log_nh, zero_nh = log2_datapath(cfg.norm_log2, stage, w_nh, name="nh_log2")
-            log_nn, zero_nn = log2_datapath(cfg.norm_log2, stage, w_nn, name="nn_log2")
+            log_nh, zero_nh = self._norm_log2(stage, self._norm_dot(stage, nh, "nh_norm"),
+                                              "nh_log2")
+            log_nn, zero_nn = self._norm_log2(stage, self._norm_dot(stage, nn, "nn_norm"),
+                                              "nn_log2")
         # 2 log2(x / |N|) = 2 log2 x - log2 N.N, log_frac + 1 fraction bits,
         # clamped where the antilog is 0 anyway
         shape = signed(cfg.norm_exp2.in_width)

@@ -13,8 +13,16 @@ __all__ = ["LOG2_LATENCY", "log2_datapath", "Log2Unit"]
 LOG2_LATENCY = 5
 
 
-def log2_datapath(cfg, stage, x, *, name="log2"):
+def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
     """log2 of ``x``, ``LOG2_LATENCY`` steps later: ``(value, zero)``.
+
+    ``over`` and ``under`` (one bit each, beside ``x``; both or neither)
+    make ``x`` a clamped input: above the range, the largest input
+    ``2**width - 1``; below it (``under`` first), 0. The leading one and the shift see
+    ``x``'s bits and the clamp is applied after them (the table read, the
+    remainder, the exponent and the zero flag), so that a caller can
+    register a sum's bits and its two limit flags with no multiplexer in
+    front of the register.
 
     1. leading-one detection e and normalization (the mantissa below the
        leading one);
@@ -32,13 +40,22 @@ def log2_datapath(cfg, stage, x, *, name="log2"):
     norm = (x << (cfg.width - 1 - e)[:max(1, (cfg.width - 1).bit_length())])[:cfg.mant_bits]
     e1 = stage.reg(e, name=f"{name}_exp1", shape=range(cfg.width))
     mant1 = stage.reg(norm, name=f"{name}_mant1")
-    zero1 = stage.reg(x == 0, name=f"{name}_zero1")
-    # 2
-    word = stage.lookup(table.words(), table.word_width, mant1[cfg.rem_bits:],
-                        name=f"{name}_table")
+    clamped = over is not None
+    zero = (x == 0) if not clamped else under | (~over & (x == 0))
+    zero1 = stage.reg(zero, name=f"{name}_zero1")
+    # 2 (the largest input: the leading one on top, the mantissa all ones)
+    index, rem, e = mant1[cfg.rem_bits:], mant1[:cfg.rem_bits], e1
+    if clamped:
+        over1 = stage.reg(over, name=f"{name}_over1")
+        ones = (1 << cfg.mant_bits) - 1
+        index = Mux(over1, ones >> cfg.rem_bits, index)
+        rem = Mux(over1, ones & ((1 << cfg.rem_bits) - 1), rem)
+        e = Mux(over1, cfg.width - 1, e)
+    word = stage.lookup(table.words(), table.word_width, index, name=f"{name}_table")
     base2, slope2 = word[:table.base_width], word[table.base_width:]
-    rem2 = stage.reg(mant1[:cfg.rem_bits] if cfg.rem_bits else Const(0, 1), name=f"{name}_rem2")
-    e2 = stage.reg(e1, name=f"{name}_exp2")
+    rem2 = stage.reg(rem if cfg.rem_bits else Const(0, 1), name=f"{name}_rem2",
+                     shape=unsigned(max(1, cfg.rem_bits)))
+    e2 = stage.reg(e, name=f"{name}_exp2", shape=range(cfg.width))
     zero2 = stage.reg(zero1, name=f"{name}_zero2")
     # 3
     prod3 = product_parts(stage, slope2, rem2, name=f"{name}_prod3")

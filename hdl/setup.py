@@ -521,14 +521,17 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     plo_s2 = lstage.product(numer_s1[:split], recip, name="s2_plo")
     phi_s2 = lstage.product(numer_s1[split:].as_signed(), recip, name="s2_phi")
     gshift_s2 = lstage.reg(gshift, name="s2_gshift")
+    # the rounding constant of the shift, decoded a step early (in S + 3,
+    # gshift's decoder and the 3-input sum were one 10.5 ns path)
+    half_s2 = lstage.reg(Const(1) << (gshift - 1)[:unsigned_width(cfg.grad_shift_max)],
+                         name="s2_half")
     lane_s2, side_s2, keep_s2 = _carry_lane(lstage, lane_s1, side_s1, keep_s1, 1, step="s2")
 
     # S + 3: the remainder; the gradient's product and its rounding
     corr = signed(EDGE_X.width + 1)
     rem_s3 = lstage.reg(side_s2.edge.num - qprod_s2, name="s3_rem", shape=corr)
     approx_s3 = lstage.reg(approx_s2, name="s3_approx")
-    half = Const(1) << (gshift_s2 - 1)[:unsigned_width(cfg.grad_shift_max)]
-    round_s3 = lstage.reg((phi_s2 << split) + plo_s2 + half, name="s3_round")
+    round_s3 = lstage.reg((phi_s2 << split) + plo_s2 + half_s2, name="s3_round")
     gshift_s3 = lstage.reg(gshift_s2, name="s3_gshift")
     lane_s3, side_s3, keep_s3 = _carry_lane(lstage, lane_s2, side_s2, keep_s2, 1, step="s3")
 

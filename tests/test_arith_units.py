@@ -9,15 +9,52 @@ output holds.
 import numpy as np
 import pytest
 
+from amaranth.hdl import unsigned
+from amaranth.lib.data import StructLayout
+
+from hshade.formats import Log2Config
+from hshade.hdl.log2 import LOG2_LATENCY, Log2Unit, log2_datapath
+from hshade.hdl.pipeline import StreamPipeline
 from hshade.hdl.power import PowerUnit
+from hshade.model.log2 import log2
 from hshade.sim.harness import cosim, run_stream
 
 from arith_cases import (log2_case, exp2_case, divider_case, power_case, divider_operands,
-                         power_operands)
+                         power_operands, records)
 
 
 def test_log2_exhaustive():
     cosim(*log2_case(np.arange(1 << 16)), name="log2", seed=11)
+
+
+class _ClampedLog2(StreamPipeline):
+    """log2_datapath with its clamp inputs: ``x`` stands for 0 when
+    ``under``, for the largest input when ``over``."""
+    def __init__(self):
+        self.cfg = Log2Config()
+        super().__init__(StructLayout({"x": unsigned(self.cfg.width), "over": 1, "under": 1}),
+                         Log2Unit.out_layout(self.cfg))
+
+    latency = LOG2_LATENCY
+
+    def datapath(self, stage, p):
+        value, zero = log2_datapath(self.cfg, stage, p.x, over=p.over, under=p.under)
+        return {"value": value, "zero": zero}
+
+
+def test_log2_clamped_inputs():
+    """Every x with ``over`` (the largest input's log2), with ``under`` (the
+    zero flag), and with neither (x's own), seeded random, plus x = 0 and
+    the largest x with each flag."""
+    rng = np.random.default_rng(14)
+    top = (1 << 16) - 1
+    xs = np.concatenate([[0, top, 0, top, 0, top], rng.integers(0, top + 1, 3000)])
+    flags = np.concatenate([[0, 0, 1, 1, 2, 2], rng.integers(0, 3, 3000)])   # none, over, under
+    over, under = flags == 1, flags == 2
+    seen = np.where(under, 0, np.where(over, top, xs))
+    value, zero = log2(seen)
+    inputs = [{"x": int(x), "over": int(o), "under": int(u)} for x, o, u in zip(xs, over, under)]
+    cosim(_ClampedLog2(), inputs, records(value=value, zero=zero), name="clamped log2", seed=14)
 
 
 def test_exp2_exhaustive():
