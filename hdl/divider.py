@@ -73,8 +73,9 @@ def _high_product(stage, a_high, frac, *, name):
     of ``a_high`` (one carry chain each), registered; their sum returned
     (the caller registers it). Yosys's Booth tree of the whole product was
     seven logic levels and a carry chain in one step, the whole module's
-    critical path on an ECP5 (10.2 ns); it leaves a 3-bit operand to a DSP
-    block, so the rows are written out."""
+    critical path on an ECP5 (10.2 ns). The rows are written out because
+    Yosys's Booth pass leaves a 3-bit operand alone, and synthesis then
+    puts the product in a DSP block."""
     pairs = []
     for k in range(0, len(a_high), 2):
         rows = [Mux(a_high[i], frac << (i - k), 0) for i in range(k, min(k + 2, len(a_high)))]

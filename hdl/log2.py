@@ -18,11 +18,11 @@ def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
 
     ``over`` and ``under`` (one bit each, beside ``x``; both or neither)
     make ``x`` a clamped input: above the range, the largest input
-    ``2**width - 1``; below it (``under`` first), 0. The leading one and the shift see
-    ``x``'s bits and the clamp is applied after them (the table read, the
-    remainder, the exponent and the zero flag), so that a caller can
-    register a sum's bits and its two limit flags with no multiplexer in
-    front of the register.
+    ``2**width - 1``; below it (``under`` first), 0. The leading one and
+    the shift see ``x``'s bits and the clamp is applied after them (the
+    table read, the remainder, the exponent and the zero flag), so that a
+    caller can register a sum's bits and its two limit flags with no
+    multiplexer in front of the register.
 
     1. leading-one detection e and normalization (the mantissa below the
        leading one);

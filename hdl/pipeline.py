@@ -21,7 +21,8 @@ from amaranth.lib.wiring import In, Out
 from .dsp import product_register
 
 
-__all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage", "StreamPipeline", "field_registers", "payload_register"]
+__all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
+           "StreamPipeline", "field_registers", "payload_register"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
 MEMORY_DELAY_MIN = 8
@@ -126,9 +127,10 @@ class Stage:
     def delay(self, value, cycles, *, name, control=False):
         """``value`` delayed by ``cycles`` pipeline steps.
 
-        A data delay of :data:`MEMORY_DELAY_MIN` steps or more is a memory
-        (see :meth:`_memory_delay`); a shorter one, or a control one (whose
-        registers reset), is a chain of registers.
+        A data delay of :data:`MEMORY_DELAY_MIN` steps or more and
+        :data:`MEMORY_DELAY_WIDTH` bits or more is a memory (see
+        :meth:`_memory_delay`); a shorter or narrower one, or a control one
+        (whose registers reset), is a chain of registers.
         """
         value = Value.cast(value)
         if not control and cycles >= MEMORY_DELAY_MIN and len(value) >= MEMORY_DELAY_WIDTH:
