@@ -43,9 +43,9 @@ class _ClampedLog2(StreamPipeline):
 
 
 def test_log2_clamped_inputs():
-    """Every x with ``over`` (the largest input's log2), with ``under`` (the
-    zero flag), and with neither (x's own), seeded random, plus x = 0 and
-    the largest x with each flag."""
+    """Seeded random x, each with ``over`` (the largest input's log2), with
+    ``under`` (the zero flag) or with neither (x's own), plus x = 0 and the
+    largest x with each flag."""
     rng = np.random.default_rng(14)
     top = (1 << 16) - 1
     xs = np.concatenate([[0, top, 0, top, 0, top], rng.integers(0, top + 1, 3000)])
