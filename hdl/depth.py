@@ -79,7 +79,8 @@ class DepthUnit(wiring.Component):
     frame : Out(stream.Signature(frame_layout(cfg)))
         The buffers in raster order, after ``READ_OUT``.
     written : Out(count_width)
-        Fragments written since the last clear (wraps).
+        Fragments written since the last clear (wraps), counted the cycle
+        after each write.
     busy : Out(1)
         A command is running.
     """
@@ -146,8 +147,11 @@ class DepthUnit(wiring.Component):
                          b_same[0].eq(a_addr == b_addr), b_same[1].eq(a_addr == fw[0].addr)]
         forward1 = b_same[0] & fw[0].valid
         forward2 = b_same[1] & fw[1].valid
-        depth_now = Mux(forward1, fw[0].z, Mux(forward2, fw[1].z, old))
-        passed = b_valid & b_inside & (b.z < depth_now)
+        # the three depths the fragment may meet compared side by side, the
+        # comparison chosen after them: the choice of a depth before one
+        # comparator lengthened the path into the buffers' write enables
+        nearer = Mux(forward1, b.z < fw[0].z, Mux(forward2, b.z < fw[1].z, b.z < old))
+        passed = b_valid & b_inside & nearer
         write = adv & passed
         out = payload_register(m, self.o.payload, name="out")
         with m.If(adv):
@@ -155,8 +159,14 @@ class DepthUnit(wiring.Component):
                          out.rgb.eq(b.rgb), out.passed.eq(passed),
                          fw[0].valid.eq(passed), fw[0].addr.eq(b_addr), fw[0].z.eq(b.z),
                          fw[1].eq(fw[0])]
+        # the counter takes a write a cycle late, from a register: on the
+        # write enable's net its carry chain drew that net across the chip
         count = Signal(cfg.count_width, name="count")
+        wrote = Signal(name="wrote")
+        m.d.sync += wrote.eq(write)
         m.d.comb += self.written.eq(count)
+        with m.If(wrote):
+            m.d.sync += count.eq(count + 1)
 
         # -- commands --------------------------------------------------------
         f_adv = ~self.frame.valid | self.frame.ready
@@ -183,8 +193,6 @@ class DepthUnit(wiring.Component):
                          colour_w.en.eq(write)]
             with m.If(adv):
                 m.d.sync += old.eq(depth_r.data)
-            with m.If(write):
-                m.d.sync += count.eq(count + 1)
             with m.If(self.cmd.valid & self.cmd.ready):
                 m.d.sync += [addr.eq(0), cx.eq(0), cy.eq(0)]
                 with m.If(self.cmd.payload == DepthCommand.CLEAR):

@@ -35,7 +35,7 @@ later, N.N; one exp2 the diffuse and then the specular log; one squarer y^2
 and then z^2.
 """
 
-from amaranth.hdl import Const, Module, Signal, Mux, Value, signed, unsigned
+from amaranth.hdl import Cat, Const, Module, Signal, Mux, Value, signed, unsigned
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import ArrayLayout, StructLayout
 from amaranth.lib.wiring import In, Out
@@ -220,23 +220,27 @@ class LightUnit(wiring.Component):
 
     def _plain_terms(self, stage, ln, nh):
         """From the rounded sums at depth ``DOT_STEPS - 1`` (comb): the
-        diffuse and specular terms (DOT) at ``terms_depth``."""
+        diffuse and specular terms (DOT) at ``terms_depth``. Each sum is
+        registered as its bits and limit flags (:meth:`_dot_parts`): N.H's
+        clamp is applied inside the power unit's log2, L.N's at the end of
+        its delay line, so no multiplexer sits between a sum and its
+        registers (sum and clamp in one step were 9.8 ns on an ECP5)."""
         cfg = self.cfg
-        ln_dot = stage.reg(_clamp_rounded(ln, self._dot_bits, DOT.raw_max), name="ln_dot",
-                           shape=DOT.shape)
-        nh_dot = stage.reg(_clamp_rounded(nh, self._dot_bits, DOT.raw_max), name="nh_dot",
-                           shape=DOT.shape)
+        ln_parts = self._dot_parts(stage, ln, DOT, "ln_dot")
+        x, over, under = self._dot_parts(stage, nh, DOT, "nh_dot")
         # depth DOT_STEPS: the power unit
-        spec = power_datapath(cfg.power, stage, nh_dot, self.setup.exponent, name="pow",
-                              n_held=True)
-        return stage.delay(ln_dot, POWER_LATENCY, name="diffuse"), spec
+        spec = power_datapath(cfg.power, stage, x, self.setup.exponent, name="pow",
+                              n_held=True, over=over, under=under)
+        held = stage.delay(Cat(*ln_parts), POWER_LATENCY, name="diffuse")
+        x, over, under = held[:DOT.width], held[DOT.width], held[DOT.width + 1]
+        return Mux(under, 0, Mux(over, DOT.raw_max, x)), spec
 
-    def _norm_dot(self, stage, value, name):
-        """A sum rounded to NORM_DOT for a log2, registered: its bits and
-        its two limit flags, which the log2 applies (``over``, ``under``),
-        so that no multiplexer sits between the sum and the registers."""
-        x, over, under = _clamp_parts(value, self._dot_bits, NORM_DOT.raw_max)
-        return (stage.reg(x, name=name, shape=NORM_DOT.shape),
+    def _dot_parts(self, stage, value, fmt, name):
+        """A sum rounded to ``fmt`` (DOT or NORM_DOT), registered: its bits
+        and its two limit flags (``over``, ``under``: see
+        :func:`_clamp_parts`), for the clamp to be applied later."""
+        x, over, under = _clamp_parts(value, self._dot_bits, fmt.raw_max)
+        return (stage.reg(x, name=name, shape=fmt.shape),
                 stage.reg(over, name=f"{name}_over"), stage.reg(under, name=f"{name}_under"))
 
     def _norm_log2(self, stage, parts, name):
@@ -278,7 +282,7 @@ class LightUnit(wiring.Component):
             squares = [square(normal[k], f"square{k}") for k in range(3)]
             nn = _rounded_sum(squares, self._dot_bits)                     # depth 2
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
-        log_ln, zero_ln = self._norm_log2(stage, self._norm_dot(stage, ln, "ln_norm"), "ln_log2")
+        log_ln, zero_ln = self._norm_log2(stage, self._dot_parts(stage, ln, NORM_DOT, "ln_norm"), "ln_log2")
         if shared:
             # one set of registers takes N.H, then N.N: the selection sits
             # after the sums (not before them, where the phase bit's long
@@ -299,10 +303,10 @@ class LightUnit(wiring.Component):
             log_ln, zero_ln = (stage.reg(log_ln, name="ln_log_d"),
                                stage.reg(zero_ln, name="ln_zero_d"))
         else:
-            log_nh, zero_nh = self._norm_log2(stage, self._norm_dot(stage, nh, "nh_norm"),
-                                              "nh_log2")
-            log_nn, zero_nn = self._norm_log2(stage, self._norm_dot(stage, nn, "nn_norm"),
-                                              "nn_log2")
+            log_nh, zero_nh = self._norm_log2(
+                stage, self._dot_parts(stage, nh, NORM_DOT, "nh_norm"), "nh_log2")
+            log_nn, zero_nn = self._norm_log2(
+                stage, self._dot_parts(stage, nn, NORM_DOT, "nn_norm"), "nn_log2")
         # 2 log2(x / |N|) = 2 log2 x - log2 N.N, log_frac + 1 fraction bits,
         # clamped where the antilog is 0 anyway
         shape = signed(cfg.norm_exp2.in_width)

@@ -24,27 +24,29 @@ def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
     caller can register a sum's bits and its two limit flags with no
     multiplexer in front of the register.
 
-    1. leading-one detection e and normalization (the mantissa below the
-       leading one);
-    2. table read at the mantissa's top bits;
+    1. leading-one detection e;
+    2. normalization (the mantissa below the leading one) and the table
+       read at the mantissa's top bits;
     3. slope times the remaining mantissa bits;
     4. base plus the rounded product;
     5. that rounded off the guard bits, plus ``e - frac_bits`` as the integer
        part. log2(0) gives ``zero`` and the value ``cfg.log_zero``.
 
-    Steps 4 and 5 are apart so that no two carry chains are in series.
+    Steps 4 and 5 are apart so that no two carry chains are in series;
+    the shift is in step 2, not after the detector in step 1, where the two
+    were 10.1 ns on an ECP5 (24 bits, the normalized light unit).
     """
     table = cfg.table
     # 1
-    e = leading_one(x)
-    norm = (x << (cfg.width - 1 - e)[:max(1, (cfg.width - 1).bit_length())])[:cfg.mant_bits]
-    e1 = stage.reg(e, name=f"{name}_exp1", shape=range(cfg.width))
-    mant1 = stage.reg(norm, name=f"{name}_mant1")
+    e1 = stage.reg(leading_one(x), name=f"{name}_exp1", shape=range(cfg.width))
+    x1 = stage.reg(x, name=f"{name}_x1")
     clamped = over is not None
     zero = (x == 0) if not clamped else under | (~over & (x == 0))
     zero1 = stage.reg(zero, name=f"{name}_zero1")
     # 2 (the largest input: the leading one on top, the mantissa all ones)
-    index, rem, e = mant1[cfg.rem_bits:], mant1[:cfg.rem_bits], e1
+    shift = (cfg.width - 1 - e1)[:max(1, (cfg.width - 1).bit_length())]
+    mant = (x1 << shift)[:cfg.mant_bits]
+    index, rem, e = mant[cfg.rem_bits:], mant[:cfg.rem_bits], e1
     if clamped:
         over1 = stage.reg(over, name=f"{name}_over1")
         ones = (1 << cfg.mant_bits) - 1

@@ -46,15 +46,18 @@ def scale_log(cfg, stage, log_x, n, *, name):
     return stage.reg(clamped, name=f"{name}_clamped", shape=signed(width))
 
 
-def power_datapath(cfg, stage, x, n, *, name="pow", n_held=False):
+def power_datapath(cfg, stage, x, n, *, name="pow", n_held=False, over=None, under=None):
     """x^n in the :data:`DOT` format, ``POWER_LATENCY`` steps later.
+
+    ``over`` and ``under`` make ``x`` a clamped input, applied inside the
+    log2 (see :func:`~hshade.hdl.log2.log2_datapath`).
 
     ``n_held``: n is held stable while its items are in flight (the light
     unit's configured exponent), so one register takes it, not a delay line
     beside log2 x: that register can sit by the multiplier it feeds, where
     the end of a delay line sat by the line (on an ECP5 the whole module's
     critical path ran from it)."""
-    log_x, zero = log2_datapath(cfg.log2, stage, x, name=f"{name}_log2")
+    log_x, zero = log2_datapath(cfg.log2, stage, x, name=f"{name}_log2", over=over, under=under)
     n = (stage.reg(n, name=f"{name}_n_held") if n_held
          else stage.delay(n, LOG2_LATENCY, name=f"{name}_n"))
     y = scale_log(cfg, stage, log_x, n, name=name)

@@ -30,6 +30,8 @@ close up), every *free* from registered state only:
    output waits (so the pixel step's enable does not depend on ``o.ready``).
 """
 
+from types import SimpleNamespace
+
 from amaranth.hdl import Module, Signal, Mux, Const, signed, unsigned
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import StructLayout, ArrayLayout
@@ -107,9 +109,53 @@ def _m1_free(m1_valid, m2_valid, pvalid, skid_valid, plast):
     return ~m1_valid | ~m2_valid | _pix_take(pvalid, skid_valid, plast)
 
 
-def walker_logic(m, cfg, rec_in, frag_out):
+class _WalkerControl:
+    """The walker's frees from its control registers (or from their next
+    values): the pixel step's ``pix_take`` and ``emit``, the start step's
+    ``m2_free``, the clip step's ``clip_free``, the row step's ``row_go``
+    and ``fill`` (its data registers load a record)."""
+    def __init__(self, *, pvalid, skid_valid, plast, m2_valid, m1_valid, m1_free, clip_valid,
+                 clip_has, active, last_row, nxt_valid):
+        self.emit = pvalid & ~skid_valid
+        self.pix_take = _pix_take(pvalid, skid_valid, plast)
+        self.m2_free = ~m2_valid | self.pix_take
+        self.clip_free = ~clip_valid | ~clip_has | m1_free    # an empty row is dropped
+        self.row_go = active & self.clip_free
+        self.fill = ~active | (self.row_go & last_row & nxt_valid)
+
+
+#: The frees that are also registers, for the data registers' enables.
+_ENABLES = ("emit", "pix_take", "m2_free", "clip_free", "row_go", "fill")
+
+
+#: Their values on the reset state (an idle walker: every step free, none
+#: going, the pixel step not emitting).
+_RESET_ENABLES = {"emit": 0, "pix_take": 1, "m2_free": 1, "clip_free": 1, "row_go": 0, "fill": 1}
+
+
+def _enable_registers(m, now, nxt, probes):
+    """A register for each of :data:`_ENABLES`, loaded with its value on
+    the next control state ``nxt``, so that it holds its value on ``now``.
+    With a dict ``probes``, each name maps to ``(register, now's value)``
+    there (tests/test_raster.py checks them equal on every cycle)."""
+    regs = {}
+    for name in _ENABLES:
+        reg = regs[name] = Signal(init=_RESET_ENABLES[name], name=f"en_{name}")
+        m.d.sync += reg.eq(getattr(nxt, name))
+        if probes is not None:
+            probes[name] = (reg, getattr(now, name))
+    return SimpleNamespace(**regs)
+
+
+def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
     """Build the walker into module ``m`` between streams ``rec_in``
     (records) and ``frag_out`` (fragments); returns its busy signal.
+
+    ``ready_next``, if given, is a signal the walker drives with
+    ``rec_in.ready``'s value on the next cycle (for the set-up's lanes,
+    :func:`~hshade.hdl.setup.setup_logic`). With a dict ``probes``, each of
+    the enable registers maps to ``(register, the free it must equal)``
+    there, for tests.
 
     Every step's *free* depends on registered state only (the output's skid
     register, the pixel step's last-pixel flag, the steps' valid bits): no
@@ -158,66 +204,74 @@ def walker_logic(m, cfg, rec_in, frag_out):
     skid = Signal(fragment_layout(cfg), name="out_skid", reset_less=True)
 
     # -- the handshakes -----------------------------------------------------
-    emit = pvalid & ~skid_valid
-    pix_take = _pix_take(pvalid, skid_valid, plast)
-    m2_free = ~m2_valid | pix_take
-    # m1_free is a register holding what _m1_free gives on the current
-    # state: it is loaded with _m1_free of that state's next values. The
-    # chain of frees from the output back to the row step (six levels of
-    # logic, each driving hundreds of enables) set the clock; the register
-    # cuts it in two.
+    # The control logic (the valid bits, the row's state) reads the frees
+    # computed from the control registers. The data registers' enables are
+    # registers of their own, loaded with the same frees of the control
+    # registers' next values, so they equal the computed frees on every
+    # cycle: the nets that fan out to hundreds of clock enables start at a
+    # flip-flop and carry no control path (the chains from the output back
+    # through those nets set the clock, docs/raster.md).
     m1_free = Signal(init=1, name="mul_free")
-    clip_free = ~clip_valid | ~clip_has | m1_free     # an empty row is dropped
-    row_go = active & clip_free
-    load = (~active | (row_go & last_row)) & nxt_valid
+    now = _WalkerControl(pvalid=pvalid, skid_valid=skid_valid, plast=plast, m2_valid=m2_valid,
+                         m1_valid=m1_valid, m1_free=m1_free, clip_valid=clip_valid,
+                         clip_has=clip_has, active=active, last_row=last_row,
+                         nxt_valid=nxt_valid)
+    load = (~active | (now.row_go & last_row)) & nxt_valid
 
-    # the next values of the state _m1_free reads; those registers are
-    # loaded here and nowhere else, so mul_free is always _m1_free of them
-    m1_valid_next = Mux(m1_free, clip_valid & clip_has, m1_valid)
-    m2_valid_next = Mux(m2_free, m1_valid, m2_valid)
-    pvalid_next = Mux(pix_take, m2_valid, pvalid)
-    plast_next = Mux(pix_take, m2.xs + 1 == m2.xe, Mux(emit, px + 2 == pspan.xe, plast))
+    # the control registers' next values; they are loaded here and nowhere
+    # else, so the enable registers always hold the frees of them
     taken = frag_out.valid & frag_out.ready
-    skid_valid_next = ~taken & (skid_valid | (emit & frag_out.valid))
-    m.d.sync += [m1_valid.eq(m1_valid_next), m2_valid.eq(m2_valid_next),
-                 pvalid.eq(pvalid_next), plast.eq(plast_next), skid_valid.eq(skid_valid_next),
-                 m1_free.eq(_m1_free(m1_valid_next, m2_valid_next, pvalid_next,
-                                     skid_valid_next, plast_next))]
+    pvalid_next = Mux(now.pix_take, m2_valid, pvalid)
+    skid_valid_next = ~taken & (skid_valid | (now.emit & frag_out.valid))
+    plast_next = Mux(now.pix_take, m2.xs + 1 == m2.xe,
+                     Mux(now.emit, px + 2 == pspan.xe, plast))
+    m2_valid_next = Mux(now.m2_free, m1_valid, m2_valid)
+    m1_valid_next = Mux(m1_free, clip_valid & clip_has, m1_valid)
+    # (mul_free, read by the control logic too, cuts the chain of frees
+    # from the output back to the row step in two)
+    m1_free_next = _m1_free(m1_valid_next, m2_valid_next, pvalid_next, skid_valid_next,
+                            plast_next)
+    has = Signal(name="clip_row_has")             # the row being clipped has a pixel
+    clip_valid_next = Mux(now.clip_free, now.row_go, clip_valid)
+    clip_has_next = Mux(now.clip_free, has, clip_has)
+    active_next = Mux(load, 1, Mux(now.row_go & last_row, 0, active))
+    last_row_next = Mux(load, nxt.y_start + 1 == nxt.y_end,
+                        Mux(now.row_go, y + 2 == cur.y_end, last_row))
+    nxt_valid_next = Mux(rec_in.valid & ~nxt_valid, 1, Mux(load, 0, nxt_valid))
+    m.d.sync += [pvalid.eq(pvalid_next), skid_valid.eq(skid_valid_next), plast.eq(plast_next),
+                 m2_valid.eq(m2_valid_next), m1_valid.eq(m1_valid_next),
+                 m1_free.eq(m1_free_next), clip_valid.eq(clip_valid_next),
+                 clip_has.eq(clip_has_next), active.eq(active_next),
+                 last_row.eq(last_row_next), nxt_valid.eq(nxt_valid_next)]
+    nxt_ = _WalkerControl(pvalid=pvalid_next, skid_valid=skid_valid_next, plast=plast_next,
+                          m2_valid=m2_valid_next, m1_valid=m1_valid_next,
+                          m1_free=m1_free_next, clip_valid=clip_valid_next,
+                          clip_has=clip_has_next, active=active_next,
+                          last_row=last_row_next, nxt_valid=nxt_valid_next)
+    en = _enable_registers(m, now, nxt_, probes)
 
     # -- 0: the next record -------------------------------------------------
     m.d.comb += rec_in.ready.eq(~nxt_valid)
+    if ready_next is not None:
+        m.d.comb += ready_next.eq(~nxt_valid_next)
     with m.If(rec_in.valid & ~nxt_valid):
-        m.d.sync += [nxt.eq(rec_in.payload), nxt_valid.eq(1)]
-    with m.Elif(load):
-        m.d.sync += nxt_valid.eq(0)
+        m.d.sync += nxt.eq(rec_in.payload)
 
     # -- 1: row: the edges' DDA, the channels' column-0 values --------------
-    # The row's control registers load on `load`; its data registers (the
-    # record, the edges, the column-0 values) on `fill`, which is also high
-    # while the walker is idle with no record waiting, when nothing reads
-    # them. Being another function, it is another LUT: `load` stays beside
-    # the control registers instead of amid the data's hundreds of enables,
-    # where the round trip from row_last and back was the walker's
-    # critical path.
-    fill = ~active | (row_go & last_row & nxt_valid)
+    # The row's data registers (the record, the edges, the column-0 values)
+    # load on `fill`, which is also high while the walker is idle with no
+    # record waiting, when nothing reads them.
     with m.If(load):
-        m.d.sync += [
-            active.eq(1), y.eq(nxt.y_start),
-            last_row.eq(nxt.y_start + 1 == nxt.y_end),
-            switch.eq(nxt.y_start + 1 == nxt.y_switch),
-        ]
-    with m.Elif(row_go):
-        m.d.sync += [y.eq(y + 1), last_row.eq(y + 2 == cur.y_end),
-                     switch.eq(y + 2 == cur.y_switch)]
-        with m.If(last_row):
-            m.d.sync += active.eq(0)
-    with m.If(fill):
+        m.d.sync += [y.eq(nxt.y_start), switch.eq(nxt.y_start + 1 == nxt.y_switch)]
+    with m.Elif(now.row_go):
+        m.d.sync += [y.eq(y + 1), switch.eq(y + 2 == cur.y_switch)]
+    with m.If(en.fill):
         m.d.sync += [
             cur.eq(nxt), long.eq(nxt.edge[0]),
             short.eq(Mux(nxt.y_start < nxt.y_switch, nxt.edge[1].as_value(),
                          nxt.edge[2].as_value())),
         ] + [v0[c].eq(nxt.chan[c].start) for c in range(RASTER_CHANNELS)]
-    with m.Elif(row_go):
+    with m.Elif(en.row_go):
         _step(m, long, long)
         with m.If(switch):
             m.d.sync += short.eq(cur.edge[2])
@@ -233,10 +287,9 @@ def walker_logic(m, cfg, rec_in, frag_out):
         return Mux(x < 0, 0, Mux(x > cfg.width, cfg.width, x))[:cfg.column_width]
     xs, xe = clip(left.x), clip(right.x)
     # xs < xe, from the unclipped columns (three compares side by side)
-    has = (left.x < right.x) & (right.x > 0) & (left.x < cfg.width)
-    with m.If(clip_free):
+    m.d.comb += has.eq((left.x < right.x) & (right.x > 0) & (left.x < cfg.width))
+    with m.If(en.clip_free):
         m.d.sync += [
-            clip_valid.eq(row_go), clip_has.eq(has),
             cs.y.eq(y), cs.xs.eq(xs), cs.xe.eq(xe), cs.tag.eq(cur.tag),
         ] + [cs.v[c].eq(v0[c]) for c in range(RASTER_CHANNELS)] + [
             cs[f][c].eq(cur.chan[c][f]) for f in ("dx", "lo", "hi")
@@ -247,7 +300,7 @@ def walker_logic(m, cfg, rec_in, frag_out):
         m.d.sync += m1.eq(cs)
 
     # -- 4: start -------------------------------------------------------------
-    with m.If(m2_free):
+    with m.If(en.m2_free):
         m.d.sync += m2.eq(m1)
         for c in range(RASTER_CHANNELS):
             terms = mul_terms(m1.xs, m1.dx[c], k, a_signed=False)
@@ -255,14 +308,14 @@ def walker_logic(m, cfg, rec_in, frag_out):
                          for part, grp in zip(m2_parts[c], groups(terms, 4))]
 
     # -- 5: pixel -------------------------------------------------------------
-    with m.If(pix_take):
+    with m.If(en.pix_take):
         m.d.sync += [px.eq(m2.xs), pspan.eq(m2)]
         # (pix_v holds the value plus half an output LSB, so that rounding
         # is a shift)
         half = Const(1 << (cfg.attr_frac - 1), k)
         m.d.sync += [pv[c].eq(sum_mod([m2.v[c], half] + m2_parts[c], k))
                      for c in range(RASTER_CHANNELS)]
-    with m.Elif(emit):
+    with m.Elif(en.emit):
         m.d.sync += px.eq(px + 1)
         m.d.sync += [pv[c].eq(pv[c] + pspan.dx[c]) for c in range(RASTER_CHANNELS)]
 
@@ -279,11 +332,11 @@ def walker_logic(m, cfg, rec_in, frag_out):
     with m.If(taken):
         with m.If(skid_valid):
             m.d.sync += out.eq(skid)
-        with m.Elif(emit):
+        with m.Elif(en.emit):
             m.d.sync += out.eq(new)
         with m.Else():
             m.d.sync += frag_out.valid.eq(0)
-    with m.Elif(emit):
+    with m.Elif(en.emit):
         with m.If(~frag_out.valid):
             m.d.sync += [out.eq(new), frag_out.valid.eq(1)]
         with m.Else():
@@ -318,6 +371,9 @@ class Rasterizer(wiring.Component):
     """
     def __init__(self, **params):
         self.cfg = cfg = RasterConfig(**params)
+        #: A dict to fill, before elaboration, with the enable registers and
+        #: the values they must hold (see :func:`walker_logic`), for tests.
+        self.probes = None
         super().__init__({
             "i": In(stream.Signature(triangle_layout(cfg))),
             "o": Out(stream.Signature(fragment_layout(cfg))),
@@ -337,7 +393,10 @@ class Rasterizer(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         records = stream.Signature(record_layout(self.cfg)).create(path=("rec",))
-        setup_busy = setup_logic(m, self.cfg, self.i, records, platform=platform)
-        walker_busy = walker_logic(m, self.cfg, records, self.o)
+        ready_next = Signal(name="rec_ready_next")
+        setup_busy = setup_logic(m, self.cfg, self.i, records, platform=platform,
+                                 ready_next=ready_next, probes=self.probes)
+        walker_busy = walker_logic(m, self.cfg, records, self.o, ready_next=ready_next,
+                                   probes=self.probes)
         m.d.comb += self.busy.eq(setup_busy | walker_busy)
         return m

@@ -223,11 +223,18 @@ class TriangleSetup(wiring.Component):
         return m
 
 
-def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
+def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, probes=None):
     """Build the set-up into module ``m`` between streams ``tri_in``
     (triangles) and ``rec_out`` (records); returns its busy signal. (A
     function, so that the rasterizer holds the set-up and the walker in one
-    Verilog module.)"""
+    Verilog module.)
+
+    ``ready_next``, if given, is ``rec_out.ready`` on the next cycle, as a
+    function of this cycle's state (the walker's record buffer can tell):
+    the lanes' enable, which some 3,000 flip-flops read, is then a register
+    loaded with its next value instead of logic after ``rec_out.ready``.
+    With a dict ``probes``, ``probes["lane_adv"]`` is that enable and the
+    value it must have, for tests."""
     k_width = cfg.interp.width
     row = unsigned(cfg.row_width)
     delta = signed(cfg.delta_width)
@@ -235,7 +242,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     dchan_s = signed(cfg.channel_delta_width)
     div = cfg.divider
 
-    t_adv, l_adv = Signal(name="tri_adv"), Signal(name="lane_adv")
+    t_adv, l_adv = Signal(init=1, name="tri_adv"), Signal(init=1, name="lane_adv")
     tstage, lstage = Stage(m, t_adv, platform=platform), Stage(m, l_adv, platform=platform)
 
     # -- triangle pipeline ------------------------------------------------
@@ -344,7 +351,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     geo6, vals6, *edges6 = carry_t(6, [geo5, vals5] + edges5)
     y_switch6 = tstage.reg(y_switch5, name="t6_yswitch")
     tag6 = tstage.reg(tag5, name="t6_tag")
-    valid6 = tstage.reg(valid, name="t6_valid", control=True)
+    valid5, valid6 = valid, tstage.reg(valid, name="t6_valid", control=True)
 
     # -- the serializer: RASTER_LANES lanes per triangle ------------------
     lane = Signal(range(RASTER_LANES), name="lane")
@@ -354,15 +361,25 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     # ``tri_in.ready``) depends on registers only, not on the lane
     # pipeline's, which the walker's record intake drives
     held = Signal(name="l0_held")
+
+    def triangle_free(valid6, empty6, last_lane, held):
+        """The triangle steps' enable: the last one is empty, or its
+        triangle leaves (dropped, or its last lane issued)."""
+        return ~valid6 | empty6 | (last_lane & ~held)
     issue = valid6 & ~empty6 & ~held
-    taken = valid6 & (empty6 | (last_lane & ~held))
-    m.d.comb += [t_adv.eq(~valid6 | taken), tri_in.ready.eq(t_adv)]
-    with m.If(issue):
-        m.d.sync += lane.eq(Mux(last_lane, 0, lane + 1))
-    with m.If(l_adv):
-        m.d.sync += held.eq(0)
-    with m.Elif(issue):
-        m.d.sync += held.eq(1)
+    # t_adv, read by some 2,500 flip-flops and by the stream in front
+    # (tri_in.ready), is a register loaded with its value on the next
+    # state: as logic after `held` and the lane count, its net was on the
+    # path from them into the skid buffer before the rasterizer (10.6 ns,
+    # 8.8 of them routing)
+    lane_next = Mux(issue, Mux(last_lane, 0, lane + 1), lane)
+    held_next = Mux(l_adv, 0, Mux(issue, 1, held))
+    m.d.sync += [lane.eq(lane_next), held.eq(held_next),
+                 t_adv.eq(triangle_free(Mux(t_adv, valid5, valid6), Mux(t_adv, empty5, empty6),
+                                        lane_next == RASTER_LANES - 1, held_next))]
+    m.d.comb += tri_in.ready.eq(t_adv)
+    if probes is not None:
+        probes["tri_adv"] = (t_adv, triangle_free(valid6, empty6, last_lane, held))
 
     def issued(layout, fields, *, name, control=False):
         return _skid_bundle(lstage, held, layout, fields, name=name, control=control)
@@ -587,7 +604,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     # The record register is written lane by lane; the lanes advance only
     # when it is free or being taken, so a waiting record never changes.
     rec = field_registers(m, rec_out.payload, name="rec")
-    m.d.comb += l_adv.eq(~rec_out.valid | rec_out.ready)
+    free = ~rec_out.valid | rec_out.ready
     gx_low = Signal(RASTER_CHANNELS, name="rec_gxlow",     # bit 0 of each x gradient
                     reset_less=True)
     arrive = l_adv & lane_s7.valid
@@ -612,6 +629,13 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
         with m.If(ln == 0):
             m.d.sync += [rec.tag.eq(side_s7.tri0.tag), rec.left_long.eq(side_s7.tri0.left_long)]
     done = arrive & (ln == RASTER_LANES - 1)
+    if ready_next is None:
+        m.d.comb += l_adv.eq(free)
+    else:
+        valid_next = done | (rec_out.valid & ~rec_out.ready)
+        m.d.sync += l_adv.eq(~valid_next | ready_next)
+    if probes is not None:
+        probes["lane_adv"] = (l_adv, free)
     with m.If(done):
         m.d.sync += [rec_out.valid.eq(1), rec.y_start.eq(side_s7.tri7.y_start),
                      rec.y_switch.eq(side_s7.tri7.y_switch), rec.y_end.eq(side_s7.tri7.y_end)]
@@ -622,7 +646,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None):
     depth = TRIANGLE_STAGES + LANE_STAGES // RASTER_LANES + 3
     inflight = Signal(range(depth + 1), name="inflight")
     came = tri_in.valid & tri_in.ready
-    dropped = taken & empty6
+    dropped = valid6 & empty6     # (an empty one leaves the last step at once)
     delivered = rec_out.valid & rec_out.ready
     m.d.sync += inflight.eq(inflight + came - dropped - delivered)
     return inflight != 0

@@ -207,11 +207,14 @@ class ShadingModule(wiring.Component):
                 m.d.comb += self.cmd.ready.eq(~busy)
             with m.Default():
                 m.d.comb += self.cmd.ready.eq(depth.cmd.ready & ~busy)
-        with m.If(self.cmd.valid & self.cmd.ready):
-            with m.If(is_tri):
-                m.d.sync += [poly.eq(poly + 1), status.polygons.eq(status.polygons + 1)]
-            with m.If(cmd.op == Op.CONFIG):
-                m.d.sync += config.eq(cmd.body.config)
+        # each kind's take written out, not as cmd.ready & its op: the
+        # configuration register's enable (264 flip-flops) then does
+        # not wait on the depth unit's ready, which only buffer commands
+        # need (through it, 10.4 ns from the depth unit's mode)
+        with m.If(self.cmd.valid & is_tri & vertex.i.ready):
+            m.d.sync += [poly.eq(poly + 1), status.polygons.eq(status.polygons + 1)]
+        with m.If(self.cmd.valid & (cmd.op == Op.CONFIG) & ~busy):
+            m.d.sync += config.eq(cmd.body.config)
 
         # -- vertex stage to rasterizer: normals for Phong, colours otherwise
         done = tri_skid.o.payload

@@ -146,9 +146,14 @@ class VertexStage(wiring.Component):
                 # flat: the one pass's colour at every vertex
                 m.d.sync += out.rgb[k].eq(Mux(head.mode == Mode.FLAT, rgb[0], rgb[k]))
 
-        # triangles inside: taken and not yet handed on
+        # triangles inside: taken and not yet handed on. The count takes a
+        # triangle in a cycle late, from a register (busy covers that cycle
+        # with it), so that `take`, which loads the sequencer's triangle
+        # and the FIFO, does not reach the counter's carry chain: that path
+        # from the command's decoding was the whole module's critical one.
+        took = Signal(name="took")
         inside = Signal(range(self.fifo_depth + 2), name="inside")
         handed = self.o.valid & self.o.ready
-        m.d.sync += inside.eq(inside + take - handed)
-        m.d.comb += self.busy.eq(inside != 0)
+        m.d.sync += [took.eq(take), inside.eq(inside + took - handed)]
+        m.d.comb += self.busy.eq((inside != 0) | took)
         return m

@@ -18,10 +18,10 @@ def log2(x, cfg=Log2Config()):
         raise ValueError(f"log2 input out of the {cfg.width}-bit unsigned range")
     table = cfg.table
     base_t, slope_t = np.array(table.base, np.int64), np.array(table.slope, np.int64)
-    # 1: leading one, normalized mantissa
+    # 1: leading one
     e = leading_one(x, cfg.width)
+    # 2: normalized mantissa, table read
     mant = (x << (cfg.width - 1 - e)) & ((1 << cfg.mant_bits) - 1)
-    # 2: table read
     index = mant >> cfg.rem_bits
     rem = mant & ((1 << cfg.rem_bits) - 1)
     # 3-5: interpolation, rounding, integer part

@@ -119,7 +119,7 @@ def _maybe_vcd(sim, name, vcd):
 
 def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
                name="run", vcd=None, setup=None, n_outputs=None, extra_cycles=0,
-               ready_every=None, finish=None):
+               ready_every=None, finish=None, monitor=None):
     """Drive ``items`` through ``dut.i`` and collect ``dut.o``.
 
     ``gap`` is the probability that the source holds ``i.valid`` low in a
@@ -135,6 +135,8 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     item every ``n`` cycles (``o.ready`` high one cycle in ``n``), e.g. the
     light unit. ``finish(ctx)``, if given, is awaited once after the run (for
     read-out ports); what it returns is the run's ``finish``.
+    ``monitor(ctx, cycle)``, if given, is called on every cycle, after the
+    inputs are set (to check invariants of the unit's internals).
     """
     rng = random.Random(seed)
     in_shape = dut.i.payload.shape()
@@ -167,6 +169,8 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
             ready = rng.random() >= stall if ready_every is None else \
                 cycle % ready_every == ready_every - 1
             ctx.set(dut.o.ready, ready)
+            if monitor is not None:
+                monitor(ctx, cycle)
             o_valid = ctx.get(dut.o.valid)
             if held is not None:
                 raw = ctx.get(o_payload)

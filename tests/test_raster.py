@@ -34,7 +34,7 @@ from hshade.model.raster import (coverage_exact, fragment_payloads, raster_accur
                                  spans_exact, walk)
 from hshade.model.setup import approx_quotient, edge_start, record_payload, setup
 from hshade.sim.cli import main
-from hshade.sim.harness import cosim, run_stream
+from hshade.sim.harness import CosimMismatch, cosim, run_stream
 from hshade.sim.verilog import lint
 
 from raster_cases import (DEGENERATE, SENTINEL, check_frame, fan, jittered_grid, random_triangles,
@@ -431,6 +431,31 @@ def test_stalls_hold_output():
     stalled fragment holds; nothing lost, duplicated or reordered."""
     tris = random_triangles(30, 41, "small") + squares(2)
     check_raster(tris, name="raster_stall", gap=0.1, stall=0.8, seed=42, buffers=False)
+
+
+def test_enable_registers_hold_their_frees():
+    """The walker's data enables and the set-up's lane enable are registers
+    loaded a cycle ahead: on every cycle of a run with random gaps and
+    stalls each equals the free it stands for, computed from the control
+    registers."""
+    dut = Rasterizer()
+    dut.probes = {}
+    seen = set()
+
+    def monitor(ctx, cycle):
+        for name, (reg, free) in dut.probes.items():
+            value = ctx.get(reg)
+            if value != ctx.get(free):
+                raise CosimMismatch(f"cycle {cycle}: enable register {name} is {value}, "
+                                    f"its free {1 - value}")
+            seen.add((name, value))
+    tris = random_triangles(40, 7, "small") + squares(2) + random_triangles(10, 8, "thin")
+    frags, _ = rasterize(tris, RasterConfig())
+    cosim(dut, tris, fragment_payloads(frags), name="enables", seed=5, gap=0.3, stall=0.4,
+          n_outputs=len(frags), extra_cycles=30, monitor=monitor)
+    assert set(dut.probes) == {"tri_adv", "lane_adv", "emit", "pix_take", "m2_free", "clip_free",
+                               "row_go", "fill"}
+    assert seen == {(name, v) for name in dut.probes for v in (0, 1)}   # each seen both ways
 
 
 def test_busy_falls():
