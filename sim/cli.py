@@ -77,11 +77,14 @@ def _cmd_synth(args):
     from .units import build_unit, parse_params
     if not 0 <= args.lut_mul_width <= 64:
         raise UsageError(f"--lut-mul-width must be from 0 to 64, not {args.lut_mul_width}")
+    if not args.timeout >= 0:
+        raise UsageError(f"--timeout must be 0 or more minutes, not {args.timeout:g}")
     unit = build_unit(args.unit, parse_params(args.param))
     try:
         figures = synthesize(unit, device=args.device, freq_mhz=args.freq, seed=args.seed,
                              lut_mul_width=args.lut_mul_width,
-                             dsp_registers=args.dsp_registers, keep=args.keep)
+                             dsp_registers=args.dsp_registers, keep=args.keep,
+                             timeout_min=args.timeout or None)
     except SynthError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
     figures["unit"] = args.unit
@@ -237,6 +240,9 @@ def build_parser():
     syn.add_argument("--dsp-registers", default="input", choices=DSP_REGISTERS,
                      help="which registers of a light unit's multiplication go into its "
                           "MULT18X18D on ECP5: all, input (default), output, or none")
+    syn.add_argument("--timeout", type=float, default=60.0, metavar="MINUTES",
+                     help="stop a tool (yosys, nextpnr) that runs longer than this "
+                          "(default 60; 0: no limit)")
     syn.add_argument("--keep", metavar="DIR",
                      help="keep the build (Verilog, netlist, yosys.log, nextpnr.log) in DIR")
     syn.add_argument("--json", action="store_true", help="print JSON")

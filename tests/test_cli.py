@@ -25,6 +25,7 @@ def hshade(*args):
     (["generate", "--unit", "nope", "-o", "x.v"], "invalid choice: 'nope'"),
     (["generate", "--unit", "log2", "-o", "/nonexistent/dir/x.v"], "cannot write"),
     (["frobnicate"], "invalid choice"),
+    (["synth", "--unit", "log2", "--timeout", "-1"], "--timeout must be 0 or more minutes, not -1"),
 ])
 def test_errors_are_one_line_exit_2(args, message, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "hshade", *args], capture_output=True,

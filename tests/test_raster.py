@@ -417,8 +417,8 @@ def test_big_triangle_full_rate():
 
 
 def test_setup_interval_on_tiny_triangles():
-    """Single-pixel triangles: the set-up's interval (4 cycles) is the
-    limit, a fragment every 4 cycles, never fewer."""
+    """Single-pixel triangles: the set-up's interval (8 cycles) is the
+    limit, a fragment every 8 cycles, never fewer."""
     tris = [tri((x, y), (x + 2, y), (x, y + 2)) for y in range(2, 60, 8) for x in range(2, 60, 8)]
     run, frags = check_raster(tris, name="tiny_rate", gap=0, stall=0, buffers=False)
     assert len(frags) == len(tris)

@@ -2,12 +2,14 @@
 benchmarks: ``hshade synth``, README)."""
 
 import re
+import sys
 
+import pytest
 from amaranth.back import verilog
 
 from hshade.hdl.log2 import Log2Unit
 from hshade.hdl.dsp import DspTarget
-from hshade.sim.synth import DEVICES, RegisteredIO, _platform, synthesize
+from hshade.sim.synth import DEVICES, RegisteredIO, SynthError, _platform, _run, synthesize
 
 
 def _wrapper_verilog(reset_buffer):
@@ -49,7 +51,8 @@ def test_bad_device_and_width():
     # checked before the unit is looked at (so no unit is built and dropped)
     for kwargs, words in (({"device": "xc7"}, "device must be one of"),
                           ({"lut_mul_width": -1}, "lut_mul_width must be"),
-                          ({"dsp_registers": "inputs"}, "dsp_registers must be one of")):
+                          ({"dsp_registers": "inputs"}, "dsp_registers must be one of"),
+                          ({"timeout_min": 0}, "timeout_min must be a positive number")):
         try:
             synthesize(None, **kwargs)
         except ValueError as e:
@@ -120,3 +123,11 @@ def test_wrapper_shifts_a_value_through_the_unit():
     assert _through_wrapper(1, 1, lambda a: ~a, waits=2) == 0
     assert _through_wrapper(1, 0, lambda a: ~a, waits=2) == 1
     assert _through_wrapper(1, 1, lambda a: ~a, waits=1) == 1     # not there yet
+
+
+def test_a_tool_that_runs_too_long_is_stopped(tmp_path):
+    """``timeout_min``: a tool still running after it is stopped, with one
+    line that says which tool and how long (a hung placer, say)."""
+    sleeper = [sys.executable, "-c", "import time; time.sleep(30)"]
+    with pytest.raises(SynthError, match=r"^nextpnr did not finish in 0.005 minutes"):
+        _run(sleeper, tmp_path, "nextpnr", timeout_min=0.005)
