@@ -68,14 +68,12 @@ def _operand_signedness(a_shape, b_shape):
     return True, max(signed_width(a_shape), signed_width(b_shape)) <= DSP_WIDTH
 
 
-def fits_dsp(a_shape, b_shape, target, *, any_width=False):
+def fits_dsp(a_shape, b_shape, target):
     """Whether ``registered_product`` maps operands of these shapes to a
-    block on ``target`` (a :class:`DspTarget`, or anything else: never).
-    ``any_width``: also when an operand is narrower than the target's
-    ``min_width``."""
+    block on ``target`` (a :class:`DspTarget`, or anything else: never)."""
     if not isinstance(target, DspTarget):
         return False
-    if min(a_shape.width, b_shape.width) < target.min_width and not any_width:
+    if min(a_shape.width, b_shape.width) < target.min_width:
         return False
     return _operand_signedness(a_shape, b_shape)[1]
 
@@ -100,18 +98,16 @@ def registered_product(stage, a, b, *, name, shape=None, platform=None):
     return product
 
 
-def product_register(stage, a, b, *, name, platform=None, any_width=False):
+def product_register(stage, a, b, *, name, platform=None):
     """``a * b`` one step after ``a`` and ``b``, in a register; on a
     :class:`DspTarget` ``platform`` where the operands fit, a MULT18X18D
     with that register as its output register (whatever ``registers``
     says: the operands' registers belong to the caller, only the product's
     can move into the block). Yosys would infer the same block bare, its
     register in a slice: the product's 3.9 ns and the routes to and from a
-    block far from its logic were then one path (10.6 ns on an ECP5).
-    ``any_width``: a block also for an operand under the target's
-    ``min_width`` (see :func:`fits_dsp`)."""
+    block far from its logic were then one path (10.6 ns on an ECP5)."""
     a, b = Value.cast(a), Value.cast(b)
-    if not fits_dsp(a.shape(), b.shape(), platform, any_width=any_width):
+    if not fits_dsp(a.shape(), b.shape(), platform):
         return stage.reg(a * b, name=name)
     return _mult18x18d(stage, a, b, a.shape(), b.shape(), name=name,
                        input_registers=False, output_register=True)

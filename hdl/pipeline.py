@@ -117,15 +117,12 @@ class Stage:
             self.m.d.sync += sig.eq(value)
         return sig
 
-    def product(self, a, b, *, name, any_width=False):
+    def product(self, a, b, *, name):
         """``a * b`` in a register, one step later: in the generic RTL a
         ``*`` and a register; on a :class:`~hshade.hdl.dsp.DspTarget`, where
         the operands fit, a MULT18X18D whose output register is that
-        register (see :func:`~hshade.hdl.dsp.product_register`; with
-        ``any_width``, also for an operand under the target's
-        ``min_width``)."""
-        return product_register(self, a, b, name=name, platform=self.platform,
-                                any_width=any_width)
+        register (see :func:`~hshade.hdl.dsp.product_register`)."""
+        return product_register(self, a, b, name=name, platform=self.platform)
 
     def delay(self, value, cycles, *, name, control=False):
         """``value`` delayed by ``cycles`` pipeline steps.

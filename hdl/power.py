@@ -28,19 +28,14 @@ def scale_log(cfg, stage, log_x, n, *, name):
     The product n * log2 x is this unit's own small multiplier, split as
     n * low + (n * high) << 17 (low: the 17 low bits of log2 x, unsigned;
     high: the rest, signed) so that the wide part fits one DSP block and
-    nothing sits between the log2 register and the multiplier. That part
-    takes a block on a :class:`~hshade.hdl.dsp.DspTarget` although n is
-    narrower than the flow's limit for logic products: in logic, in two
-    halves, it was the whole module's critical path in two runs of four
-    (9.9-10.0 ns) once the control paths were off.
+    nothing sits between the log2 register and the multiplier.
     """
     log_x = Value.cast(log_x)
     positive = stage.reg(~log_x[-1] & (log_x != 0), name=f"{name}_gt1")   # x > 1 is taken as 1
     if len(log_x) <= _LOW_BITS:          # narrow enough for one DSP block as it is
         scaled = sum_parts(product_parts(stage, n, log_x, name=f"{name}_scaled"))
     else:
-        low = [(stage.product(n, log_x[:_LOW_BITS], name=f"{name}_scaled_low",
-                              any_width=True), 0)]
+        low = product_parts(stage, n, log_x[:_LOW_BITS], name=f"{name}_scaled_low")
         high = stage.reg(n * log_x[_LOW_BITS:].as_signed(), name=f"{name}_scaled_high")
         scaled = sum_parts(low, high << _LOW_BITS)
     # -exp_clamp is the least value of exp2's input: the clamp is a test of

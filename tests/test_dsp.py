@@ -43,8 +43,6 @@ def test_narrow_products_stay_generic():
     target = DspTarget(min_width=12)
     assert not fits_dsp(unsigned(11), signed(17), target)
     assert fits_dsp(unsigned(12), signed(17), target)
-    assert fits_dsp(unsigned(8), unsigned(17), target, any_width=True)
-    assert not fits_dsp(unsigned(8), unsigned(19), target, any_width=True)   # too wide still
 
 
 def _verilog(unit, target):
@@ -53,14 +51,13 @@ def _verilog(unit, target):
 
 
 @pytest.mark.parametrize("per_cycle,normalize,blocks,log_blocks", [
-    (False, False, 6, 1), (False, True, 8, 3), (True, False, 12, 1), (True, True, 15, 4)])
+    (False, False, 6, 0), (False, True, 8, 2), (True, False, 12, 0), (True, True, 15, 3)])
 def test_light_unit_blocks(per_cycle, normalize, blocks, log_blocks):
     """Six shared multipliers or twelve, and the normalized build's two or
     three squarers, with the registers ``registers`` says; the normalized
-    build's log2 interpolations (one per log2) and the power unit's n ×
-    log2 x (its low part, n narrower than a logic product's limit) with
-    their product register in the block whatever it says
-    (``product_register``); in the generic Verilog, none."""
+    build's log2 interpolations (one per log2) with their product register
+    in the block whatever it says (``product_register``); in the generic
+    Verilog, none."""
     params = dict(per_cycle=per_cycle, normalize=normalize)
     assert "MULT18X18D" not in _verilog(LightUnit(**params), None)
     for registers, input_clk, output_clk in (("all", "CLK0", "CLK0"), ("input", "CLK0", "NONE"),
