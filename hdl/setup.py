@@ -233,8 +233,10 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     function of this cycle's state (the walker's record buffer can tell):
     the lanes' enable, which some 3,000 flip-flops read, is then a register
     loaded with its next value instead of logic after ``rec_out.ready``.
-    With a dict ``probes``, ``probes["lane_adv"]`` is that enable and the
-    value it must have, for tests."""
+    The triangle steps' enable (``tri_in.ready``) is always such a
+    register. With a dict ``probes``, ``probes["lane_adv"]`` and
+    ``probes["tri_adv"]`` are each enable and the value it must have, for
+    tests."""
     k_width = cfg.interp.width
     row = unsigned(cfg.row_width)
     delta = signed(cfg.delta_width)
