@@ -232,8 +232,8 @@ class LightUnit(wiring.Component):
         spec = power_datapath(cfg.power, stage, x, self.setup.exponent, name="pow",
                               n_held=True, over=over, under=under)
         held = stage.delay(Cat(*ln_parts), POWER_LATENCY, name="diffuse")
-        x, over, under = held[:DOT.width], held[DOT.width], held[DOT.width + 1]
-        return Mux(under, 0, Mux(over, DOT.raw_max, x)), spec
+        ln_x, ln_over, ln_under = held[:DOT.width], held[DOT.width], held[DOT.width + 1]
+        return Mux(ln_under, 0, Mux(ln_over, DOT.raw_max, ln_x)), spec
 
     def _dot_parts(self, stage, value, fmt, name):
         """A sum rounded to ``fmt`` (DOT or NORM_DOT), registered: its bits
@@ -282,7 +282,8 @@ class LightUnit(wiring.Component):
             squares = [square(normal[k], f"square{k}") for k in range(3)]
             nn = _rounded_sum(squares, self._dot_bits)                     # depth 2
         # log2 of L.N, N.H (depth DOT_STEPS) and N.N (DOT_STEPS + shared)
-        log_ln, zero_ln = self._norm_log2(stage, self._dot_parts(stage, ln, NORM_DOT, "ln_norm"), "ln_log2")
+        log_ln, zero_ln = self._norm_log2(
+            stage, self._dot_parts(stage, ln, NORM_DOT, "ln_norm"), "ln_log2")
         if shared:
             # one set of registers takes N.H, then N.N: the selection sits
             # after the sums (not before them, where the phase bit's long

@@ -133,15 +133,15 @@ _ENABLES = ("emit", "pix_take", "m2_free", "clip_free", "row_go", "fill")
 _RESET_ENABLES = {"emit": 0, "pix_take": 1, "m2_free": 1, "clip_free": 1, "row_go": 0, "fill": 1}
 
 
-def _enable_registers(m, now, nxt, probes):
+def _enable_registers(m, now, ahead, probes):
     """A register for each of :data:`_ENABLES`, loaded with its value on
-    the next control state ``nxt``, so that it holds its value on ``now``.
+    the next control state ``ahead``, so that it holds its value on ``now``.
     With a dict ``probes``, each name maps to ``(register, now's value)``
     there (tests/test_raster.py checks them equal on every cycle)."""
     regs = {}
     for name in _ENABLES:
         reg = regs[name] = Signal(init=_RESET_ENABLES[name], name=f"en_{name}")
-        m.d.sync += reg.eq(getattr(nxt, name))
+        m.d.sync += reg.eq(getattr(ahead, name))
         if probes is not None:
             probes[name] = (reg, getattr(now, name))
     return SimpleNamespace(**regs)
@@ -243,12 +243,12 @@ def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
                  m1_free.eq(m1_free_next), clip_valid.eq(clip_valid_next),
                  clip_has.eq(clip_has_next), active.eq(active_next),
                  last_row.eq(last_row_next), nxt_valid.eq(nxt_valid_next)]
-    nxt_ = _WalkerControl(pvalid=pvalid_next, skid_valid=skid_valid_next, plast=plast_next,
-                          m2_valid=m2_valid_next, m1_valid=m1_valid_next,
-                          m1_free=m1_free_next, clip_valid=clip_valid_next,
-                          clip_has=clip_has_next, active=active_next,
-                          last_row=last_row_next, nxt_valid=nxt_valid_next)
-    en = _enable_registers(m, now, nxt_, probes)
+    ahead = _WalkerControl(pvalid=pvalid_next, skid_valid=skid_valid_next, plast=plast_next,
+                           m2_valid=m2_valid_next, m1_valid=m1_valid_next,
+                           m1_free=m1_free_next, clip_valid=clip_valid_next,
+                           clip_has=clip_has_next, active=active_next,
+                           last_row=last_row_next, nxt_valid=nxt_valid_next)
+    en = _enable_registers(m, now, ahead, probes)
 
     # -- 0: the next record -------------------------------------------------
     m.d.comb += rec_in.ready.eq(~nxt_valid)
