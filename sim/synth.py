@@ -184,7 +184,7 @@ def _run(cmd, cwd, what, timeout_min=None):
         except subprocess.TimeoutExpired:
             # (nextpnr's placer can loop without end on a full device)
             raise SynthError(f"{what} did not finish in {timeout_min:g} minutes "
-                             f"(its log: {log_path} with --keep)") from None
+                             f"(log: {log_path})") from None
     with open(log_path) as log:
         output = log.read()
     if proc.returncode != 0:

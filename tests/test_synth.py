@@ -126,8 +126,9 @@ def test_wrapper_shifts_a_value_through_the_unit():
 
 
 def test_a_tool_that_runs_too_long_is_stopped(tmp_path):
-    """``timeout_min``: a tool still running after it is stopped, with one
-    line that says which tool and how long (a hung placer, say)."""
+    """``timeout_min``: a tool still running after that long (a hung
+    placer, say) is stopped, with one line that says which tool and how
+    long."""
     sleeper = [sys.executable, "-c", "import time; time.sleep(30)"]
     with pytest.raises(SynthError, match=r"^nextpnr did not finish in 0.005 minutes"):
         _run(sleeper, tmp_path, "nextpnr", timeout_min=0.005)
