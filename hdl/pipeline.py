@@ -22,7 +22,7 @@ from .dsp import product_register
 
 
 __all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
-           "StreamPipeline", "field_registers", "payload_register"]
+           "StreamPipeline", "field_registers", "load_ahead", "payload_register"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
 MEMORY_DELAY_MIN = 8
@@ -38,6 +38,21 @@ def payload_register(m, payload, *, name):
     :class:`Stage`). Assign the returned register, not the port."""
     reg = Signal(payload.shape(), name=name, reset_less=True)
     m.d.comb += payload.eq(reg)
+    return reg
+
+
+def load_ahead(m, reg, ahead, now, *, probes=None):
+    """Load ``reg`` on every cycle with ``ahead``, a function's value on the
+    next state, so that it holds that function of the current state,
+    ``now`` (its ``init`` being the value on the reset state). A wide
+    enable so built starts at a flip-flop, and the control logic, which
+    computes ``now`` on nets of a few loads, stays off its fan-out
+    (docs/raster.md, "Enables"). With a dict ``probes``,
+    ``probes[reg.name]`` is ``(reg, now)``, for a test to check them equal
+    on every cycle."""
+    m.d.sync += reg.eq(ahead)
+    if probes is not None:
+        probes[reg.name] = (reg, now)
     return reg
 
 

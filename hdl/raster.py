@@ -38,7 +38,7 @@ from amaranth.lib.data import StructLayout, ArrayLayout
 from amaranth.lib.wiring import In, Out
 
 from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
-from .pipeline import payload_register
+from .pipeline import load_ahead, payload_register
 from .setup import (EDGE, SETUP_LATENCY, groups, mul_terms, record_layout, setup_logic,
                     sum_mod, triangle_layout)
 
@@ -134,17 +134,13 @@ _RESET_ENABLES = {"emit": 0, "pix_take": 1, "m2_free": 1, "clip_free": 1, "row_g
 
 
 def _enable_registers(m, now, ahead, probes):
-    """A register for each of :data:`_ENABLES`, loaded with its value on
-    the next control state ``ahead``, so that it holds its value on ``now``.
-    With a dict ``probes``, each name maps to ``(register, now's value)``
-    there (tests/test_raster.py checks them equal on every cycle)."""
-    regs = {}
-    for name in _ENABLES:
-        reg = regs[name] = Signal(init=_RESET_ENABLES[name], name=f"en_{name}")
-        m.d.sync += reg.eq(getattr(ahead, name))
-        if probes is not None:
-            probes[name] = (reg, getattr(now, name))
-    return SimpleNamespace(**regs)
+    """A register ``en_<name>`` for each of :data:`_ENABLES`, holding its
+    value on ``now`` (:func:`~hshade.hdl.pipeline.load_ahead` with its
+    value on the next control state ``ahead``)."""
+    return SimpleNamespace(**{
+        name: load_ahead(m, Signal(init=_RESET_ENABLES[name], name=f"en_{name}"),
+                         getattr(ahead, name), getattr(now, name), probes=probes)
+        for name in _ENABLES})
 
 
 def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
@@ -154,8 +150,9 @@ def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
     ``ready_next``, if given, is a signal the walker drives with
     ``rec_in.ready``'s value on the next cycle (for the set-up's lanes,
     :func:`~hshade.hdl.setup.setup_logic`). With a dict ``probes``, each of
-    the enable registers maps to ``(register, the free it must equal)``
-    there, for tests.
+    the enable registers and ``mul_free`` maps to ``(register, the free it
+    must equal)`` there (:func:`~hshade.hdl.pipeline.load_ahead`), for
+    tests.
 
     Every step's *free* depends on registered state only (the output's skid
     register, the pixel step's last-pixel flag, the steps' valid bits): no
@@ -240,7 +237,7 @@ def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
     nxt_valid_next = Mux(rec_in.valid & ~nxt_valid, 1, Mux(load, 0, nxt_valid))
     m.d.sync += [pvalid.eq(pvalid_next), skid_valid.eq(skid_valid_next), plast.eq(plast_next),
                  m2_valid.eq(m2_valid_next), m1_valid.eq(m1_valid_next),
-                 m1_free.eq(m1_free_next), clip_valid.eq(clip_valid_next),
+                 clip_valid.eq(clip_valid_next),
                  clip_has.eq(clip_has_next), active.eq(active_next),
                  last_row.eq(last_row_next), nxt_valid.eq(nxt_valid_next)]
     ahead = _WalkerControl(pvalid=pvalid_next, skid_valid=skid_valid_next, plast=plast_next,
@@ -248,6 +245,8 @@ def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
                            m1_free=m1_free_next, clip_valid=clip_valid_next,
                            clip_has=clip_has_next, active=active_next,
                            last_row=last_row_next, nxt_valid=nxt_valid_next)
+    load_ahead(m, m1_free, m1_free_next,
+               _m1_free(m1_valid, m2_valid, pvalid, skid_valid, plast), probes=probes)
     en = _enable_registers(m, now, ahead, probes)
 
     # -- 0: the next record -------------------------------------------------

@@ -38,7 +38,7 @@ from amaranth.lib.wiring import In, Out
 from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
                        RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
 from .divider import DIVIDER_LATENCY, divider_datapath
-from .pipeline import Stage, field_registers
+from .pipeline import Stage, field_registers, load_ahead
 
 
 __all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
@@ -234,9 +234,9 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     the lanes' enable, which some 3,000 flip-flops read, is then a register
     loaded with its next value instead of logic after ``rec_out.ready``.
     The triangle steps' enable (``tri_in.ready``) is always such a
-    register. With a dict ``probes``, ``probes["lane_adv"]`` and
-    ``probes["tri_adv"]`` are each enable and the value it must have, for
-    tests."""
+    register. With a dict ``probes``, ``probes["tri_adv"]`` (and, with
+    ``ready_next``, ``probes["lane_adv"]``) is each enable and the value
+    it must have, for tests (:func:`~hshade.hdl.pipeline.load_ahead`)."""
     k_width = cfg.interp.width
     row = unsigned(cfg.row_width)
     delta = signed(cfg.delta_width)
@@ -376,12 +376,11 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     # 8.8 of them routing)
     lane_next = Mux(issue, Mux(last_lane, 0, lane + 1), lane)
     held_next = Mux(l_adv, 0, Mux(issue, 1, held))
-    m.d.sync += [lane.eq(lane_next), held.eq(held_next),
-                 t_adv.eq(triangle_free(Mux(t_adv, valid5, valid6), Mux(t_adv, empty5, empty6),
-                                        lane_next == RASTER_LANES - 1, held_next))]
+    m.d.sync += [lane.eq(lane_next), held.eq(held_next)]
+    load_ahead(m, t_adv, triangle_free(Mux(t_adv, valid5, valid6), Mux(t_adv, empty5, empty6),
+                                       lane_next == RASTER_LANES - 1, held_next),
+               triangle_free(valid6, empty6, last_lane, held), probes=probes)
     m.d.comb += tri_in.ready.eq(t_adv)
-    if probes is not None:
-        probes["tri_adv"] = (t_adv, triangle_free(valid6, empty6, last_lane, held))
 
     def issued(layout, fields, *, name, control=False):
         return _skid_bundle(lstage, held, layout, fields, name=name, control=control)
@@ -635,9 +634,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
         m.d.comb += l_adv.eq(free)
     else:
         valid_next = done | (rec_out.valid & ~rec_out.ready)
-        m.d.sync += l_adv.eq(~valid_next | ready_next)
-    if probes is not None:
-        probes["lane_adv"] = (l_adv, free)
+        load_ahead(m, l_adv, ~valid_next | ready_next, free, probes=probes)
     with m.If(done):
         m.d.sync += [rec_out.valid.eq(1), rec.y_start.eq(side_s7.tri7.y_start),
                      rec.y_switch.eq(side_s7.tri7.y_switch), rec.y_end.eq(side_s7.tri7.y_end)]

@@ -434,10 +434,10 @@ def test_stalls_hold_output():
 
 
 def test_enable_registers_hold_their_frees():
-    """The walker's data enables and the set-up's lane enable are registers
-    loaded a cycle ahead: on every cycle of a run with random gaps and
-    stalls each equals the free it stands for, computed from the control
-    registers."""
+    """The walker's data enables and ``mul_free``, and the set-up's lane
+    and triangle enables, are registers loaded a cycle ahead: on every
+    cycle of a run with random gaps and stalls each equals the free it
+    stands for, computed from the control registers."""
     dut = Rasterizer()
     dut.probes = {}
     seen = set()
@@ -453,8 +453,8 @@ def test_enable_registers_hold_their_frees():
     frags, _ = rasterize(tris, RasterConfig())
     cosim(dut, tris, fragment_payloads(frags), name="enables", seed=5, gap=0.3, stall=0.4,
           n_outputs=len(frags), extra_cycles=30, monitor=monitor)
-    assert set(dut.probes) == {"tri_adv", "lane_adv", "emit", "pix_take", "m2_free", "clip_free",
-                               "row_go", "fill"}
+    assert set(dut.probes) == {"tri_adv", "lane_adv", "mul_free", "en_emit", "en_pix_take",
+                               "en_m2_free", "en_clip_free", "en_row_go", "en_fill"}
     assert seen == {(name, v) for name in dut.probes for v in (0, 1)}   # each seen both ways
 
 
