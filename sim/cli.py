@@ -111,9 +111,9 @@ def _cmd_render(args):
     frame = run_frame(args.scene, args.mode, args.engine, size=args.size, vcd=args.vcd,
                       progress=True)
     _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
-    phong = sum(frame.phong)
     print(f"wrote {args.output}: {args.scene}, {args.mode}, {args.engine}; "
-          f"{len(frame.fragments)} fragments, {phong} of {len(frame.phong)} polygons Phong")
+          f"{len(frame.fragments)} fragments, {frame.phong_polygons} of {frame.polygons} "
+          f"polygons Phong")
 
 
 def _cmd_figure(args):
@@ -124,7 +124,7 @@ def _cmd_figure(args):
         frame = run_frame(args.scene, mode, args.engine, size=args.size, progress=True)
         label = f"({letter}) {'H-test' if mode == 'htest' else mode.capitalize()}"
         if mode == "htest":
-            label += f": {sum(frame.phong)}/{len(frame.phong)} Phong"
+            label += f": {frame.phong_polygons}/{frame.polygons} Phong"
         panels.append((label, frame.rgb))
     title = f"Figure 1: {args.scene}, {args.engine} engine"
     _save(args.output, lambda p: figure(panels, p, title=title))

@@ -26,13 +26,21 @@ PAPER_CLOCK_MHZ = 68.9
 @dataclass
 class Frame:
     """One rendered frame: the image (height, width, 3) uint8, the depth
-    buffer, every fragment, and per polygon the mode it was shaded in."""
+    buffer, every fragment, and per polygon whether it was shaded Phong
+    (``None`` where an engine cannot see it: a polygon without fragments in
+    the Verilator engine). ``phong_polygons`` is the module's own count
+    (its status counter), so it covers those polygons too."""
     rgb: np.ndarray
     depth: np.ndarray
     fragments: list
     phong: list
+    phong_polygons: int
     run: object = None          # the RTL run (cycle stamps), if any
     commands: list = None
+
+    @property
+    def polygons(self):
+        return len(self.phong)
 
 
 def prepare(scene_spec, mode, size=None):
@@ -64,7 +72,8 @@ def run_frame(scene_spec, mode, engine, *, size=None, vcd=None, progress=False, 
     if engine == "model":
         result = shade(commands, params)
         return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
-                     fragments=result.fragments, phong=result.phong, commands=commands)
+                     fragments=result.fragments, phong=result.phong,
+                     phong_polygons=result.phong_polygons, commands=commands)
     commands = commands + [{"op": 3, "body": {}}]        # READ_OUT
     run = _run_engine(engine, commands, scene, params, stall=stall, seed=seed, vcd=vcd,
                       progress=progress, name=f"{scene.name}_{mode}")
@@ -74,7 +83,7 @@ def run_frame(scene_spec, mode, engine, *, size=None, vcd=None, progress=False, 
         rgb[word["y"], word["x"]] = word["rgb"]
         depth[word["y"], word["x"]] = word["z"]
     return Frame(rgb=rgb, depth=depth, fragments=run.fragments, phong=_decisions(run, commands),
-                 run=run, commands=commands)
+                 phong_polygons=run.status["phong_polygons"], run=run, commands=commands)
 
 
 def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
