@@ -52,7 +52,10 @@ class Xorshift:
 class Progress:
     """A one-line progress bar on stderr, shown only once a run has taken
     more than a second, and only on a terminal."""
-    def __init__(self, total, label, stream=sys.stderr):
+    def __init__(self, total, label, stream=None):
+        # sys.stderr as it is now, not at import: a caller (pytest's capture,
+        # a GUI) may have replaced it since
+        stream = sys.stderr if stream is None else stream
         self.total, self.label, self.stream = max(1, total), label, stream
         self.start = time.monotonic()
         self.shown = False
