@@ -1,0 +1,97 @@
+"""render, figure and report on every built-in scene with every engine.
+
+Each command must end with exit code 0, and the engines must draw the same
+image. The Verilator engine runs every scene and mode in CI (a run is about
+a second once the build is cached); the Amaranth simulator, some ten
+seconds a run, takes the small scenes at 16 x 16 in CI and the rest under
+``slow``.
+"""
+
+import json
+
+import pytest
+
+from hshade.model.scene import BUILTIN_SCENES
+from hshade.sim.cli import main
+from hshade.sim.render import MODES
+
+
+SCENES = list(BUILTIN_SCENES)
+SMALL_SCENES = ["square10", "fill", "cube"]
+
+
+def _rtl_cases(small, slow):
+    """(scene, size) pairs for the Amaranth simulator: the small scenes at
+    16 x 16 in CI, every scene at the default size under ``slow``."""
+    fast = [pytest.param(s, 16, id=f"{s}-16") for s in SMALL_SCENES]
+    heavy = [pytest.param(s, None, id=f"{s}-64", marks=pytest.mark.slow) for s in SCENES]
+    return (fast if small else []) + (heavy if slow else [])
+
+
+def _size_args(size):
+    return [] if size is None else ["--size", str(size)]
+
+
+def _render(tmp_path, scene, mode, engine, size=None):
+    out = tmp_path / f"{scene}_{mode}_{engine}.png"
+    assert main(["render", "--scene", scene, "--mode", mode, "--engine", engine,
+                 "-o", str(out), *_size_args(size)]) == 0
+    return out.read_bytes()
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+@pytest.mark.parametrize("scene", SCENES)
+def test_render_verilator_equals_model(scene, mode, tmp_path, capsys):
+    """Every scene in every mode: the Verilator engine's PNG is the model's,
+    and its summary line counts the polygons the module shaded Phong (also
+    those without a fragment, which the engine cannot see)."""
+    assert _render(tmp_path, scene, mode, "verilator") == _render(tmp_path, scene, mode, "model")
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 2 and lines[0].split(";")[1] == lines[1].split(";")[1]
+
+
+@pytest.mark.parametrize("scene, size", _rtl_cases(small=True, slow=True))
+def test_render_rtl_equals_model(scene, size, tmp_path):
+    assert (_render(tmp_path, scene, "htest", "rtl", size)
+            == _render(tmp_path, scene, "htest", "model", size))
+
+
+@pytest.mark.parametrize("scene", SCENES)
+@pytest.mark.parametrize("engine", ["model", "verilator"])
+def test_figure(scene, engine, tmp_path):
+    out = tmp_path / "fig.png"
+    assert main(["figure", "--scene", scene, "--engine", engine, "-o", str(out)]) == 0
+    assert out.stat().st_size > 0
+
+
+@pytest.mark.parametrize("scene, size", _rtl_cases(small=False, slow=True)
+                         + [pytest.param("cube", 16, id="cube-16")])
+def test_figure_rtl(scene, size, tmp_path):
+    out = tmp_path / "fig.png"
+    assert main(["figure", "--scene", scene, "--engine", "rtl", "-o", str(out),
+                 *_size_args(size)]) == 0
+
+
+def _report(scene, mode, engine, capsys, size=None):
+    assert main(["report", "--scene", scene, "--mode", mode, "--engine", engine, "--json",
+                 *_size_args(size)]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+@pytest.mark.parametrize("mode", list(MODES))
+@pytest.mark.parametrize("scene", SCENES)
+def test_report_verilator(scene, mode, capsys):
+    """``report`` checks the engine's fragments against the model's itself;
+    here every polygon's pixels add up to the frame's."""
+    rep = _report(scene, mode, "verilator", capsys)
+    assert sum(row["pixels"] for row in rep["polygons"]) == rep["pixels"] > 0
+    assert rep["phong_polygons"] == rep["status"]["phong_polygons"]
+
+
+@pytest.mark.parametrize("scene, size", _rtl_cases(small=True, slow=True))
+def test_report_rtl_equals_verilator(scene, size, capsys):
+    """The two cycle-accurate engines count the same cycles."""
+    rtl = _report(scene, "htest", "rtl", capsys, size)
+    verilated = _report(scene, "htest", "verilator", capsys, size)
+    assert rtl["total_cycles"] == verilated["total_cycles"]
+    assert [r["cycles"] for r in rtl["polygons"]] == [r["cycles"] for r in verilated["polygons"]]
