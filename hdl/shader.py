@@ -147,8 +147,8 @@ class ShadingModule(wiring.Component):
         m.submodules.depth = depth = self.depth
         # register slices where the ready path would otherwise run from the
         # depth unit through the pixel light unit into the rasterizer, and
-        # from the rasterizer's set-up into the vertex stage's FIFO (12.3 ns
-        # on an ECP5, the units placed apart)
+        # from the rasterizer's set-up into the vertex stage's FIFO: units
+        # that the placer puts apart (docs/timing.md)
         m.submodules.tri_skid = tri_skid = SkidBuffer(shape=vertex.o.payload.shape())
         wiring.connect(m, vertex.o, tri_skid.i)
         m.submodules.raster_skid = raster_skid = SkidBuffer(shape=raster.o.payload.shape())
@@ -210,7 +210,7 @@ class ShadingModule(wiring.Component):
         # each kind's take written out, not as cmd.ready & its op: the
         # configuration register's enable (264 flip-flops) then does
         # not wait on the depth unit's ready, which only buffer commands
-        # need (through it, 10.4 ns from the depth unit's mode)
+        # need (a long path from the depth unit's mode, docs/timing.md)
         with m.If(self.cmd.valid & is_tri & vertex.i.ready):
             m.d.sync += [poly.eq(poly + 1), status.polygons.eq(status.polygons + 1)]
         with m.If(self.cmd.valid & (cmd.op == Op.CONFIG) & ~busy):

@@ -656,7 +656,7 @@ class RasterConfig(_Viewport):
     attr_frac: int = 16
     #: 64-entry tables are logic; 128 or more go to block RAM, whose output
     #: delay feeds the divider's interpolation multiplier directly and
-    #: limits the clock to about 79 MHz on an ECP5 (docs/raster.md).
+    #: limits the clock (docs/raster.md).
     table_size: int = 64
     log_frac: int = 16
     mant_frac: int = 18
