@@ -46,6 +46,31 @@ def _cmd_generate(args):
 
 
 def _format_accuracy(figures):
+    def raster_table():
+        """The table of ``hshade accuracy --raster``."""
+        lo, hi = figures["reciprocal_error"]
+        lines = ["rasterizer: interpolation error before rounding, in LSBs of the integer output, "
+                 "the largest over the stated set (docs/raster.md); bound: for any triangle",
+                 f"{'viewport':10} {'triangles':>9}  {'kind':6} {'max err':>8} {'bound':>7}  "
+                 f"{'worst triangle':16} {'pixel':12} {'rounded':>7}"]
+        for vp in figures["viewports"]:
+            for row, (kind, fig) in enumerate(vp["kinds"].items()):
+                size = "x".join(map(str, vp["viewport"])) if row == 0 else ""
+                count = vp["triangles"] if row == 0 else ""
+                worst = fig["worst"] or {"label": "-", "pixel": "-"}
+                pixel = "-" if worst["pixel"] == "-" else "({}, {})".format(*worst["pixel"])
+                lines.append(f"{size:10} {count:>9}  {kind:6} {fig['max_err_lsb']:8.3f} "
+                             f"{vp['bound_lsb'][kind]:7.3f}  {worst['label']:16} {pixel:12} "
+                             f"{fig['max_out_err_lsb']:7.3f}")
+        mismatches = sum(vp["coverage_mismatches"] for vp in figures["viewports"])
+        lines += [f"rounded: after rounding and clamping, sampled (at most the error + 0.5); "
+                  f"count {figures['count']}, seed {figures['seed']}",
+                  f"reciprocal's relative error over every area: {lo:.3e} .. {hi:.3e}; "
+                  f"coverage: {mismatches} pixels differ from exact edge functions"]
+        return "\n".join(lines)
+
+    if "viewports" in figures:
+        return raster_table()
     rows = [("unit", "max abs err", "max rel err", "log2(rel)", "samples")]
     def add(name, fig):
         import math
@@ -62,6 +87,17 @@ def _format_accuracy(figures):
 
 
 def _cmd_accuracy(args):
+    if args.raster:
+        from ..model.raster import ACCURACY_COUNT, raster_error_figures
+        from .units import parse_params
+        count = ACCURACY_COUNT if args.count is None else args.count
+        if count < 0:
+            raise UsageError(f"--count must be 0 or more, not {count}")
+        figures = raster_error_figures(count=count, **parse_params(args.param))
+        print(json.dumps(figures, indent=2) if args.json else _format_accuracy(figures))
+        return
+    if args.count is not None or args.param:
+        raise UsageError("--count and --param go with --raster")
     from ..model.accuracy import arithmetic_accuracy
     figures = arithmetic_accuracy()
     if args.json:
@@ -290,6 +326,14 @@ def build_parser():
 
     acc = sub.add_parser("accuracy", help="measure the arithmetic units against float64")
     acc.add_argument("--json", action="store_true", help="print JSON")
+    acc.add_argument("--raster", action="store_true",
+                     help="the rasterizer's interpolation error over the stated set of "
+                          "triangles (docs/raster.md), per viewport and channel kind")
+    acc.add_argument("--count", type=int, metavar="N",
+                     help="with --raster: random triangles and steep ones per viewport "
+                          "(default 400 each)")
+    acc.add_argument("--param", action="append", metavar="KEY=VALUE",
+                     help="with --raster: a rasterizer parameter, e.g. table_size=256")
     acc.set_defaults(func=_cmd_accuracy)
     return parser
 
