@@ -105,11 +105,12 @@ def shift_round(stage, value, right, left, *, out_width, name):
     """``floor(value * 2**(left - right) + 1/2)`` saturated to ``out_width``
     bits, for unsigned ``value`` and amounts from :func:`shift_amounts`.
 
-    The barrel shift is registered (one pipeline step of ``stage``); the
-    rounding and saturation after it are combinational, for the caller to
-    register. Returns ``(result, overflow)``. A right shift by k rounds as
-    ``((2 * value >> k) + 1) >> 1``, so the adder is only as wide as the
-    shifted value, not the shifter's span.
+    The barrel shift is registered (one pipeline step of ``stage``, the
+    register ``{name}_shifted``); the rounding and saturation after it are
+    combinational, for the caller to register. Returns ``(result,
+    overflow)``. A right shift by k rounds as ``((2 * value >> k) + 1) >>
+    1``, so the adder is only as wide as the shifted value, not the
+    shifter's span.
     """
     value = Value.cast(value)
     shifted = stage.reg(((value << 1) >> right) << left, name=f"{name}_shifted")

@@ -120,8 +120,11 @@ def _operand_registers(stage, a, b, *, name, shape):
 
 
 def _mult18x18d(stage, a, b, a_shape, b_shape, *, name, input_registers, output_register):
+    """The block; its product is ``input_registers + output_register``
+    steps after ``a`` and ``b``."""
     is_signed, _ = _operand_signedness(a_shape, b_shape)
     wide = signed(DSP_WIDTH) if is_signed else unsigned(DSP_WIDTH)
+    name = stage.full_name(name)
     a18, b18 = Signal(wide, name=f"{name}_dsp_a"), Signal(wide, name=f"{name}_dsp_b")
     # the operands in their own shapes first, then extended as those shapes say
     a_in, b_in = Signal(a_shape, name=f"{name}_a_in"), Signal(b_shape, name=f"{name}_b_in")
@@ -144,4 +147,5 @@ def _mult18x18d(stage, a, b, a_shape, b_shape, *, name, input_registers, output_
     # the shape the generic ``a * b`` has
     product = Signal((Signal(a_shape) * Signal(b_shape)).shape(), name=f"{name}_prod")
     stage.m.d.comb += product.eq(p[:len(product)])
-    return product
+    return stage.made(product, a, b, steps=int(input_registers) + int(output_register),
+                      kind="product")

@@ -1,70 +1,91 @@
 """Antilog (exp2) converter: fixed-point log value in, linear value out."""
 
+from functools import lru_cache, partial
+
 from amaranth.hdl import signed, unsigned
 from amaranth.lib.data import StructLayout
 
 from ..formats import Exp2Config
 from .arith import product_parts, round_shift_right, shift_amounts, shift_round, sum_parts
-from .pipeline import StreamPipeline
+from .pipeline import StreamPipeline, latency_of
 
 
 __all__ = ["EXP2_MANTISSA_LATENCY", "EXP2_LATENCY", "exp2_mantissa_datapath",
            "output_shift", "exp2_datapath", "Exp2Unit"]
 
-#: Pipeline steps of :func:`exp2_mantissa_datapath` and :func:`exp2_datapath`.
-EXP2_MANTISSA_LATENCY = 3
-EXP2_LATENCY = EXP2_MANTISSA_LATENCY + 2
-
 
 def exp2_mantissa_datapath(cfg, stage, y, *, name="exp2"):
-    """2^y as a mantissa and an exponent, ``EXP2_MANTISSA_LATENCY`` steps later.
+    """2^y as a mantissa and an exponent: ``(mant, exp)`` with 2^y ~ mant *
+    2^(exp - mant_frac), mant in [1, 2) (``mant_width`` bits), made
+    :data:`EXP2_MANTISSA_LATENCY` steps after ``y``, and exp = floor(y)
+    (signed), made in step 1, for the caller to read where it needs it.
 
-    Returns ``(mant, exp, exp_early)`` with 2^y ~ mant * 2^(exp - mant_frac),
-    mant in [1, 2) (``mant_width`` bits), exp = floor(y) (signed), and
-    ``exp_early`` the same exponent one step earlier, for
-    :func:`output_shift`.
-
-    1. table read at the top bits of frac(y);
-    2. slope times the remaining fraction bits;
-    3. 1 + base + the rounded product.
+    1. ``lookup``: the table read at the top bits of frac(y);
+    2. ``interpolate``: slope times the remaining fraction bits;
+    3. ``mantissa``: 1 + base + the rounded product.
     """
     table = cfg.table
-    # 1
-    word = stage.lookup(table.words(), table.word_width, y[cfg.rem_bits:cfg.in_frac],
-                        name=f"{name}_table")
-    base1, slope1 = word[:table.base_width], word[table.base_width:]
-    rem1 = stage.reg(y[:cfg.rem_bits] if cfg.rem_bits else 0, name=f"{name}_rem1",
-                     shape=unsigned(max(1, cfg.rem_bits)))
-    exp1 = stage.reg(y >> cfg.in_frac, name=f"{name}_exp1", shape=signed(cfg.exp_width))
-    # 2
-    prod2 = product_parts(stage, slope1, rem1, name=f"{name}_prod2")
-    base2 = stage.reg(base1, name=f"{name}_base2")
-    exp2 = stage.reg(exp1, name=f"{name}_exp2")
-    # 3: 1 + base + round(prod >> rem_bits), as one sum (see log2)
-    one_base = ((1 << cfg.mant_frac) + base2) << cfg.rem_bits
-    mant = round_shift_right(sum_parts(prod2, one_base), cfg.rem_bits)
-    mant3 = stage.reg(mant, name=f"{name}_mant3", shape=unsigned(cfg.mant_width))
-    exp3 = stage.reg(exp2, name=f"{name}_exp3")
-    return mant3, exp3, exp2
+    with stage.scope(name, start=y):
+        with stage.step("lookup"):
+            word = stage.lookup(table.words(), table.word_width, y[cfg.rem_bits:cfg.in_frac],
+                                name="table")
+            rem = stage.reg(y[:cfg.rem_bits] if cfg.rem_bits else 0, name="rem",
+                            shape=unsigned(max(1, cfg.rem_bits)))
+            exp = stage.reg(y >> cfg.in_frac, name="exp", shape=signed(cfg.exp_width))
+        base, slope = word[:table.base_width], word[table.base_width:]
+        with stage.step("interpolate"):
+            prod = product_parts(stage, slope, rem, name="prod")
+        with stage.step("mantissa"):
+            # 1 + base + round(prod >> rem_bits), as one sum (see log2)
+            one_base = ((1 << cfg.mant_frac) + stage.at(base, name="base")) << cfg.rem_bits
+            mant = stage.reg(round_shift_right(sum_parts(prod, one_base), cfg.rem_bits),
+                             name="mant", shape=unsigned(cfg.mant_width))
+    return mant, exp
 
 
-def output_shift(cfg, stage, exp, *, bias, shift_min, shift_max, name):
-    """The right and left shift amounts for ``exp + bias``, registered one
-    step (callers pass the exponent one step before it is needed)."""
-    right, left = shift_amounts(exp + bias, shift_min=shift_min, shift_max=shift_max)
+def output_shift(cfg, stage, exp, *, bias, shift_min, shift_max, name="shift"):
+    """The right and left shift amounts for ``exp + bias``, registered: in
+    the step before the shift, so that the negation does not sit in front
+    of the barrel shifter."""
+    right, left = shift_amounts(stage[exp] + bias, shift_min=shift_min, shift_max=shift_max)
     return stage.reg(right, name=f"{name}_right"), stage.reg(left, name=f"{name}_left")
 
 
 def exp2_datapath(cfg, stage, y, *, name="exp2"):
-    """2^y in the output format, ``EXP2_LATENCY`` steps later:
-    ``(value, overflow)``."""
-    mant, _, exp_early = exp2_mantissa_datapath(cfg, stage, y, name=name)
-    right, left = output_shift(cfg, stage, exp_early, bias=cfg.out_frac - cfg.mant_frac,
-                               shift_min=cfg.shift_min, shift_max=cfg.shift_max, name=name)
-    # 4, 5: place the mantissa at the output scale
-    value, overflow = shift_round(stage, mant, right, left, out_width=cfg.out_width, name=name)
-    return (stage.reg(value, name=f"{name}_value"),
-            stage.reg(overflow, name=f"{name}_overflow"))
+    """2^y in the output format, :data:`EXP2_LATENCY` steps later:
+    ``(value, overflow)``. After the mantissa datapath:
+
+    3. ``amounts`` (beside the mantissa): the shift amounts;
+    4. ``shift``: the mantissa shifted to the output scale;
+    5. ``round``: rounded and saturated.
+    """
+    mant, exp = exp2_mantissa_datapath(cfg, stage, y, name=name)
+    with stage.scope(name, start=mant):
+        with stage.step("amounts", at=stage.step_of(mant)):
+            right, left = output_shift(cfg, stage, exp, bias=cfg.out_frac - cfg.mant_frac,
+                                       shift_min=cfg.shift_min, shift_max=cfg.shift_max)
+        with stage.step("shift"):
+            value, overflow = shift_round(stage, mant, right, left, out_width=cfg.out_width,
+                                          name="mant")
+        with stage.step("round"):
+            return stage.reg(value, name="value"), stage.reg(overflow, name="overflow")
+
+
+@lru_cache(maxsize=None)
+def _latencies(cfg):
+    """(mantissa datapath, whole datapath) latencies."""
+    return (latency_of(lambda stage, y: exp2_mantissa_datapath(cfg, stage, y)[0],
+                       signed(cfg.in_width)),
+            latency_of(partial(exp2_datapath, cfg), signed(cfg.in_width)))
+
+
+def __getattr__(name):
+    # the module's latency constants, built on first use (hdl.pipeline.measure)
+    if name == "EXP2_MANTISSA_LATENCY":
+        return _latencies(Exp2Config())[0]
+    if name == "EXP2_LATENCY":
+        return _latencies(Exp2Config())[1]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class Exp2Unit(StreamPipeline):
@@ -86,10 +107,6 @@ class Exp2Unit(StreamPipeline):
         self.cfg = Exp2Config(**params)
         super().__init__(signed(self.cfg.in_width),
                          StructLayout({"value": unsigned(self.cfg.out_width), "overflow": 1}))
-
-    @property
-    def latency(self):
-        return EXP2_LATENCY
 
     def datapath(self, stage, y):
         value, overflow = exp2_datapath(self.cfg, stage, y)

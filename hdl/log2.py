@@ -1,20 +1,19 @@
 """Log2 converter: fixed-point in, fixed-point log2 out."""
 
+from functools import lru_cache, partial
+
 from amaranth.hdl import Mux, Const, signed, unsigned
 
 from ..formats import Log2Config
 from .arith import leading_one, product_parts, round_shift_right, sum_parts
-from .pipeline import StreamPipeline
+from .pipeline import StreamPipeline, latency_of
 
 
 __all__ = ["LOG2_LATENCY", "log2_datapath", "Log2Unit"]
 
-#: Pipeline steps of :func:`log2_datapath`.
-LOG2_LATENCY = 5
-
 
 def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
-    """log2 of ``x``, ``LOG2_LATENCY`` steps later: ``(value, zero)``.
+    """log2 of ``x``, :data:`LOG2_LATENCY` steps later: ``(value, zero)``.
 
     ``over`` and ``under`` (one bit each, beside ``x``; both or neither)
     make ``x`` a clamped input: above the range, the largest input
@@ -24,57 +23,71 @@ def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
     caller can register a sum's bits and its two limit flags with no
     multiplexer in front of the register.
 
-    1. leading-one detection e;
-    2. normalization (the mantissa below the leading one) and the table
+    1. ``lead``: leading-one detection e;
+    2. ``normalize``: the mantissa below the leading one, and the table
        read at the mantissa's top bits;
-    3. slope times the remaining mantissa bits;
-    4. base plus the rounded product;
-    5. that rounded off the guard bits, plus ``e - frac_bits`` as the integer
-       part. log2(0) gives ``zero`` and the value ``cfg.log_zero``.
+    3. ``interpolate``: slope times the remaining mantissa bits;
+    4. ``sum``: base plus the rounded product;
+    5. ``value``: that rounded off the guard bits, plus ``e - frac_bits``
+       as the integer part. log2(0) gives ``zero`` and the value
+       ``cfg.log_zero``.
 
     Steps 4 and 5 are apart so that no two carry chains are in series;
-    the shift is in step 2, not after the detector in step 1, where the two
-    were 10.1 ns on an ECP5 (24 bits, the normalized light unit).
+    the shift is in step 2, not after the detector in step 1, where the
+    two in series were the normalized light unit's critical path
+    (docs/arithmetic.md).
     """
     table = cfg.table
-    # 1
-    e1 = stage.reg(leading_one(x), name=f"{name}_exp1", shape=range(cfg.width))
-    x1 = stage.reg(x, name=f"{name}_x1")
     clamped = over is not None
-    zero = (x == 0) if not clamped else under | (~over & (x == 0))
-    zero1 = stage.reg(zero, name=f"{name}_zero1")
-    # 2 (the largest input: the leading one on top, the mantissa all ones)
-    shift = (cfg.width - 1 - e1)[:max(1, (cfg.width - 1).bit_length())]
-    mant = (x1 << shift)[:cfg.mant_bits]
-    index, rem, e = mant[cfg.rem_bits:], mant[:cfg.rem_bits], e1
-    if clamped:
-        over1 = stage.reg(over, name=f"{name}_over1")
-        ones = (1 << cfg.mant_bits) - 1
-        index = Mux(over1, ones >> cfg.rem_bits, index)
-        rem = Mux(over1, ones & ((1 << cfg.rem_bits) - 1), rem)
-        e = Mux(over1, cfg.width - 1, e)
-    word = stage.lookup(table.words(), table.word_width, index, name=f"{name}_table")
-    base2, slope2 = word[:table.base_width], word[table.base_width:]
-    rem2 = stage.reg(rem if cfg.rem_bits else Const(0, 1), name=f"{name}_rem2",
-                     shape=unsigned(max(1, cfg.rem_bits)))
-    e2 = stage.reg(e, name=f"{name}_exp2", shape=range(cfg.width))
-    zero2 = stage.reg(zero1, name=f"{name}_zero2")
-    # 3
-    prod3 = product_parts(stage, slope2, rem2, name=f"{name}_prod3")
-    base3 = stage.reg(base2, name=f"{name}_base3")
-    e3 = stage.reg(e2, name=f"{name}_exp3")
-    zero3 = stage.reg(zero2, name=f"{name}_zero3")
-    # 4: base + round(prod >> rem_bits), as one sum (base is a multiple of
-    # 2^rem_bits there, so the rounding is the same)
-    frac4 = stage.reg(round_shift_right(sum_parts(prod3, base3 << cfg.rem_bits), cfg.rem_bits),
-                      name=f"{name}_frac4")
-    e4 = stage.reg(e3, name=f"{name}_exp4")
-    zero4 = stage.reg(zero3, name=f"{name}_zero4")
-    # 5
-    value = ((e4 - cfg.frac_bits) << cfg.log_frac) + round_shift_right(frac4, cfg.guard_bits)
-    value5 = stage.reg(Mux(zero4, cfg.log_zero, value), name=f"{name}_value",
-                       shape=signed(cfg.log_width))
-    return value5, stage.reg(zero4, name=f"{name}_zero")
+    with stage.scope(name, start=x):
+        with stage.step("lead"):
+            e = stage.reg(leading_one(x), name="exp", shape=range(cfg.width))
+            zero = stage.reg((x == 0) if not clamped else under | (~over & (x == 0)),
+                             name="zero")
+            if clamped:
+                over = stage.reg(over, name="over")
+        with stage.step("normalize"):
+            # (the largest input: the leading one on top, the mantissa all ones)
+            shift = (cfg.width - 1 - e)[:max(1, (cfg.width - 1).bit_length())]
+            mant = (stage.at(x, name="x") << shift)[:cfg.mant_bits]
+            index, rem = mant[cfg.rem_bits:], mant[:cfg.rem_bits]
+            if clamped:
+                ones = (1 << cfg.mant_bits) - 1
+                index = Mux(over, ones >> cfg.rem_bits, index)
+                rem = Mux(over, ones & ((1 << cfg.rem_bits) - 1), rem)
+                e = Mux(over, cfg.width - 1, e)
+            word = stage.lookup(table.words(), table.word_width, index, name="table")
+            rem = stage.reg(rem if cfg.rem_bits else Const(0, 1), name="rem",
+                            shape=unsigned(max(1, cfg.rem_bits)))
+            e = stage.reg(e, name="exp", shape=range(cfg.width))
+        base, slope = word[:table.base_width], word[table.base_width:]
+        with stage.step("interpolate"):
+            prod = product_parts(stage, slope, rem, name="prod")
+        with stage.step("sum"):
+            # base + round(prod >> rem_bits), as one sum (base is a multiple
+            # of 2^rem_bits there, so the rounding is the same)
+            frac = stage.reg(round_shift_right(sum_parts(prod, stage.at(base, name="base") << cfg.rem_bits),
+                                               cfg.rem_bits), name="frac")
+        with stage.step("value"):
+            zero = stage[zero]
+            value = ((stage[e] - cfg.frac_bits) << cfg.log_frac) \
+                + round_shift_right(frac, cfg.guard_bits)
+            value = stage.reg(Mux(zero, cfg.log_zero, value), name="value",
+                              shape=signed(cfg.log_width))
+            zero = stage.reg(zero, name="zero")
+    return value, zero
+
+
+@lru_cache(maxsize=None)
+def _latency(cfg):
+    return latency_of(partial(log2_datapath, cfg), unsigned(cfg.width))
+
+
+def __getattr__(name):
+    # the module's latency constant, built on first use (hdl.pipeline.measure)
+    if name == "LOG2_LATENCY":
+        return _latency(Log2Config())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class Log2Unit(StreamPipeline):
@@ -100,10 +113,6 @@ class Log2Unit(StreamPipeline):
     def out_layout(cfg):
         from amaranth.lib.data import StructLayout
         return StructLayout({"value": signed(cfg.log_width), "zero": 1})
-
-    @property
-    def latency(self):
-        return LOG2_LATENCY
 
     def datapath(self, stage, x):
         value, zero = log2_datapath(self.cfg, stage, x)
