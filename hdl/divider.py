@@ -23,10 +23,8 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
     and an exponent, so one multiplier |A| * mantissa and one shift give the
     quotient with no precision lost to a fixed-point reciprocal. |A| (step
     ``abs``) waits beside log2 B, the negation and the antilog's mantissa;
-    then |A| * 2^mant_frac + |A| * (mantissa - 1) in three steps (the
-    products; the low part's sum and the high product's rows summed; the
-    whole), the shift amounts beside the last, the shift, the saturation
-    for B = 0, the sign of A.
+    then |A| times the mantissa (:func:`_scaled`), the shift amounts beside
+    its last step, the shift, the saturation for B = 0, the sign of A.
     """
     a, b = stage.placed(a, b, name=f"{name}_in")
     with stage.scope(name, start=a):
@@ -39,20 +37,7 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
         with stage.step("negate"):
             neg_log = stage.reg(-log_b, name="neglog", shape=signed(cfg.exp2.in_width))
         mant, exp = exp2_mantissa_datapath(cfg.exp2, stage, neg_log, name="exp2")
-        frac = mant[:cfg.mant_frac]
-        with stage.step("products"):
-            a_now = stage[a_mag]
-            cut = min(len(a_mag), DSP_WIDTH)
-            low = stage.product(a_now[:cut], frac, name="prodlow")
-            high = (_high_product(stage, a_now[cut:], frac, name="prodhigh")
-                    if len(a_mag) > cut else None)
-            a_zero = a_now == 0
-        with stage.step("sums"):
-            low = stage.reg(low + (stage[a_mag] << cfg.mant_frac), name="prodlow_sum")
-            if high is not None:
-                low = low + (stage.reg(high, name="prodhigh") << cut)
-        with stage.step("product"):
-            prod = stage.reg(low, name="prod")
+        prod, a_zero = _scaled(cfg, stage, a_mag, mant)
         # the shift that puts the product at the quotient's scale
         with stage.step("amounts", at=stage.step_of(prod)):
             right, left = output_shift(cfg.exp2, stage, exp, bias=cfg.quot_frac - cfg.mant_frac,
@@ -71,6 +56,28 @@ def divider_datapath(cfg, stage, a, b, *, name="div"):
             quot = stage.reg(Mux(stage[a_neg], -mag, mag), name="quot", shape=quot_shape)
             div_zero = stage.reg(stage[b_zero], name="divzero")
     return quot, div_zero
+
+
+def _scaled(cfg, stage, a_mag, mant):
+    """|A| times the reciprocal's mantissa, as |A| * 2^mant_frac + |A| *
+    (mantissa - 1), in three steps: the products (the low part one DSP
+    block); the low part's sum and the high product's rows summed; the
+    whole. Returns ``(product, a_zero)``, the flag |A| = 0 made in the
+    first step."""
+    frac = mant[:cfg.mant_frac]
+    with stage.step("products"):
+        a_now = stage[a_mag]
+        cut = min(len(a_mag), DSP_WIDTH)
+        low = stage.product(a_now[:cut], frac, name="prodlow")
+        high = (_high_product(stage, a_now[cut:], frac, name="prodhigh")
+                if len(a_mag) > cut else None)
+        a_zero = a_now == 0
+    with stage.step("sums"):
+        low = stage.reg(low + (stage[a_mag] << cfg.mant_frac), name="prodlow_sum")
+        if high is not None:
+            low = low + (stage.reg(high, name="prodhigh") << cut)
+    with stage.step("product"):
+        return stage.reg(low, name="prod"), a_zero
 
 
 def _high_product(stage, a_high, frac, *, name):

@@ -25,6 +25,7 @@ def exp2_mantissa_datapath(cfg, stage, y, *, name="exp2"):
     3. ``mantissa``: 1 + base + the rounded product.
     """
     table = cfg.table
+    y, = stage.placed(y, name=f"{name}_in")
     with stage.scope(name, start=y):
         with stage.step("lookup"):
             word = stage.lookup(table.words(), table.word_width, y[cfg.rem_bits:cfg.in_frac],

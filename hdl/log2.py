@@ -39,6 +39,7 @@ def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
     """
     table = cfg.table
     clamped = over is not None
+    x, = stage.placed(x, name=f"{name}_in")
     with stage.scope(name, start=x):
         with stage.step("lead"):
             e = stage.reg(leading_one(x), name="exp", shape=range(cfg.width))
@@ -47,11 +48,10 @@ def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
             if clamped:
                 over = stage.reg(over, name="over")
         with stage.step("normalize"):
-            # (the largest input: the leading one on top, the mantissa all ones)
             shift = (cfg.width - 1 - e)[:max(1, (cfg.width - 1).bit_length())]
             mant = (stage.at(x, name="x") << shift)[:cfg.mant_bits]
             index, rem = mant[cfg.rem_bits:], mant[:cfg.rem_bits]
-            if clamped:
+            if clamped:       # the largest input: the leading one on top, the mantissa all ones
                 ones = (1 << cfg.mant_bits) - 1
                 index = Mux(over, ones >> cfg.rem_bits, index)
                 rem = Mux(over, ones & ((1 << cfg.rem_bits) - 1), rem)
@@ -66,8 +66,8 @@ def log2_datapath(cfg, stage, x, *, name="log2", over=None, under=None):
         with stage.step("sum"):
             # base + round(prod >> rem_bits), as one sum (base is a multiple
             # of 2^rem_bits there, so the rounding is the same)
-            frac = stage.reg(round_shift_right(sum_parts(prod, stage.at(base, name="base") << cfg.rem_bits),
-                                               cfg.rem_bits), name="frac")
+            total = sum_parts(prod, stage.at(base, name="base") << cfg.rem_bits)
+            frac = stage.reg(round_shift_right(total, cfg.rem_bits), name="frac")
         with stage.step("value"):
             zero = stage[zero]
             value = ((stage[e] - cfg.frac_bits) << cfg.log_frac) \

@@ -72,8 +72,8 @@ from .dsp import product_register
 
 
 __all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
-           "StreamPipeline", "measure", "latency_of", "built_latency", "schedule_of", "field_registers", "load_ahead",
-           "payload_register"]
+           "StreamPipeline", "measure", "latency_of", "built_latency", "schedule_of",
+           "field_registers", "load_ahead", "payload_register"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
 MEMORY_DELAY_MIN = 8
@@ -241,7 +241,8 @@ class Stage:
         expression reading two steps raises ``ValueError``."""
         found = self._steps_read(value)
         if len(found) > 1:
-            parts = "; ".join(f"step {s}: {', '.join(sorted(n))}" for s, n in sorted(found.items()))
+            parts = "; ".join(f"step {s}: {', '.join(sorted(names))}"
+                              for s, names in sorted(found.items()))
             raise ValueError(f"{what or 'an expression'} reads values of different steps "
                              f"({parts}); bring them to one step with Stage.at()")
         return next(iter(found), None)
@@ -325,7 +326,8 @@ class Stage:
             first = self.step_of(first, what=f"the start of {name}")
             first = self._now if first is None else first
         saved = self._prefix, self._now, self._block, self._reach
-        self._prefix, self._now, self._block, self._reach = self._prefix + (name,), first, None, first
+        self._prefix, self._block = self._prefix + (name,), None
+        self._now = self._reach = first
         try:
             yield
         finally:

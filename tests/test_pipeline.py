@@ -13,7 +13,8 @@ from amaranth.lib import stream
 from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.sim import Simulator
 
-from hshade.hdl.pipeline import MEMORY_DELAY_MIN, MEMORY_DELAY_WIDTH, Stage, _leaves, field_registers
+from hshade.hdl.pipeline import (MEMORY_DELAY_MIN, MEMORY_DELAY_WIDTH, Stage, _leaves,
+                                  field_registers)
 from hshade.sim.harness import pack, unpack
 
 LAYOUT = StructLayout({
@@ -134,7 +135,8 @@ def test_a_value_read_k_steps_later_gets_k_registers(k):
     assert stage.step_of(out) == k
     assert _delay_rows(stage) == [("x", 0, k, False)]
     assert not m._named_submodules
-    assert sorted(_registers(m, [advance, x, out], "x_d")) == sorted(f"x_d{i}" for i in range(1, k + 1))
+    names = _registers(m, [advance, x, out], "x_d")
+    assert sorted(names) == sorted(f"x_d{i}" for i in range(1, k + 1))
 
 
 @pytest.mark.parametrize("k,width,ring", [
@@ -182,7 +184,8 @@ def test_reading_before_the_step_a_value_is_made_is_refused():
     m, advance, stage, x = _staged()
     with stage.step("one"):
         y = stage.reg(x + 1, name="y")
-    with pytest.raises(ValueError, match=r"one_y: read at step 0, before step 1, where it is made"):
+    with pytest.raises(ValueError, match=r"one_y: read at step 0, before step 1, where it is "
+                                         r"made"):
         stage.at(y, 0)
     Fragment.get(m, None)
 
