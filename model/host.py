@@ -1,9 +1,11 @@
-"""Host side: mesh -> camera -> viewport -> cull -> quantized triangles.
+"""Host side: mesh -> camera -> viewport -> cull -> clip -> quantized triangles.
 
-Everything here is float64 geometry up to :func:`quantize`, which rounds to
-the integer formats the hardware takes. The fixed-point model, the RTL and
-the float64 ideal renderer all start from the same :class:`Geometry`, so
-they differ only in arithmetic.
+Everything here is float64 geometry up to :func:`quantize`, which clips it to
+the ranges of the integer formats the hardware takes (:mod:`.clip`) and
+rounds it to them. The fixed-point model and the RTL take the rounded
+triangles, the float64 ideal renderer the clipped float ones they were
+rounded from (:attr:`QuantizedGeometry.geometry`), so the three differ only
+in arithmetic.
 
 Conventions: view space looks down −z with the viewer at +∞ (orthographic,
 as the paper's lighting assumes: L and H are constants per frame); screen x
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..formats import NORMAL, SCREEN_DEPTH
+from .clip import clip_geometry
 
 
 __all__ = ["Camera", "Geometry", "orbit_rotation", "face_and_vertex_normals", "project", "cull_back_faces", "quantize",
@@ -111,22 +114,35 @@ def cull_back_faces(geometry):
 
 @dataclass
 class QuantizedGeometry:
-    """The integer triangles the hardware takes (see :func:`quantize`)."""
+    """The integer triangles the hardware takes (see :func:`quantize`), and
+    the clipped float64 triangles they were rounded from, one for one."""
     xy: np.ndarray        # (T, 3, 2) int, pixel units
     z: np.ndarray         # (T, 3) SCREEN_DEPTH raw
     normals: np.ndarray   # (T, 3, 3) NORMAL raw
     face: np.ndarray      # (T, 3) NORMAL raw
+    geometry: Geometry = None
 
     def __len__(self):
         return len(self.xy)
 
 
 def quantize(geometry):
-    """Round screen positions to integer pixels, depth to
+    """Clip the triangles to the range of the vertex formats
+    (:func:`~.clip.clip_geometry`: a triangle that fits is kept as it is),
+    then round screen positions to integer pixels, depth to
     :data:`~hshade.formats.SCREEN_DEPTH` and normals to
-    :data:`~hshade.formats.NORMAL`."""
+    :data:`~hshade.formats.NORMAL`.
+
+    The clip is here, not in a step of its own before it, because its planes
+    are the limits of these formats: every triangle that reaches the hardware
+    is rounded here, from a mesh or made by hand, so none can miss the clip.
+    The clipped float triangles go with the rounded ones, for the ideal
+    renderer.
+    """
+    clipped, _ = clip_geometry(geometry)
     return QuantizedGeometry(
-        xy=np.floor(geometry.xy + 0.5).astype(np.int64),
-        z=SCREEN_DEPTH.quantize(np.clip(geometry.depth, 0.0, SCREEN_DEPTH.raw_max / SCREEN_DEPTH.one)),
-        normals=NORMAL.quantize(geometry.normals),
-        face=NORMAL.quantize(geometry.face))
+        xy=np.floor(clipped.xy + 0.5).astype(np.int64),
+        z=SCREEN_DEPTH.quantize(clipped.depth),
+        normals=NORMAL.quantize(clipped.normals),
+        face=NORMAL.quantize(clipped.face),
+        geometry=clipped)

@@ -1,9 +1,10 @@
 """The float64 "ideal" renderer: the quality yardstick.
 
 It shares no arithmetic with the fixed-point model, only the scene set-up:
-the same integer screen positions (so the same pixels are covered, by exact
-edge functions and the same top-left rule) and the float64 normals, depths
-and lighting before quantization. Shading is exact: flat from the face
+the same clipped triangles (:func:`hshade.model.host.quantize`), with the
+same integer screen positions (so the same pixels are covered, by exact edge
+functions and the same top-left rule) and the float64 normals, depths and
+lighting before quantization. Shading is exact: flat from the face
 normal, Gouraud from exact vertex intensities, Phong with the interpolated
 normal renormalized per pixel and an exact power, and the same saturation.
 """
@@ -61,12 +62,21 @@ def _covers(xy, px, py):
 
 
 def render_ideal(scene, quantized, mode, *, threshold):
-    """Render in float64; returns ``(rgb, covered, polygons_phong)`` with
+    """Render the triangles of ``quantized`` (a
+    :class:`~hshade.model.host.QuantizedGeometry`) in float64, with the size
+    and lighting of ``scene``; returns ``(rgb, covered, polygons_phong)`` with
     ``rgb`` in 0..255 (float), ``covered`` the written pixels, and the number
-    of polygons the H-test sent to Phong."""
+    of polygons the H-test sent to Phong.
+
+    Depths and normals are the float ones the rounded triangles came from,
+    after clipping (``quantized.geometry``), not ``scene.geometry``'s: a
+    clipped triangle is several triangles, with vertices of their own."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
-    size, lighting, geo = scene.size, scene.lighting, scene.geometry
+    if quantized.geometry is None:
+        raise ValueError("render_ideal needs the float triangles that quantized was rounded "
+                         "from: make it with hshade.model.host.quantize")
+    size, lighting, geo = scene.size, scene.lighting, quantized.geometry
     rgb = np.zeros((size, size, 3))
     depth = np.full((size, size), np.inf)
     covered = np.zeros((size, size), bool)

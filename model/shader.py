@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..formats import DepthConfig, LightConfig, RasterConfig
+from ..formats import NORMAL, SCREEN, SCREEN_DEPTH, DepthConfig, LightConfig, RasterConfig
 from .depth import DepthBuffers, depth_test, frame_payloads
 from .light import LightSetup, light
 from .raster import rasterize
@@ -14,7 +14,8 @@ from .vertex import vertex_stage
 
 
 __all__ = ["OP_CONFIG", "OP_TRIANGLE", "OP_CLEAR", "OP_READ_OUT", "POLY_ID_WIDTH",
-           "ShaderParams", "ShadeRun", "shade", "triangle_command", "frame_commands"]
+           "ShaderParams", "ShadeRun", "shade", "check_triangle", "triangle_command",
+           "frame_commands"]
 
 OP_CONFIG, OP_TRIANGLE, OP_CLEAR, OP_READ_OUT = range(4)
 POLY_ID_WIDTH = 16
@@ -133,9 +134,37 @@ def shade(commands, params=ShaderParams()):
     return run
 
 
-def triangle_command(xy, z, normals, face, mode):
+def _check_range(where, name, value, fmt, what):
+    if not fmt.raw_min <= value <= fmt.raw_max:
+        raise ValueError(f"{where}: {name} = {value} is outside the {what} range "
+                         f"{fmt.raw_min}..{fmt.raw_max}")
+
+
+def check_triangle(xy, z, normals, face, *, index=None):
+    """Raise ``ValueError`` naming the triangle, the vertex, the field and the
+    value if a raw vertex position, depth or normal does not fit its format
+    (:data:`~hshade.formats.SCREEN`, :data:`~hshade.formats.SCREEN_DEPTH`,
+    :data:`~hshade.formats.NORMAL`): the command fields hold only those bits,
+    and a value cut to them is another triangle, silently. (The host clips
+    its triangles to fit, :func:`hshade.model.host.quantize`.)"""
+    triangle = "triangle" if index is None else f"triangle {index}"
+    for k in range(3):
+        where = f"{triangle} vertex {k}"
+        _check_range(where, "x", int(xy[k][0]), SCREEN, "screen")
+        _check_range(where, "y", int(xy[k][1]), SCREEN, "screen")
+        _check_range(where, "z", int(z[k]), SCREEN_DEPTH, "depth")
+        for c, axis in enumerate("xyz"):
+            _check_range(where, f"normal {axis}", int(normals[k][c]), NORMAL, "normal")
+    for c, axis in enumerate("xyz"):
+        _check_range(triangle, f"face normal {axis}", int(face[c]), NORMAL, "normal")
+
+
+def triangle_command(xy, z, normals, face, mode, *, index=None):
     """One TRIANGLE command from integer vertex positions (3, 2), depths
-    (3,), normals (3, 3), a face normal (3,) and a mode number."""
+    (3,), normals (3, 3), a face normal (3,) and a mode number; raises
+    ``ValueError`` for a value outside its format (:func:`check_triangle`;
+    ``index`` numbers the triangle in the message)."""
+    check_triangle(xy, z, normals, face, index=index)
     return {"op": OP_TRIANGLE, "body": {"triangle": {
         "v": [{"x": int(xy[k][0]), "y": int(xy[k][1]), "z": int(z[k]),
                "normal": [int(c) for c in normals[k]]} for k in range(3)],
@@ -151,7 +180,8 @@ def frame_commands(quantized, mode, setup, *, clear=False, read_out=False):
     if clear:
         commands.append({"op": OP_CLEAR, "body": {}})
     commands += [triangle_command(quantized.xy[t], quantized.z[t], quantized.normals[t],
-                                  quantized.face[t], modes[t]) for t in range(len(quantized))]
+                                  quantized.face[t], modes[t], index=t)
+                 for t in range(len(quantized))]
     if read_out:
         commands.append({"op": OP_READ_OUT, "body": {}})
     return commands

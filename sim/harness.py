@@ -32,24 +32,48 @@ def _width(shape):
     return shape.size if isinstance(shape, data.Layout) else shape.width
 
 
-def pack(shape, payload):
+def pack(shape, payload, *, path=""):
     """The raw bits of ``payload``: an int, a dict for a struct layout, a list
-    (or a dict by index) for an array layout."""
+    (or a dict by index) for an array layout.
+
+    A value that does not fit its field's shape raises ``ValueError`` naming
+    the field's path (``body.triangle.v[1].x``, below ``path``) rather than
+    being cut to the field's bits, which would send another value silently."""
     shape = _shape(shape)
     if isinstance(shape, data.UnionLayout):
         # a union takes the one member given (none: all zeros)
         raw = 0
         for name, fld in shape:
             if name in payload:
-                raw |= pack(fld.shape, payload[name])
+                raw |= pack(fld.shape, payload[name], path=_member(path, shape, name))
         return raw
     if isinstance(shape, data.Layout):
         raw = 0
         for name, fld in shape:
-            bits = pack(fld.shape, payload[name])
+            bits = pack(fld.shape, payload[name], path=_member(path, shape, name))
             raw |= bits << fld.offset
         return raw
-    return int(payload) & ((1 << shape.width) - 1)
+    value = int(payload)
+    lo, hi = _bounds(shape)
+    if not lo <= value <= hi:
+        raise ValueError(f"{path or 'value'} = {value} does not fit {shape!r} ({lo}..{hi})")
+    return value & ((1 << shape.width) - 1)
+
+
+def _member(path, layout, name):
+    """The path of field ``name`` of ``layout``: ``path[name]`` in an array,
+    ``path.name`` in a struct or union."""
+    if isinstance(layout, data.ArrayLayout):
+        return f"{path}[{name}]"
+    return f"{path}.{name}" if path else name
+
+
+def _bounds(shape):
+    if shape.width == 0:
+        return 0, 0
+    if shape.signed:
+        return -(1 << (shape.width - 1)), (1 << (shape.width - 1)) - 1
+    return 0, (1 << shape.width) - 1
 
 
 def unpack(shape, raw):
