@@ -339,7 +339,8 @@ def htest_experiments(name, size, shininess, *, renders=None, budget=1 / 3,
     _, _, mask, *_ = renders.pair("phong", threshold)
     visible = visible_polygons(phong_run)
     count = len(renders.quantized)
-    normals = _unit_rows(scene.geometry.normals)
+    # the triangles sent, after the host's clipping: one row per polygon
+    normals = _unit_rows(renders.quantized.geometry.normals)
     nh = normals @ lighting.H
     rules = {"vertices": renders.htest_phong(threshold)}
     for kind in ("edge", "tight"):
