@@ -21,7 +21,7 @@ from amaranth.sim import Simulator
 
 
 __all__ = ["pack", "unpack", "unpacker", "StreamRun", "run_stream", "compare", "CosimMismatch",
-           "records", "cosim", "send", "receive"]
+           "records", "cosim", "send", "receive", "maybe_vcd"]
 
 
 def _shape(shape):
@@ -130,7 +130,9 @@ class CosimMismatch(AssertionError):
 
 
 @contextlib.contextmanager
-def _maybe_vcd(sim, name, vcd):
+def maybe_vcd(sim, name, vcd):
+    """Around ``sim.run()``: write a waveform to ``vcd`` if given, else to
+    ``$HSHADE_VCD/<name>.vcd`` if that variable is set, else none."""
     if vcd is None and os.environ.get("HSHADE_VCD"):
         os.makedirs(os.environ["HSHADE_VCD"], exist_ok=True)
         vcd = os.path.join(os.environ["HSHADE_VCD"], f"{name}.vcd")
@@ -224,7 +226,7 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     sim = Simulator(dut)
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
-    with _maybe_vcd(sim, name, vcd):
+    with maybe_vcd(sim, name, vcd):
         sim.run()
     return run
 

@@ -30,11 +30,12 @@ from ..hdl.depth import DepthUnit
 from ..hdl.light import LightUnit
 from ..hdl.raster import Rasterizer
 from ..hdl.setup import TriangleSetup
-from .harness import pack, unpack, CosimMismatch, _maybe_vcd
+from .harness import pack, unpack, CosimMismatch, maybe_vcd
 
 
 __all__ = ["ShaderRun", "ResetPoint", "ShaderHang", "Xorshift", "quiet_cycles", "hang_window",
-           "run_shader", "polygon_report", "Progress"]
+           "threshold16", "hang_message", "unreached_message", "run_shader", "polygon_report",
+           "Progress"]
 
 
 @dataclass
@@ -208,21 +209,23 @@ def hang_window(width, height, *, stall16=0, frame_stall16=0, vertex_fifo=16, no
     return 2 * quiet + refusal_cycles(max(stall16, frame_stall16))
 
 
-def _stall16(name, value):
+def threshold16(name, value):
     """The 16-bit threshold of a stall probability, which must be in 0..1."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
         raise ValueError(f"{name} must be a probability in 0..1, not {value!r}")
     return int(value * 65536)
 
 
-def _stuck_message(label, reason, *, cycle, sent, total, fragments, words, last):
+def hang_message(label, reason, *, cycle, sent, total, fragments, words, last):
     """The message of a :class:`ShaderHang`, the same from both engines."""
     since = "the start" if last < 0 else f"cycle {last}"
     return (f"{label}: {reason} at cycle {cycle}: {sent} of {total} commands sent, "
             f"{fragments} fragments and {words} frame words taken; last progress at {since}")
 
 
-def _unreached_message(label, fragments, stop):
+def unreached_message(label, fragments, stop):
+    """The message of a run that ended before its :class:`ResetPoint`, the
+    same from both engines."""
     return (f"{label}: idle after {fragments} fragments, so the reset point ({stop} "
             f"fragments) was never reached")
 
@@ -283,7 +286,7 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
     each part (the first, plus the jam). If ``commands`` are done before the
     reset point, that is a :class:`CosimMismatch`.
     """
-    stall16, frame_stall16 = _stall16("stall", stall), _stall16("frame_stall", frame_stall)
+    stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
     window = hang_window(dut.width, dut.height, stall16=stall16, frame_stall16=frame_stall16,
@@ -318,7 +321,7 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
         jammed = -1 if stop is not None and stop.fragments == 0 else None
 
         def stuck(reason):
-            return ShaderHang(_stuck_message(
+            return ShaderHang(hang_message(
                 label, reason, cycle=cycle, sent=sent, total=len(raws),
                 fragments=len(record.fragments), words=len(record.frames), last=last))
 
@@ -338,7 +341,7 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
             if (jammed is None and not offer and not f_valid and not w_valid
                     and not ctx.get(dut.status.busy)):
                 if stop is not None:
-                    raise CosimMismatch(_unreached_message(label, len(record.fragments),
+                    raise CosimMismatch(unreached_message(label, len(record.fragments),
                                                            stop.fragments))
                 return cycle    # every command taken (at an earlier edge) and all done
             frag_raw = frags.take(ctx, f_valid, label, cycle, refuse=jammed is not None)
@@ -383,7 +386,7 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
     try:
-        with _maybe_vcd(sim, name, vcd):
+        with maybe_vcd(sim, name, vcd):
             start = time.perf_counter()
             sim.run()
             run.seconds = time.perf_counter() - start

@@ -27,10 +27,10 @@ from ..formats import DepthConfig
 from ..hdl.depth import frame_layout
 from ..hdl.shader import COMMAND_LAYOUT, STATUS_LAYOUT, fragment_out_layout
 from .harness import CosimMismatch, pack, unpacker
-from .shader_sim import (ResetPoint, ShaderHang, ShaderRun, Xorshift, _stall16, _stuck_message,
-                         _unreached_message, hang_window)
-from .verilator import (CPP_PRELUDE, _build_root, _cpp, _setter, _words,
-                        compile_cached, ports)
+from .cpp_driver import CPP_PRELUDE, cpp_name, cpp_setter, words_of
+from .shader_sim import (ResetPoint, ShaderHang, ShaderRun, Xorshift, hang_message, hang_window,
+                         threshold16, unreached_message)
+from .verilator import build_root, compile_cached, ports
 from .verilog import to_verilog
 
 
@@ -40,7 +40,7 @@ TOP = "hshade_shader"
 
 
 #: C++ of the driver's output: lines built in one buffer and written with
-#: ``fwrite`` (``printf`` per field and line was 7 % of a run).
+#: ``fwrite``, which is faster than a ``printf`` per field and line.
 CPP_OUTPUT = r"""#include <chrono>
 #include <utility>
 static char obuf[1 << 20];
@@ -67,9 +67,9 @@ static inline void ocycle(long long v) {   // a cycle number in hex, no leading 
 
 // The loop's evaluations call the model's own evaluation, not eval(): per
 // call, eval() also locks a mutex (its garbage list of class objects, and
-// the messages of other threads: neither exists in this design), 4 % of a
-// run. The first eval() runs the initial blocks; the symbol is Verilator's
-// (a newer one that renames it fails to link, it cannot run wrongly).
+// the messages of other threads: neither exists in this design). The first
+// eval() runs the initial blocks; the symbol is Verilator's (a newer one
+// that renames it fails to link, it cannot run wrongly).
 class Vtop___024root;
 void Vtop___024root___eval(Vtop___024root* vlSelf);
 static inline void step(Vtop* top) { Vtop___024root___eval(top->rootp); }
@@ -79,20 +79,21 @@ static inline void step(Vtop* top) { Vtop___024root___eval(top->rootp); }
 
 def _writer(name, width):
     """C++ that appends port ``name`` in hex to the output buffer."""
-    name = _cpp(name)
+    name = cpp_name(name)
     if width > 64:
-        return "".join(f"    ohex(top->{name}[{k}], 8);\n" for k in reversed(range(_words(width))))
+        return "".join(f"    ohex(top->{name}[{k}], 8);\n"
+                       for k in reversed(range(words_of(width))))
     return f"    ohex(top->{name}, {(width + 3) // 4});\n"
 
 
 def shader_harness(port_map):
     """C++ source of the shading module's driver."""
     cmd_width = port_map["cmd__payload"][1]
-    n_words = max(2, _words(cmd_width))
+    n_words = max(2, words_of(cmd_width))
     status_width = port_map["status"][1]
-    busy = (f"(top->{_cpp('status')}[0] & 1)" if status_width > 64
-            else f"(top->{_cpp('status')} & 1)")
-    v = {k: _cpp(k) for k in ("cmd__valid", "cmd__ready", "frag__valid", "frag__ready",
+    busy = (f"(top->{cpp_name('status')}[0] & 1)" if status_width > 64
+            else f"(top->{cpp_name('status')} & 1)")
+    v = {k: cpp_name(k) for k in ("cmd__valid", "cmd__ready", "frag__valid", "frag__ready",
                                "frame__valid", "frame__ready")}
     if max(port_map[k][1] for k in ("frag__payload", "frame__payload", "status")) > 16000:
         raise ValueError("an output port too wide for the driver's lines")
@@ -155,7 +156,7 @@ static long long run_part(Vtop* top, const Commands& cmds, const Limits& lim, ch
     bool offer = sent < cmds.size();
     top->{v['cmd__valid']} = offer;
     if (offer) {{ const std::vector<uint32_t>& w = cmds[sent];
-{_setter("cmd__payload", cmd_width)}    }}
+{cpp_setter("cmd__payload", cmd_width)}    }}
     // the valids and busy are registers, settled since the clock edge
     bool f_valid = top->{v['frag__valid']}, w_valid = top->{v['frame__valid']};
     if (jammed == NOT_JAMMED && !offer && !f_valid && !w_valid && !{busy}) {{
@@ -244,7 +245,7 @@ def _source_hash():
 def verilog_of(width, height):
     """The shading module's Verilog, module ``hshade_shader``; cached beside
     the Verilator builds, keyed by the parameters and the sources."""
-    cache = _build_root() / f"hshade_shader_{width}x{height}_{_source_hash()}.v"
+    cache = build_root() / f"hshade_shader_{width}x{height}_{_source_hash()}.v"
     if cache.exists():
         return cache.read_text()
     from ..hdl.shader import ShadingModule
@@ -268,7 +269,7 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
     :func:`~hshade.sim.shader_sim.hang_window`, with the same message).
     The run has no Phong decisions (``phong`` is empty): the driver sees
     only the ports."""
-    stall16, frame_stall16 = _stall16("stall", stall), _stall16("frame_stall", frame_stall)
+    stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
     if verilog_text is None:
@@ -328,11 +329,11 @@ def _raise_failure(events, reset, window, max_cycles, name):
     cycle, sent, total, fragments, words, last = (int(n) for n in numbers)
     label = name if part == "a" else f"{name} (before the reset)"
     if tag == "U":
-        raise CosimMismatch(_unreached_message(label, fragments, reset.fragments))
+        raise CosimMismatch(unreached_message(label, fragments, reset.fragments))
     limit = max_cycles if part == "a" or max_cycles is None else max_cycles + reset.jam
     reason = (f"stuck (nothing taken for {window} cycles)" if tag == "H"
               else f"max_cycles ({limit}) reached")
-    raise ShaderHang(_stuck_message(label, reason, cycle=cycle, sent=sent, total=total,
+    raise ShaderHang(hang_message(label, reason, cycle=cycle, sent=sent, total=total,
                                     fragments=fragments, words=words, last=last - 1))
 
 
