@@ -14,7 +14,7 @@ set of multipliers:
 =====  ===========================  =====================================
 lane   on the divider               channel work
 =====  ===========================  =====================================
-0      2^23 / area_n (reciprocal)   depth, x gradient
+0      R ~ 2^23 / area_n            depth, x gradient
 1..3   edge k's dx / dy (its step)  1: depth, y; 2, 3: attr[0], x and y
 4..6   edge k's m / dy (its start)  attr[1], x and y; attr[2], x
 7      -                            attr[2], y
@@ -181,6 +181,42 @@ def leading_one_tree(x):
         pos = Mux(hi_any, Cat(hi_pos[:bits], Const(1, 1)), Cat(lo_pos[:bits], Const(0, 1)))
         return pos, lo_any | hi_any
     return node(x)[0]
+
+
+def extremes(lt01, lt02, lt12, values):
+    """Of three vertices' ``values``, those of the vertex with a channel's
+    smallest value and of the one with its largest, chosen by the channel's
+    three comparisons (``lt01`` = a0 < a1, ...): never the same vertex, ties
+    or not (:func:`hshade.model.setup.anchor_vertices`)."""
+    v0, v1, v2 = values
+    low = Mux(lt01 & lt02, v0, Mux(lt12, v1, v2))
+    high = Mux(~lt01 & ~lt02, v0, Mux(~lt12, v1, v2))
+    return low, high
+
+
+def anchor_factor(base, d_low, d_high, width):
+    """A lane's factor of its gradient in twice the start value: twice the
+    distance along the lane's axis from the channel's anchor (the midpoint
+    of the edge between its smallest and largest vertices) to the centre
+    of column 0 (x lanes) or of row y_start (y lanes), 2 base + 1 - d_low -
+    d_high, with ``base`` -x0 or y_start - y0 and ``d_*`` the two vertices'
+    offsets from v0 on the axis (0 for v0 itself). Its value fits
+    ``width`` signed bits, so it is computed modulo 2^width."""
+    return ((base << 1) + 1 - d_low - d_high)[:width].as_signed()
+
+
+def start_share(stage, factor, grad, base, width):
+    """A lane's share of twice the start value, modulo 2^width, three steps
+    on: base + factor * grad, the product in logic (shift and add, no DSP
+    block): partial products in runs of four, their pairs, their sum."""
+    terms = mul_terms(factor, grad, width, a_signed=True)
+    parts = [stage.reg(sum_mod(grp, width), name=f"s5_part{k}")
+             for k, grp in enumerate(groups(terms, 4))]
+    base = stage.reg(base, name="s5_base", shape=unsigned(width))
+    pairs = [stage.reg(sum_mod(grp, width), name=f"s6_pair{k}")
+             for k, grp in enumerate(groups(parts, 2))]
+    base = stage.reg(base, name="s6_base")
+    return stage.reg(sum_mod([base] + pairs, width), name="s7_share")
 
 
 class TriangleSetup(wiring.Component):
@@ -406,8 +442,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
         return out
 
     # lanes 0 and 7 have no edge: their side fields carry the triangle's own
-    tri0_layout = StructLayout({"x0": SCREEN.shape, "w": unsigned(SCREEN.width),
-                                "ashift": signed(6), "left_long": 1,
+    tri0_layout = StructLayout({"ashift": signed(6), "left_long": 1,
                                 "tag": unsigned(cfg.tag_width)})
     tri7_layout = StructLayout({"y_start": row, "y_switch": row, "y_end": row})
     edge_side = StructLayout({"num": signed(26), "dy": unsigned(SCREEN.width),
@@ -424,20 +459,24 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
         "dy": by_edge([op[2] for op in edge_ops]), "vis": by_edge([e.vis for e in edges6]),
         "skip": by_edge([e.skip for e in edges6]), "jump": lane >= 4, "area_n": area_n6,
     }, name="l0_op")
-    tri0 = issued(tri0_layout, {
-        "x0": g.x0, "w": (g.y_start - g.y0)[:SCREEN.width], "ashift": shift6,
-        "left_long": ~neg6, "tag": tag6,
-    }, name="l0_tri0")
+    tri0 = issued(tri0_layout, {"ashift": shift6, "left_long": ~neg6, "tag": tag6},
+                  name="l0_tri0")
     tri7 = issued(tri7_layout, {"y_start": g.y_start, "y_switch": y_switch6,
                                 "y_end": g.y_end}, name="l0_tri7")
+    # the start value's factor: -x0 or y_start - y0, and v1's and v2's
+    # offsets from v0 on the lane's own axis
+    anchor_fields = {"base": signed(SCREEN.width + 1), "d1": delta, "d2": delta}
     ch0 = issued(StructLayout({
         "a": ArrayLayout(chan_s, 3), "u": delta, "v": delta, "axis": 1, "flip": 1,
+        **anchor_fields,
     }), {
         "a": by_channel([vals6[c].as_value() for c in range(RASTER_CHANNELS)]),
         # x gradient: da1 dy2 - da2 dy1; y gradient: -(da1 dx2 - da2 dx1);
         # both negated for a negative area (|area| is divided)
         "u": Mux(axis, g.dx2, g.dy2), "v": Mux(axis, g.dx1, g.dy1), "axis": axis,
         "flip": neg6 ^ axis,
+        "base": Mux(axis, g.y_start - g.y0, -g.x0),
+        "d1": Mux(axis, g.dy1, g.dx1), "d2": Mux(axis, g.dy2, g.dx2),
     }, name="l0_chan")
 
     # -- lane pipeline --------------------------------------------------------
@@ -457,9 +496,11 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     chan1 = _bundle(lstage, StructLayout({
         "a": ArrayLayout(chan_s, 3), "lt01": 1, "lt02": 1, "lt12": 1,
         "da1": dchan_s, "da2": dchan_s, "u": delta, "v": delta, "axis": 1, "flip": 1,
+        **anchor_fields,
     }), {"a": c0.a, "lt01": a0 < a1, "lt02": a0 < a2, "lt12": a1 < a2,
          "da1": a1 - a0, "da2": a2 - a0, "u": c0.u, "v": c0.v,
-         "axis": c0.axis, "flip": c0.flip}, name="l1_chan")
+         "axis": c0.axis, "flip": c0.flip, **{k: c0[k] for k in anchor_fields}},
+        name="l1_chan")
     lane1 = _carry(lstage, lane0, 1, name="l1_lane", control=True)
 
     # 2: the divider's dividend: dx (lanes 1..3), m = skip dx + floor((dx -
@@ -484,19 +525,26 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     pb = lstage.product(chan1.da2, chan1.v, name="l2_pb")
     flip2 = lstage.reg(chan1.flip, name="l2_flip")
     # the channel's range end: the smallest vertex value (x lanes) or the
-    # largest (y lanes)
-    b0, b1, b2 = chan1.a[0], chan1.a[1], chan1.a[2]
-    smallest = Mux(chan1.lt01 & chan1.lt02, b0, Mux(chan1.lt12, b1, b2))
-    largest = Mux(~chan1.lt01 & ~chan1.lt02, b0, Mux(~chan1.lt12, b1, b2))
-    keep2 = _bundle(lstage, StructLayout({"a0": chan_s, "ext": chan_s, "axis": 1}),
-                    {"a0": b0, "ext": Mux(chan1.axis, largest, smallest), "axis": chan1.axis},
-                    name="l2_keep")
+    # largest (y lanes); the plane's anchor, the midpoint of the edge
+    # between those two vertices: the sum of their values and the lane's
+    # factor of its gradient in twice the start value
+    c1 = chan1
+    lts = (c1.lt01, c1.lt02, c1.lt12)
+    smallest, largest = extremes(*lts, [c1.a[k] for k in range(3)])
+    d_low, d_high = extremes(*lts, [0, c1.d1, c1.d2])
+    factor_width = cfg.start_factor_width
+    keep2 = _bundle(lstage, StructLayout({
+        "asum": signed(cfg.channel_width + 1), "ext": chan_s, "axis": 1,
+        "factor": signed(factor_width),
+    }), {"asum": smallest + largest, "ext": Mux(c1.axis, largest, smallest), "axis": c1.axis,
+         "factor": anchor_factor(c1.base, d_low, d_high, factor_width)}, name="l2_keep")
     lane2 = _carry(lstage, lane1, 1, name="l2_lane", control=True)
 
-    # 3: the divider's operands, registered: 2^23 / area_n (lane 0),
+    # 3: the divider's operands, registered: about 2^23 / area_n (lane 0,
+    # the reciprocal, cfg.recip_dividend),
     # |dx| / dy or |m| / dy (lanes 1..6); the gradient's numerator
     num2 = side2.edge.num
-    div_a = lstage.reg(Mux(lane2.lane == 0, 1 << cfg.RECIP_DIVIDEND,
+    div_a = lstage.reg(Mux(lane2.lane == 0, cfg.recip_dividend,
                            Mux(num2 < 0, -num2, num2)[:div.a_width]),
                        name="l3_diva", shape=unsigned(div.a_width))
     div_b = lstage.reg(Mux(lane2.lane == 0, area_n2, side2.edge.dy), name="l3_divb",
@@ -513,7 +561,8 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     lanes = _carry(lstage, lane2, dl + 1, name="l_lane", control=True)
 
     # S + 1: the quotient rounded to an integer, signed; lane 0's reciprocal
-    # caught for the lanes that follow (2^18 held as 2^17 with one more shift)
+    # caught for the lanes that follow (a quotient of 2^18 or more is
+    # halved, with one more shift)
     qf = cfg.RECIP_QUOT_FRAC
     rounded_q = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
     approx_s1 = lstage.reg(Mux(side.edge.num < 0, -rounded_q, rounded_q), name="s1_approx",
@@ -554,15 +603,11 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     lane_s3, side_s3, keep_s3 = _carry_lane(lstage, lane_s2, side_s2, keep_s2, 1, step="s3")
 
     # S + 4: the correction to the exact floor; the gradient, modulo
-    # 2^(K + 1); lane 0's x0 and w caught for the lanes that follow
+    # 2^(K + 1)
     qq, rr = _fix(approx_s3, rem_s3, side_s3.edge.dy)
     quot_s4 = lstage.reg(qq, name="s4_quot", shape=signed(EDGE_X.width))
     rem_s4 = lstage.reg(rr, name="s4_rem", shape=unsigned(SCREEN.width))
     grad_s4 = lstage.reg((round_s3 >> gshift_s3)[:k_width + 1], name="s4_grad")
-    xw_layout = StructLayout({"nx0": signed(SCREEN.width + 1), "w": unsigned(SCREEN.width)})
-    xw = Signal(xw_layout, name="s4_xw", reset_less=True)
-    with m.If(l_adv & lane_s3.valid & (lane_s3.lane == 0)):
-        m.d.sync += [xw.nx0.eq(-side_s3.tri0.x0), xw.w.eq(side_s3.tri0.w)]
     lane_s4, side_s4, keep_s4 = _carry_lane(lstage, lane_s3, side_s3, keep_s3, 1, step="s4")
 
     # S + 5: the edge's step (lanes 1..3) or start (lanes 4..6)
@@ -583,20 +628,13 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
             m.d.sync += [eres_s5.step.step.eq(quot_s4), eres_s5.step.inc.eq(rem_s4 << 1),
                          eres_s5.step.den.eq(ed.dy << 1)]
 
-    # S + 5..7: the start value's share, modulo 2^K:
-    #   x gradient: (a0 << frac) + Gx / 2 - x0 Gx; y gradient: Gy / 2 + w Gy
-    # (their sum, with the carry of the two halves, is the value at column 0
-    # of the first visible row), the product in logic in three steps
-    factor = Mux(keep_s4.axis, xw.w, xw.nx0)[:SCREEN.width + 1]
-    terms = mul_terms(factor, grad_s4, k_width, a_signed=True)
-    parts = [lstage.reg(sum_mod(grp, k_width), name=f"s5_part{k}")
-             for k, grp in enumerate(groups(terms, 4))]
-    base = (Mux(keep_s4.axis, 0, keep_s4.a0 << cfg.attr_frac) + grad_s4[1:])[:k_width]
-    base_s5 = lstage.reg(base, name="s5_base", shape=unsigned(k_width))
-    pairs = [lstage.reg(sum_mod(grp, k_width), name=f"s6_pair{k}")
-             for k, grp in enumerate(groups(parts, 2))]
-    base_s6 = lstage.reg(base_s5, name="s6_base")
-    share_s7 = lstage.reg(sum_mod([base_s6] + pairs, k_width), name="s7_share")
+    # S + 5..7: the lane's share of twice the start value, modulo 2^(K + 1):
+    #   x lanes: (a_lo + a_hi) << frac + fx Gx; y lanes: fy Gy
+    # (their sum, halved, is the value at column 0 of the first visible row,
+    # see hshade.model.setup.start_value)
+    twice_width = k_width + 1
+    base = Mux(keep_s4.axis, 0, keep_s4.asum << cfg.attr_frac)
+    share_s7 = start_share(lstage, keep_s4.factor, grad_s4, base, twice_width)
     grad_s7 = lstage.delay(grad_s4, 3, name="s7_grad")
     lane_s7, side_s7, keep_s7 = _carry_lane(lstage, lane_s4, side_s4, keep_s4, 3, step="s7")
     eres_s7 = _carry(lstage, eres_s5, 2, name="s7_edge")
@@ -606,19 +644,20 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     # when it is free or being taken, so a waiting record never changes.
     rec = field_registers(m, rec_out.payload, name="rec")
     free = ~rec_out.valid | rec_out.ready
-    gx_low = Signal(RASTER_CHANNELS, name="rec_gxlow",     # bit 0 of each x gradient
-                    reset_less=True)
+    # bit 0 of each x lane's share: the start is the two shares' sum halved
+    share_low = Signal(RASTER_CHANNELS, name="rec_sharelow", reset_less=True)
     arrive = l_adv & lane_s7.valid
     ln = lane_s7.lane
     with m.If(arrive):
         for c in range(RASTER_CHANNELS):
             ch = rec.chan[c]
             with m.If(ln == 2 * c):
-                m.d.sync += [ch.dx.eq(grad_s7[:k_width]), ch.start.eq(share_s7),
-                             ch.lo.eq(keep_s7.ext), gx_low[c].eq(grad_s7[0])]
+                m.d.sync += [ch.dx.eq(grad_s7[:k_width]), ch.start.eq(share_s7[1:]),
+                             ch.lo.eq(keep_s7.ext), share_low[c].eq(share_s7[0])]
             with m.If(ln == 2 * c + 1):
                 m.d.sync += [ch.dy.eq(grad_s7[:k_width]), ch.hi.eq(keep_s7.ext),
-                             ch.start.eq(ch.start + share_s7 + (gx_low[c] & grad_s7[0]))]
+                             ch.start.eq(ch.start + share_s7[1:]
+                                         + (share_low[c] & share_s7[0]))]
         for k in range(3):
             with m.If(ln == 1 + k):
                 m.d.sync += [rec.edge[k].step.eq(eres_s7.step.step),

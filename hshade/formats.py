@@ -664,12 +664,19 @@ class RasterConfig(_Viewport):
     #: The area's magnitude is normalized to this many bits (leading one on
     #: top) before its reciprocal is taken.
     AREA_NORM_BITS = 20
-    #: The reciprocal's dividend 2^RECIP_DIVIDEND and the divider's
-    #: fractional bits: the quotient 2^(23 + 14) / area_n lies in
-    #: (2^17, 2^18].
-    RECIP_DIVIDEND = 23
+    #: The reciprocal R ~ 2^(RECIP_SCALE + RECIP_QUOT_FRAC) / area_n:
+    #: :attr:`recip_dividend` / area_n from the divider with
+    #: RECIP_QUOT_FRAC fractional bits, held in RECIP_WIDTH bits (a quotient
+    #: of 2^18 or more is halved).
+    RECIP_SCALE = 23
     RECIP_QUOT_FRAC = 14
     RECIP_WIDTH = 18
+    #: The dividend's offset below 2^23 per divider precision (table_size,
+    #: log_frac, mant_frac), chosen among the offsets searched for the
+    #: smallest largest |relative error| of R over every area: with 64-entry
+    #: tables the error is otherwise mostly positive (docs/raster.md, "Set-up:
+    #: depth and attributes"). A precision not listed divides 2^23 itself.
+    RECIP_OFFSETS = {(64, 16, 18): 82}
 
     def __post_init__(self):
         self._check_viewport()
@@ -721,11 +728,29 @@ class RasterConfig(_Viewport):
         return signed_width(-2 * span * _SCREEN_SPAN, 2 * span * _SCREEN_SPAN)
 
     @property
+    def recip_dividend(self):
+        """The reciprocal's dividend, 2^23 less :attr:`RECIP_OFFSETS`' entry
+        for this divider precision: with an offset, no area's reciprocal is
+        exact, not even a power of two's."""
+        offset = self.RECIP_OFFSETS.get((self.table_size, self.log_frac, self.mant_frac), 0)
+        return (1 << self.RECIP_SCALE) - offset
+
+    @property
+    def start_factor_width(self):
+        """A factor of a gradient in twice a channel's start value (the
+        distance, doubled, from its anchor to the centre of column 0 or of
+        the first visible row): 1 - x_lo - x_hi or 2 y_start + 1 - y_lo - y_hi,
+        signed."""
+        low = 1 - 2 * SCREEN.raw_max
+        high = max(1 - 2 * SCREEN.raw_min, 2 * (self.height - 1) + 1 - 2 * SCREEN.raw_min)
+        return signed_width(low, high)
+
+    @property
     def divider(self):
-        """The set-up's one divider, shared by the lanes: 2^23 / area_n (the
-        reciprocal), |dx| / dy and |m| / dy (an edge's step and start;
-        |m| < 2^24), unsigned, 14 fractional bits (the signs are applied
-        outside)."""
+        """The set-up's one divider, shared by the lanes: about 2^23 / area_n
+        (the reciprocal, :attr:`recip_dividend`), |dx| / dy and |m| / dy (an
+        edge's step and start; |m| < 2^24), unsigned, 14 fractional bits
+        (the signs are applied outside)."""
         return DividerConfig(a_width=24, b_width=self.AREA_NORM_BITS, a_signed=False,
                              quot_frac=self.RECIP_QUOT_FRAC, log_frac=self.log_frac,
                              table_size=self.table_size, mant_frac=self.mant_frac)
@@ -735,7 +760,7 @@ class RasterConfig(_Viewport):
         """Right shift of numerator * reciprocal to a gradient with
         ``attr_frac`` fractional bits, before the area's normalization shift
         sA (-20..area_width - 21) is added: 23 + 14 - attr_frac."""
-        return self.RECIP_DIVIDEND + self.RECIP_QUOT_FRAC - self.attr_frac
+        return self.RECIP_SCALE + self.RECIP_QUOT_FRAC - self.attr_frac
 
     @property
     def grad_shift_min(self):

@@ -241,10 +241,10 @@ def _accuracy_triangles(cfg, count, seed):
 def far_end_triangle(cfg=RasterConfig(), rise=0):
     """A triangle whose first row is a span of the viewport's full width,
     every channel going from the bottom to the top of its range along that
-    span (the first vertex, the walker's anchor, at its start); its third
-    vertex ``rise`` rows above the viewport's last row, below the middle of
-    the span (so that both edges are steep enough for the full row), which
-    changes the area and so the reciprocal's error."""
+    span (the first vertex at its start); its third vertex ``rise`` rows
+    above the viewport's last row, below the middle of the span (so that
+    both edges are steep enough for the full row), which changes the area
+    and so the reciprocal's error."""
     w, h = cfg.width, cfg.height
     y2 = h - 1 - rise
     if not w // 2 < y2 < h:
@@ -356,17 +356,18 @@ def raster_accuracy(cfg=None, count=200, seed=0, samples_per_span=4):
 #
 # The interpolation error at a covered pixel p, in LSBs of the output, is
 #
-#     eps (a(p) - a0) + 2^-attr_frac (rx (px - x0) + ry (py - y0) - t)
+#     eps (a(p) - am) + 2^-attr_frac (rx (px - xm) + ry (py - ym) - t)
 #
 # with eps the reciprocal's relative error (a common factor of both
-# gradients), a0 the top vertex's value (the plane equation's anchor),
-# |rx|, |ry| <= 1/2 the gradients' rounding and t in {0, 1/2} the half-pixel
-# term's: so at most |eps| times the channel's range over the triangle plus
-# 2^-(attr_frac + 1) per pixel of distance from the top vertex. The set
-# below aims at both terms: the reciprocal's worst areas with the channel
-# at opposite ends of its range on the anchor and on the other vertices
-# (the first term at its largest), and vertices at the coordinate limits
-# (the second).
+# gradients), (xm, ym) the plane equation's anchor, the midpoint of the
+# edge between the channel's smallest and largest vertices, and am the
+# mean of their values, |rx|, |ry| <= 1/2 the gradients' rounding and t in
+# {0, 1/2} the start's halving: so at most |eps| times half the channel's
+# range over the triangle plus 2^-(attr_frac + 1) per pixel of distance
+# from the anchor. The set below aims at both terms: the reciprocal's
+# worst areas with the channel at opposite ends of its range on one vertex
+# and on the other two (the first term at its largest, near any vertex),
+# and vertices at the coordinate limits (the second).
 
 #: The six ways of putting a triangle's three vertices at the low (0) and
 #: high (1) ends of a range, not all at the same one.
@@ -448,13 +449,13 @@ def _sweep_triangles(cfg):
 
 
 @functools.lru_cache(maxsize=8)
-def _reciprocal_table(divider):
-    """The divider's raw 2^23 / area_n (14 fractional bits) for every
-    normalized area, 2^19 to 2^20 - 1, in order: R before a power of two's
-    halving."""
+def _reciprocal_table(divider, dividend):
+    """The divider's raw ``dividend`` / area_n (14 fractional bits, the
+    dividend about 2^23) for every normalized area, 2^19 to 2^20 - 1, in
+    order: R before the halving of a quotient of 2^18 or more."""
     top = RasterConfig.AREA_NORM_BITS - 1
     area_n = np.arange(1 << top, 1 << (top + 1), dtype=np.int64)
-    raw, _ = divide(np.full(area_n.shape, 1 << RasterConfig.RECIP_DIVIDEND), area_n, divider)
+    raw, _ = divide(np.full(area_n.shape, dividend), area_n, divider)
     return raw
 
 
@@ -472,10 +473,13 @@ def reciprocal_error(area2, cfg=RasterConfig()):
     :func:`~hshade.model.setup.reciprocal` computes them (vectorized)."""
     mag = np.abs(np.asarray(area2, np.int64))
     area_n, shift = _normalized(mag, cfg)
-    raw = _reciprocal_table(cfg.divider)[area_n - (1 << (cfg.AREA_NORM_BITS - 1))]
-    # R = raw, or raw / 2 with sA - 1 when raw is 2^18: the same product
-    scale = 2.0 ** -(cfg.RECIP_DIVIDEND + cfg.RECIP_QUOT_FRAC)
-    return raw * (mag * 2.0 ** -shift) * scale - 1
+    table = _reciprocal_table(cfg.divider, cfg.recip_dividend)
+    raw = table[area_n - (1 << (cfg.AREA_NORM_BITS - 1))]
+    # R = raw, or floor(raw / 2) with sA - 1 when raw has 19 bits
+    over = raw >> cfg.RECIP_WIDTH
+    held = (raw >> over) << over
+    scale = 2.0 ** -(cfg.RECIP_SCALE + cfg.RECIP_QUOT_FRAC)
+    return held * (mag * 2.0 ** -shift) * scale - 1
 
 
 #: The largest |area2| of a triangle in the coordinate range: the square of
@@ -526,9 +530,8 @@ def _reciprocal_triangles(cfg):
     has such an (a, c)); its bottom vertex in the viewport's columns, as near their
     middle as the coordinate range allows, and the triangle in the middle
     of its rows (at the bottom, when taller). Every channel at one end of
-    its range on the top vertex (the plane equation's anchor) and at the
-    other on the other two, both ways; and each mirrored about its bottom
-    vertex, where that fits."""
+    its range on the top vertex and at the other on the other two, both
+    ways; and each mirrored about its bottom vertex, where that fits."""
     w, h = cfg.width, cfg.height
     lo, hi = SCREEN.raw_min, SCREEN.raw_max
     tris = []
@@ -609,14 +612,15 @@ def triangle_error(tri, cfg=RasterConfig(), samples_per_span=0, rng=None):
 def error_bound(cfg=RasterConfig(), eps=None):
     """An upper bound of the error before rounding, per kind, for every
     triangle of the coordinate range on viewport ``cfg``: the largest |eps|
-    (:func:`reciprocal_error_range`, unless given) times the kind's range,
+    (:func:`reciprocal_error_range`, unless given) times half the kind's
+    range (the plane's anchor is the mean of the triangle's extreme values),
     plus 2^-(attr_frac + 1) (dx + dy + 1), dx and dy the largest distances
-    from a vertex to a pixel centre."""
+    from a point of the coordinate range (the anchor) to a pixel centre."""
     eps = max(abs(e) for e in reciprocal_error_range(cfg)) if eps is None else eps
     # the far pixel centre, w - 1/2, from a vertex at the coordinate minimum
     dist = (cfg.width - 0.5 - SCREEN.raw_min) + (cfg.height - 0.5 - SCREEN.raw_min)
     rounding = (dist + 1) / (1 << (cfg.attr_frac + 1))
-    return {kind: eps * (hi - lo) + rounding for kind, (_, lo, hi) in ACCURACY_KINDS.items()}
+    return {kind: eps * (hi - lo) / 2 + rounding for kind, (_, lo, hi) in ACCURACY_KINDS.items()}
 
 
 #: The viewports of :func:`raster_error_figures`: the smallest default, a

@@ -8,7 +8,11 @@ RTL's record holds:
   exact DDA state at the edge's first visible row;
 * four channels (depth, then the three attributes), each as its value at
   column 0 of the first visible row and its gradients per pixel, modulo
-  2^interp.width, with the clamp range of its vertices' values;
+  2^interp.width, with the clamp range of its vertices' values; each
+  channel's plane is anchored at the midpoint of the edge between its
+  smallest and its largest vertex (:func:`anchor_vertices`), so that the
+  reciprocal's error, a common factor of both gradients, multiplies at
+  most half the channel's range over the triangle;
 * the rows: first visible, where the short side changes edge, past the last.
 
 A triangle that covers no pixel for a reason the set-up sees at once (zero
@@ -24,7 +28,7 @@ from .divider import divide
 
 
 __all__ = ["Edge", "Channel", "SetupRecord", "sort_vertices", "approx_quotient", "edge_start",
-           "reciprocal",
+           "reciprocal", "anchor_vertices", "start_value",
            "setup", "record_payload", "triangle_payload", "vertex_channels"]
 
 
@@ -134,28 +138,58 @@ def reciprocal(cfg, area2):
     """``(R, sA)``: 1 / |area2| ~ R * 2^-(37 + sA), R < 2^18.
 
     |area2| is normalized to ``AREA_NORM_BITS`` bits with its leading one on
-    top (area_n = |area2| * 2^-sA, truncated), and R = 2^23 / area_n from
-    the divider with 14 fractional bits, in (2^17, 2^18]; 2^18 (area_n a
-    power of two, or next to one) is held as 2^17 with sA - 1, so R always
-    has 18 bits and a power-of-two area is exact.
+    top (area_n = |area2| * 2^-sA, truncated), and R = D / area_n from the
+    divider with 14 fractional bits, D = ``cfg.recip_dividend``, 2^23 less
+    an offset that centres the divider's relative error on zero (82 with
+    the default precision; R is then 2^17 - 1 to 2^18 - 3). A quotient of
+    2^18 or more, which R's width cannot hold, is halved, with sA - 1.
     """
     mag = abs(area2)
     top = cfg.AREA_NORM_BITS - 1
     msb = max(mag.bit_length() - 1, 0)
     shift = msb - top
     area_n = mag >> shift if shift >= 0 else mag << -shift
-    raw, _ = divide(1 << cfg.RECIP_DIVIDEND, area_n, cfg.divider)
+    raw, _ = divide(cfg.recip_dividend, area_n, cfg.divider)
     raw = int(raw)
     if raw >> (cfg.RECIP_WIDTH + 1):
         raise AssertionError(f"reciprocal {raw} of {area_n} out of range")
     if raw >> cfg.RECIP_WIDTH:
-        # 2^18 (a power-of-two area): held as 2^17 with one more right shift
         return raw >> 1, shift - 1
     return raw, shift
 
 
 def _round_shift(value, shift):
     return (value + (1 << (shift - 1))) >> shift
+
+
+def anchor_vertices(values):
+    """``(lo, hi)``: the indices of the vertices (sorted) with a channel's
+    smallest and largest of three ``values``, never the same one, ties
+    broken as the RTL's three comparisons a0 < a1, a0 < a2, a1 < a2 do."""
+    a0, a1, a2 = values
+    lo = 0 if a0 < a1 and a0 < a2 else 1 if a1 < a2 else 2
+    hi = 0 if a0 >= a1 and a0 >= a2 else 1 if a1 >= a2 else 2
+    return lo, hi
+
+
+def start_value(cfg, values, points, y_start, grad_x, grad_y):
+    """A channel's value at the centre of pixel (0, y_start), raw
+    ``interp`` modulo 2^interp.width, from the plane through the midpoint
+    (xm, ym) of the edge between its smallest and largest vertices
+    (:func:`anchor_vertices`), where the value is their mean am:
+
+        am + Gx (1/2 - xm) + Gy (y_start + 1/2 - ym)
+          = (2 am + Gx fx + Gy fy) / 2,  fx = 1 - xl - xh,
+                                          fy = 2 y_start + 1 - yl - yh
+
+    with 2 am = al + ah an integer: the sum modulo 2^(interp.width + 1),
+    halved (floor). ``points`` are the sorted vertices' (x, y), the
+    gradients modulo 2^(interp.width + 1)."""
+    lo, hi = anchor_vertices(values)
+    (xl, yl), (xh, yh) = points[lo], points[hi]
+    twice = (((values[lo] + values[hi]) << cfg.attr_frac) + (1 - xl - xh) * grad_x
+             + (2 * y_start + 1 - yl - yh) * grad_y)
+    return (twice & ((1 << (cfg.interp.width + 1)) - 1)) >> 1
 
 
 def setup(tri, cfg=RasterConfig()):
@@ -176,21 +210,22 @@ def setup(tri, cfg=RasterConfig()):
 
     recip, area_shift = reciprocal(cfg, area2)
     shift = cfg.grad_shift_base + area_shift
-    frac, width = cfg.attr_frac, cfg.interp.width
+    width = cfg.interp.width
     mask, mask1 = (1 << width) - 1, (1 << (width + 1)) - 1
     sign = 1 if area2 > 0 else -1
+    points = ((x0, y0), (x1, y1), (x2, y2))
     channels = []
-    for a0, a1, a2 in zip(*(vertex_channels(v) for v in (v0, v1, v2))):
+    for values in zip(*(vertex_channels(v) for v in (v0, v1, v2))):
+        a0, a1, a2 = values
         da1, da2 = a1 - a0, a2 - a0
         num_x = sign * (da1 * dy2 - da2 * dy1)
         num_y = sign * (da2 * dx1 - da1 * dx2)
-        # the gradients, kept modulo 2^(width + 1) for the half-pixel term
+        # the gradients, kept modulo 2^(width + 1) for the start's halving
         grad_x = _round_shift(num_x * recip, shift) & mask1
         grad_y = _round_shift(num_y * recip, shift) & mask1
-        half = ((grad_x + grad_y) & mask1) >> 1
-        start = ((a0 << frac) + half - x0 * grad_x + (y_start - y0) * grad_y) & mask
+        start = start_value(cfg, values, points, y_start, grad_x, grad_y)
         channels.append(Channel(start=start, dx=grad_x & mask, dy=grad_y & mask,
-                                lo=min(a0, a1, a2), hi=max(a0, a1, a2)))
+                                lo=min(values), hi=max(values)))
     assert len(channels) == RASTER_CHANNELS
     return SetupRecord(y_start=y_start, y_switch=min(max(y1, y_start), y_end), y_end=y_end,
                        left_long=area2 > 0, edges=edges, channels=tuple(channels),

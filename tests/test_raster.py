@@ -17,6 +17,7 @@
 """
 
 from fractions import Fraction
+import itertools
 import math
 
 import numpy as np
@@ -32,7 +33,8 @@ from hshade.hdl.setup import TriangleSetup, triangle_layout
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
 from hshade.model.raster import (coverage_exact, fragment_payloads, raster_accuracy, rasterize,
                                  spans_exact, walk)
-from hshade.model.setup import approx_quotient, edge_start, record_payload, setup
+from hshade.model.setup import (anchor_vertices, approx_quotient, edge_start, record_payload,
+                                setup, start_value)
 from hshade.sim.cli import main
 from hshade.sim.harness import CosimMismatch, cosim, run_stream
 from hshade.sim.verilog import lint
@@ -143,6 +145,52 @@ def test_setup_records_largest_viewport():
     for t in tris:
         t["tag"] &= 7
     check_setup(tris, name="setup_1024", cfg=cfg, seed=2)
+
+
+#: Three vertex values in every order and with every tie, 0..2 each.
+VALUE_PATTERNS = list(itertools.product(range(3), repeat=3))
+
+
+def test_anchor_vertices_every_tie():
+    """The plane's anchor is the midpoint of an edge: the vertices of the
+    smallest and the largest value are two different ones, whatever ties."""
+    for values in VALUE_PATTERNS:
+        lo, hi = anchor_vertices(values)
+        assert lo != hi and values[lo] == min(values) and values[hi] == max(values), values
+
+
+def test_start_value_is_the_plane_at_the_first_pixel():
+    """The start value from the anchor is the plane through the three
+    vertices at the centre of pixel (0, y_start), to within the gradients'
+    rounding times the distance, for every anchor choice."""
+    cfg = RasterConfig()
+    one = 1 << cfg.attr_frac
+    points = ((-30, -7), (90, 20), (10, 75))       # sorted by y, y_start 0
+    for values in VALUE_PATTERNS:
+        vals = [1000 * v for v in values]
+        area2 = 120 * 82 - 40 * 27
+        gx = Fraction((vals[1] - vals[0]) * 82 - (vals[2] - vals[0]) * 27, area2)
+        gy = Fraction((vals[2] - vals[0]) * 120 - (vals[1] - vals[0]) * 40, area2)
+        exact = vals[0] + gx * (Fraction(1, 2) + 30) + gy * (Fraction(1, 2) + 7)
+        mask1 = (1 << (cfg.interp.width + 1)) - 1
+        gx_raw, gy_raw = round(gx * one), round(gy * one)
+        got = start_value(cfg, vals, points, 0, gx_raw & mask1, gy_raw & mask1)
+        got -= (got >> (cfg.interp.width - 1)) << cfg.interp.width      # signed
+        assert abs(Fraction(got, one) - exact) <= Fraction(64, one), values
+
+
+def test_setup_records_value_ties():
+    """Every order and tie of each channel's vertex values (so every choice
+    of the anchor's two vertices), on triangles of both orientations and
+    with two vertices on one row: the RTL's records are the model's."""
+    shapes = [((5, 3), (50, 20), (20, 60)), ((50, 3), (5, 20), (40, 60)),
+              ((5, 10), (50, 10), (30, 50)), ((-40, 30), (30, -20), (90, 70))]
+    tris = []
+    for k, (shape, values) in enumerate(itertools.product(shapes, VALUE_PATTERNS)):
+        p = np.array(values)
+        attrs = np.stack([(p - 1) * 32767, p * 100, (1 - p) * 16384], 1)
+        tris.append(tri(*shape, z=tuple(30000 * p + 5000), attrs=attrs.tolist(), tag=k))
+    assert len(check_setup(tris, name="setup_value_ties", seed=3)) == len(tris)
 
 
 # -- degenerate cases, fragments and buffers ------------------------------
@@ -307,16 +355,17 @@ def test_divider_corrections_exhaustive():
 
 
 @pytest.mark.parametrize("tables,bounds", [
-    # the default: 64-entry tables (logic), reciprocal error about 2^-14.5
-    ({}, {"depth": 1.5, "attr": 1.5, "rgb": 0.05, "normal": 1.0}),
-    # 256-entry tables (block RAM, a slower clock), about 2^-17
-    ({"table_size": 256, "log_frac": 20}, {"depth": 0.55, "attr": 0.55, "rgb": 0.05,
-                                          "normal": 0.3}),
+    # the default: 64-entry tables (logic), reciprocal error about 2^-14.8
+    ({}, {"depth": 1.0, "attr": 1.0, "rgb": 0.05, "normal": 0.5}),
+    # 256-entry tables (block RAM, a slower clock), about 2^-16.7
+    ({"table_size": 256, "log_frac": 20}, {"depth": 0.3, "attr": 0.3, "rgb": 0.05,
+                                          "normal": 0.15}),
 ])
 def test_accuracy_figures(tables, bounds):
     """Coverage exact; the interpolators' error, before rounding to an
-    integer, within eps * (the channel's range over the triangle) + 2^-17
-    per pixel of distance, eps the reciprocal's relative error."""
+    integer, within eps * (half the channel's range over the triangle) +
+    2^-17 per pixel of distance from the plane's anchor, eps the
+    reciprocal's relative error."""
     f = raster_accuracy(RasterConfig(width=1024, height=1024, **tables))
     assert f["coverage_mismatches"] == 0 and f["edge_err_px"] == 0
     assert f["pixels"] > 10_000_000

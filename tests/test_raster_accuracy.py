@@ -18,21 +18,21 @@ from hshade.sim.cli import _format_accuracy, main
 #: stated set, in output LSBs, per viewport, tables and kind.
 TABLES_256 = (("table_size", 256), ("log_frac", 20))
 DOCUMENTED = {
-    (64, 64, ()): {"depth": 2.94, "attr": 2.94, "rgb": 0.033, "normal": 1.48},
-    (320, 240, ()): {"depth": 2.94, "attr": 2.94, "rgb": 0.026, "normal": 1.48},
-    (1024, 1024, ()): {"depth": 2.94, "attr": 2.94, "rgb": 0.047, "normal": 1.48},
-    (1024, 1024, TABLES_256): {"depth": 0.60, "attr": 0.60, "rgb": 0.028, "normal": 0.31},
+    (64, 64, ()): {"depth": 1.14, "attr": 1.14, "rgb": 0.021, "normal": 0.57},
+    (320, 240, ()): {"depth": 1.14, "attr": 1.14, "rgb": 0.024, "normal": 0.57},
+    (1024, 1024, ()): {"depth": 1.14, "attr": 1.14, "rgb": 0.024, "normal": 0.57},
+    (1024, 1024, TABLES_256): {"depth": 0.31, "attr": 0.31, "rgb": 0.025, "normal": 0.16},
 }
 #: docs/raster.md: the bound for any triangle, per viewport, tables and kind.
 DOCUMENTED_BOUND = {
-    (64, 64, ()): {"depth": 2.99, "rgb": 0.044, "normal": 1.51},
-    (320, 240, ()): {"depth": 2.99, "rgb": 0.048, "normal": 1.52},
-    (1024, 1024, ()): {"depth": 3.00, "rgb": 0.059, "normal": 1.53},
-    (1024, 1024, TABLES_256): {"depth": 0.67, "rgb": 0.050, "normal": 0.36},
+    (64, 64, ()): {"depth": 1.17, "rgb": 0.037, "normal": 0.60},
+    (320, 240, ()): {"depth": 1.17, "rgb": 0.040, "normal": 0.61},
+    (1024, 1024, ()): {"depth": 1.18, "rgb": 0.052, "normal": 0.62},
+    (1024, 1024, TABLES_256): {"depth": 0.36, "rgb": 0.049, "normal": 0.21},
 }
 #: docs/raster.md: the reciprocal's relative error over every area, per
 #: tables.
-DOCUMENTED_RECIPROCAL = {(): (-2.46e-5, 4.51e-5), TABLES_256: (-6.02e-6, 9.41e-6)}
+DOCUMENTED_RECIPROCAL = {(): (-3.45e-5, 3.36e-5), TABLES_256: (-6.02e-6, 9.41e-6)}
 #: The random and steep triangles per viewport here (the documented run has
 #: 400 of each; the largest errors come from the groups that do not depend
 #: on the count, so this smaller set reaches the same figures).
@@ -103,10 +103,10 @@ def test_smaller_count_is_a_subset():
 
 def test_steep_example_error():
     """The example's depth error before rounding, from the reciprocal's
-    error times the depth range: 2.29 LSB at pixel (40, 36)."""
+    error times half the depth range: 0.77 LSB at pixel (40, 36)."""
     res = triangle_error(STEEP_EXAMPLE, RasterConfig())
     assert res["kinds"]["depth"]["pixel"] == [40, 36]
-    assert res["kinds"]["depth"]["err"] == pytest.approx(2.29, abs=0.005)
+    assert res["kinds"]["depth"]["err"] == pytest.approx(0.77, abs=0.005)
 
 
 def test_worst_triangle_reproduces_its_error(measured):
