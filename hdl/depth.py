@@ -25,7 +25,7 @@ from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
 
 from ..formats import DepthConfig, SCREEN_DEPTH, INTENSITY
-from .pipeline import payload_register
+from .pipeline import can_take, payload_register
 
 
 __all__ = ["DepthCommand", "depth_in_layout", "depth_out_layout", "frame_layout", "DepthUnit"]
@@ -117,7 +117,7 @@ class DepthUnit(wiring.Component):
         xy_layout = StructLayout({"x": unsigned(cfg.x_width), "y": unsigned(cfg.y_width)})
 
         # -- fragments: A (depth read), B (compare, write), output ---------
-        adv = ~self.o.valid | self.o.ready
+        adv = can_take(self.o)
         frag = self.i.payload
         take = self.i.valid & self.i.ready
         m.d.comb += self.i.ready.eq(adv & (mode == _Mode.RUN) & ~self.cmd.valid)
@@ -169,7 +169,7 @@ class DepthUnit(wiring.Component):
             m.d.sync += count.eq(count + 1)
 
         # -- commands --------------------------------------------------------
-        f_adv = ~self.frame.valid | self.frame.ready
+        f_adv = can_take(self.frame)
         r_valid, f_valid = Signal(name="frame_read_valid"), Signal(name="frame_valid")
         r_xy, f_xy = (Signal(xy_layout, name="frame_read_xy", **data),
                       Signal(xy_layout, name="frame_xy", **data))

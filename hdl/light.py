@@ -52,7 +52,7 @@ from .arith import floor_at_min
 from .dsp import registered_product
 from .exp2 import exp2_datapath
 from .log2 import log2_datapath
-from .pipeline import Stage, built_latency, measure
+from .pipeline import Stage, built_latency, can_take, measure
 from .power import power_datapath, scale_log
 
 
@@ -458,7 +458,7 @@ class LightUnit(wiring.Component):
         :class:`~hshade.hdl.pipeline.Stage`."""
         cfg = self.cfg
         advance = Signal()
-        m.d.comb += advance.eq(~self.o.valid | self.o.ready)
+        m.d.comb += advance.eq(can_take(self.o))
         stage = Stage(m, advance, platform=platform)
         phase, accept = self._phase(m, advance)
         m.d.comb += self.i.ready.eq(accept)

@@ -73,7 +73,7 @@ from .dsp import product_register
 
 __all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
            "StreamPipeline", "measure", "latency_of", "built_latency", "schedule_of",
-           "field_registers", "load_ahead", "payload_register"]
+           "field_registers", "load_ahead", "payload_register", "can_take"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
 MEMORY_DELAY_MIN = 8
@@ -81,6 +81,15 @@ MEMORY_DELAY_MIN = 8
 MEMORY_DELAY_WIDTH = 8
 #: Width of a stage's step counter: delays up to 2^MEMORY_DELAY_BITS steps.
 MEMORY_DELAY_BITS = 8
+
+
+def can_take(o):
+    """``~o.valid | o.ready``: the register stage that drives stream ``o``
+    may load a new item this cycle, because it is empty or its item leaves
+    now. It is the one condition under which such a stage loads: a stalled
+    output (``o.valid & ~o.ready``) must keep its payload, and an empty or
+    draining stage must not wait, or the stream would lose its full rate."""
+    return ~o.valid | o.ready
 
 
 def payload_register(m, payload, *, name):
@@ -668,7 +677,7 @@ class StreamPipeline(wiring.Component):
     def build(self, m, platform):
         """Build the unit into ``m``; return its :class:`Stage`."""
         advance = Signal()
-        m.d.comb += advance.eq(~self.o.valid | self.o.ready)
+        m.d.comb += advance.eq(can_take(self.o))
         stage = Stage(m, advance, platform=platform)
 
         payload = stage.mark(self.i.payload, 0)

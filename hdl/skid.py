@@ -12,7 +12,7 @@ from amaranth.hdl import Module, Mux, Signal
 from amaranth.lib import wiring, stream
 from amaranth.lib.wiring import In, Out
 
-from .pipeline import payload_register
+from .pipeline import can_take, payload_register
 
 
 __all__ = ["SkidBuffer"]
@@ -57,7 +57,7 @@ class SkidBuffer(wiring.Component):
         skid = Signal(self.shape, name="skid", reset_less=True)
         out = payload_register(m, self.o.payload, name="out")
         m.d.comb += [self.i.ready.eq(~held), self.busy.eq(self.o.valid | held)]
-        with m.If(~self.o.valid | self.o.ready):
+        with m.If(can_take(self.o)):
             # the output loads: the waiting item first, else the input's
             m.d.sync += [self.o.valid.eq(held | self.i.valid),
                          out.eq(Mux(held, skid, self.i.payload)),

@@ -28,7 +28,7 @@ from amaranth.lib.wiring import In, Out
 from ..formats import INTENSITY
 from .layouts import Mode, TRIANGLE_LAYOUT, passes_of
 from .light import CONFIG_LAYOUT, LightUnit
-from .pipeline import payload_register
+from .pipeline import can_take, payload_register
 
 
 __all__ = ["VertexStage", "VERTEX_OUT_LAYOUT"]
@@ -129,7 +129,7 @@ class VertexStage(wiring.Component):
 
         # -- output register
         out = payload_register(m, self.o.payload, name="out")
-        emit = complete & (~self.o.valid | self.o.ready)
+        emit = complete & can_take(self.o)
         m.d.comb += fifo.r_en.eq(emit)
         with m.If(self.o.valid & self.o.ready):
             m.d.sync += self.o.valid.eq(0)
