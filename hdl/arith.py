@@ -1,13 +1,19 @@
-"""Combinational arithmetic shared by the log-space units.
+"""Combinational arithmetic and the generic bit-level helpers, in one
+place: every block imports them from here, never from another block.
 
-Each function here has a twin of the same name in :mod:`hshade.model.arith`
-that computes the same integers with NumPy.
+The number functions (:func:`leading_one`, :func:`round_shift_right`,
+:func:`floor_at_min`, :func:`shift_round`) have a twin of the same name in
+:mod:`hshade.model.arith` that computes the same integers with NumPy. The
+product builders (:func:`product_parts` for a DSP block or a split Booth
+tree; :func:`mul_terms`, :func:`sum_mod` and :func:`groups` for a product
+in shift-and-add logic) are structure only: the model's twin is ``*``.
 """
 
-from amaranth.hdl import Value, Mux
+from amaranth.hdl import Cat, Const, Value, Mux
 
 
 __all__ = ["LOGIC_PRODUCT_WIDTH", "leading_one", "product_parts", "product_split", "sum_parts",
+           "mul_terms", "sum_mod", "groups",
            "round_shift_right", "floor_at_min", "shift_amounts", "shift_round"]
 
 #: A product with an operand narrower than this is built from logic, not a
@@ -18,12 +24,26 @@ LOGIC_PRODUCT_WIDTH = 12
 
 
 def leading_one(x):
-    """Position of the most significant set bit of ``x`` (0 for ``x == 0``)."""
+    """Position of the most significant set bit of ``x`` (0 for ``x == 0``),
+    as a tree of depth log2(width): each node picks its upper half's
+    position if that half has a set bit, else its lower half's, so the
+    logic depth grows with the log of the width, not with the width as a
+    chain of multiplexers' would. ``x`` is padded with zeros to a power of
+    two."""
     x = Value.cast(x)
-    pos = 0
-    for i in range(1, x.shape().width):
-        pos = Mux(x[i], i, pos)
-    return Value.cast(pos)
+    width = 1 << max(1, (x.shape().width - 1).bit_length())
+    x = x.as_unsigned()[:width] if x.shape().width >= width else Cat(x, Const(0, width - len(x)))
+
+    def node(v):
+        n = len(v)
+        if n == 1:
+            return Const(0, 1), v[0]
+        lo_pos, lo_any = node(v[:n // 2])
+        hi_pos, hi_any = node(v[n // 2:])
+        bits = (n // 2 - 1).bit_length()
+        pos = Mux(hi_any, Cat(hi_pos[:bits], Const(1, 1)), Cat(lo_pos[:bits], Const(0, 1)))
+        return pos, lo_any | hi_any
+    return node(x)[0]
 
 
 def product_split(a_width, b_width):
@@ -62,6 +82,35 @@ def sum_parts(parts, base=None):
         term = part << shift if shift else part
         total = term if total is None else total + term
     return total
+
+
+def mul_terms(a, b, width, *, a_signed):
+    """The partial products of ``a * b`` modulo 2^width, for a multiplier in
+    logic (shift and add, no DSP block): ``a`` narrow (signed or not),
+    ``b`` wide (only its low ``width`` bits matter)."""
+    a, b = Value.cast(a), Value.cast(b)[:width]
+    n = a.shape().width
+    terms = []
+    for k in range(n):
+        term = Mux(a[k], (b << k)[:width], 0)
+        if a_signed and k == n - 1:
+            term = (-term)[:width]           # the sign bit weighs -2^(n-1)
+        terms.append(term)
+    return terms
+
+
+def sum_mod(terms, width):
+    """A balanced adder tree, modulo 2^width."""
+    terms = [Value.cast(t) for t in terms] or [Const(0, width)]
+    while len(terms) > 1:
+        terms = [(terms[k] + terms[k + 1])[:width] if k + 1 < len(terms) else terms[k]
+                 for k in range(0, len(terms), 2)]
+    return terms[0][:width]
+
+
+def groups(terms, size):
+    """``terms`` in runs of ``size``."""
+    return [terms[k:k + size] for k in range(0, len(terms), size)]
 
 
 def round_shift_right(value, bits):

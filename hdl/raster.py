@@ -39,8 +39,8 @@ from amaranth.lib.wiring import In, Out
 
 from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
 from .pipeline import load_ahead, payload_register
-from .setup import (EDGE, SETUP_LATENCY, groups, mul_terms, record_layout, setup_logic,
-                    sum_mod, triangle_layout)
+from .arith import groups, mul_terms, sum_mod
+from .setup import EDGE, SETUP_LATENCY, record_layout, setup_logic, triangle_layout
 
 
 __all__ = ["fragment_layout", "WALKER_LATENCY", "walker_logic", "SpanWalker", "Rasterizer"]
