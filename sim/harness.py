@@ -6,11 +6,19 @@ random gaps on ``i.valid`` and random stalls on ``o.ready``, collects every
 high and ``o.ready`` low, the next cycle still shows ``o.valid`` and the same
 payload. :func:`compare` reports the first mismatch with its input and cycle.
 
+A run has no length fixed in advance: it fails when nothing has been taken
+(no input, no output) for :func:`stream_hang_window` cycles -- the unit's
+latency and a margin, plus the longest run of refusals that random stalls
+and gaps make but with a chance of 2^-40 -- or at an optional absolute
+``max_cycles``. The shading module's engines (:mod:`hshade.sim.shader_sim`)
+use the same discipline and :func:`refusal_cycles`.
+
 Payloads are plain integers, or dicts of integers for struct layouts.
 Set ``HSHADE_VCD=DIR`` to write a waveform of every run into ``DIR``.
 """
 
 import contextlib
+import math
 import os
 import random
 from dataclasses import dataclass, field
@@ -21,7 +29,8 @@ from amaranth.sim import Simulator
 
 
 __all__ = ["pack", "unpack", "unpacker", "StreamRun", "run_stream", "compare", "CosimMismatch",
-           "records", "cosim", "send", "receive", "maybe_vcd"]
+           "records", "cosim", "send", "receive", "maybe_vcd", "REFUSAL_BITS",
+           "refusal_cycles", "HANG_MARGIN", "stream_hang_window"]
 
 
 def _shape(shape):
@@ -129,6 +138,69 @@ class CosimMismatch(AssertionError):
     pass
 
 
+#: A refusal run (a stalled output, a source's gap) is longer than a hang
+#: window allows with a probability of at most 2^-REFUSAL_BITS.
+REFUSAL_BITS = 40
+
+
+def refusal_cycles(stall16):
+    """How long an offered output may be refused in a row, with ``ready``
+    low with probability ``stall16 / 65536`` on each cycle: longer happens
+    with a probability of at most 2^-REFUSAL_BITS. At 65536 (never ready)
+    waiting cannot help, and the answer is 1."""
+    if stall16 <= 0:
+        return 0
+    if stall16 >= 65536:
+        return 1
+    return math.ceil(REFUSAL_BITS / -math.log2(stall16 / 65536))
+
+
+def _threshold16(probability):
+    """``probability`` as a 16-bit threshold, rounded up, so that the
+    refusal run it gives is never too short for the probability itself."""
+    return min(65536, math.ceil(probability * 65536))
+
+
+#: Cycles a unit may work beyond its latency without taking an input or
+#: having an output taken: the work between items that a latency does not
+#: count (the vertex stage's light passes, the rasterizer's walk down a
+#: triangle's rows, a cycle a row, up to 1024, with no pixel to emit). A
+#: run that can be quiet for longer -- several such triangles queued
+#: behind the last input -- passes a larger ``margin``.
+HANG_MARGIN = 2000
+
+
+def stream_hang_window(latency=0, *, stall=0.0, gap=0.0, ready_every=None, margin=HANG_MARGIN):
+    """The cycles without progress (nothing taken on either stream) after
+    which a run of :func:`run_stream` or :func:`receive` is stuck.
+
+    Between two takes a unit waits for an input, at most a run of the
+    source's gaps, or works on what it holds, at most its ``latency`` and
+    the ``margin``, and then offers an output, which the sink refuses at
+    most a run of stalls (``ready_every=n``: ``n`` cycles). The probability
+    that either run is longer is bounded by :func:`refusal_cycles`."""
+    refusals = refusal_cycles(_threshold16(stall)) if ready_every is None else ready_every
+    return latency + margin + refusals + refusal_cycles(_threshold16(gap))
+
+
+def _hang_message(name, what, *, cycle, sent, total, received, wanted, last):
+    """The message of a stuck :func:`run_stream` or :func:`receive` run."""
+    since = "the start" if last < 0 else f"cycle {last}"
+    sent_part = "" if sent is None else f"{sent} of {total} items sent, "
+    return (f"{name}: {what} at cycle {cycle}: {sent_part}{received} of {wanted} received; "
+            f"last progress at {since}")
+
+
+def _stuck_reason(cycle, last, window, max_cycles):
+    """Why a run stops at ``cycle`` (None: it goes on): nothing taken since
+    ``last`` for more than ``window`` cycles, or ``max_cycles`` reached."""
+    if max_cycles is not None and cycle >= max_cycles:
+        return f"max_cycles ({max_cycles}) reached"
+    if cycle - last > window:
+        return f"stuck (nothing taken for {window} cycles)"
+    return None
+
+
 @contextlib.contextmanager
 def maybe_vcd(sim, name, vcd):
     """Around ``sim.run()``: write a waveform to ``vcd`` if given, else to
@@ -145,7 +217,7 @@ def maybe_vcd(sim, name, vcd):
 
 def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
                name="run", vcd=None, setup=None, n_outputs=None, extra_cycles=0,
-               ready_every=None, finish=None, monitor=None):
+               ready_every=None, finish=None, monitor=None, margin=HANG_MARGIN):
     """Drive ``items`` through ``dut.i`` and collect ``dut.o``.
 
     ``gap`` is the probability that the source holds ``i.valid`` low in a
@@ -153,9 +225,12 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     ``setup(ctx)``, if given, is awaited once before the first item (for
     configuration ports). The run ends when ``n_outputs`` items (default: one
     per input) have come out, then goes on ``extra_cycles`` more, collecting
-    anything further (so that a unit that emits too much is caught). Fails if
-    it takes more than ``max_cycles`` (default: 200 plus 20 per item, scaled
-    by the stall rate).
+    anything further (so that a unit that emits too much is caught). Fails
+    with :class:`CosimMismatch` when nothing has been taken for
+    :func:`stream_hang_window` cycles (``dut.latency``, if it has one, plus
+    ``margin`` and the refusal runs of ``stall`` and ``gap``), or at
+    ``max_cycles`` (None: no limit), naming the cycle, the items sent and
+    received and the last cycle anything was taken.
 
     ``ready_every=n`` replaces the random stalls by a consumer that takes one
     item every ``n`` cycles (``o.ready`` high one cycle in ``n``), e.g. the
@@ -169,9 +244,8 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     out_shape = dut.o.payload.shape()
     raws = [pack(in_shape, item) for item in items]
     n_outputs = len(raws) if n_outputs is None else n_outputs
-    if max_cycles is None:
-        max_cycles = int((200 + 20 * max(len(items), n_outputs))
-                         / max(0.05, (1 - gap) * (1 - stall)))
+    window = stream_hang_window(getattr(dut, "latency", 0), stall=stall, gap=gap,
+                                ready_every=ready_every, margin=margin)
     run = StreamRun()
     i_payload = Value.cast(dut.i.payload)
     o_payload = Value.cast(dut.o.payload)
@@ -182,12 +256,16 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
         sent = 0
         held = None   # (raw) of an output offered but not taken
         cycle = 0
+        last = -1     # the last cycle anything was taken
         done_at = None
         while done_at is None or cycle < done_at + extra_cycles:
-            if cycle >= max_cycles:
-                raise CosimMismatch(
-                    f"{name}: timeout after {cycle} cycles with {sent} of {len(raws)} items "
-                    f"in and {len(run.outputs)} of {n_outputs} out")
+            # after the end, the extra cycles only watch for surplus outputs
+            reason = _stuck_reason(cycle, last if done_at is None else cycle, window,
+                                   max_cycles)
+            if reason is not None:
+                raise CosimMismatch(_hang_message(
+                    name, reason, cycle=cycle, sent=sent, total=len(raws),
+                    received=len(run.outputs), wanted=n_outputs, last=last))
             offer = sent < len(raws) and rng.random() >= gap
             ctx.set(dut.i.valid, offer)
             if offer:
@@ -210,11 +288,13 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
                     run.outputs.append(unpack(out_shape, raw))
                     run.out_cycles.append(cycle)
                     held = None
+                    last = cycle
                 else:
                     held = raw
             if offer and ctx.get(dut.i.ready):
                 run.in_cycles.append(cycle)
                 sent += 1
+                last = cycle
             await ctx.tick()
             cycle += 1
             if done_at is None and len(run.outputs) >= n_outputs and sent == len(raws):
@@ -245,20 +325,32 @@ async def send(ctx, port, payload, *, max_cycles=10_000, name="send"):
     raise CosimMismatch(f"{name}: not taken in {max_cycles} cycles")
 
 
-async def receive(ctx, port, count, *, stall=0.0, seed=0, max_cycles=None, name="receive"):
+async def receive(ctx, port, count, *, stall=0.0, seed=0, max_cycles=None, name="receive",
+                  latency=0, margin=HANG_MARGIN):
     """In a testbench: take ``count`` items from a unit's output stream
     ``port`` (a read-out port, say), holding ``ready`` low with probability
     ``stall``, checking the stream rule as :func:`run_stream` does. Returns
-    the items, unpacked."""
+    the items, unpacked.
+
+    Fails as :func:`run_stream` does: nothing taken for
+    :func:`stream_hang_window` cycles (``latency``, the cycles before the
+    first item may be offered, plus ``margin`` and the stall's refusal
+    run), or at ``max_cycles`` (None: no limit)."""
     rng = random.Random(seed)
     shape = port.payload.shape()
     payload = Value.cast(port.payload)
-    max_cycles = max_cycles or int((100 + 2 * count) / max(0.05, 1 - stall))
+    window = stream_hang_window(latency, stall=stall, margin=margin)
     items, held = [], None
-    for cycle in range(max_cycles):
+    cycle, last = 0, -1
+    while True:
         if len(items) == count:
             ctx.set(port.ready, 0)
             return items
+        reason = _stuck_reason(cycle, last, window, max_cycles)
+        if reason is not None:
+            raise CosimMismatch(_hang_message(
+                name, reason, cycle=cycle, sent=None, total=None,
+                received=len(items), wanted=count, last=last))
         ready = rng.random() >= stall
         ctx.set(port.ready, ready)
         valid = ctx.get(port.valid)
@@ -268,10 +360,11 @@ async def receive(ctx, port, count, *, stall=0.0, seed=0, max_cycles=None, name=
         if valid:
             if ready:
                 items.append(unpack(shape, ctx.get(payload)))
+                last = cycle
             else:
                 held = ctx.get(payload)
         await ctx.tick()
-    raise CosimMismatch(f"{name}: {len(items)} of {count} items in {max_cycles} cycles")
+        cycle += 1
 
 
 def compare(name, inputs, expected, run, *, describe=None):

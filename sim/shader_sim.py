@@ -18,7 +18,6 @@ the stall probabilities, or when it reaches an optional ``max_cycles``. A
 """
 
 import functools
-import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -30,7 +29,7 @@ from ..hdl.depth import DepthUnit
 from ..hdl.light import LightUnit
 from ..hdl.raster import Rasterizer
 from ..hdl.setup import TriangleSetup
-from .harness import pack, unpack, CosimMismatch, maybe_vcd
+from .harness import pack, unpack, CosimMismatch, maybe_vcd, refusal_cycles
 
 
 __all__ = ["ShaderRun", "ResetPoint", "ShaderHang", "Xorshift", "quiet_cycles", "hang_window",
@@ -135,9 +134,6 @@ HANDOFF_TRIANGLES = 3
 WALKER_TRIANGLES = 2
 #: The skid buffers on the way from ``cmd`` to ``frag`` (one cycle each).
 SKID_CYCLES = 3
-#: A refused output is refused longer than the hang window allows with a
-#: probability of at most 2^-REFUSAL_BITS.
-REFUSAL_BITS = 40
 
 
 @functools.lru_cache(maxsize=None)
@@ -177,18 +173,6 @@ def quiet_cycles(width, height, *, vertex_fifo=16, normalize=True):
     stages = (MAX_PASSES * interval_a, TriangleSetup.initiation_interval, height + 1)
     triangles = vertex_fifo + HANDOFF_TRIANGLES + Rasterizer.setup_latency + WALKER_TRIANGLES
     return through + width * height + sum(stages) + (triangles - 1) * max(stages)
-
-
-def refusal_cycles(stall16):
-    """How long an offered output may be refused in a row, with ``ready``
-    low with probability ``stall16 / 65536`` on each cycle: longer happens
-    with a probability of at most 2^-REFUSAL_BITS. At 65536 (never ready)
-    waiting cannot help, and the answer is 1."""
-    if stall16 <= 0:
-        return 0
-    if stall16 >= 65536:
-        return 1
-    return math.ceil(REFUSAL_BITS / -math.log2(stall16 / 65536))
 
 
 def hang_window(width, height, *, stall16=0, frame_stall16=0, vertex_fifo=16, normalize=True):
