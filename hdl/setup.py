@@ -28,6 +28,16 @@ lanes advance when the record register is free or being taken, the triangle
 steps when their last step is empty or has issued its last lane. A skid
 register in front of the lanes' first step takes a lane while they stall,
 so the triangle steps' enable does not wait for the lanes' one.
+
+Each pipeline is a :class:`~hshade.hdl.pipeline.Stage` on its own enable:
+the triangle's input is its step 0, the issued lane (the skid register's
+output) the lane stage's. Values are read at a later step through the
+builder (``stage[v]``, ``stage.at(v, k)``), which builds their delays, so
+``TRIANGLE_STAGES`` and ``LANE_STAGES`` are the steps of the two stages'
+outputs, read from a build (:func:`setup_stages`), and ``SETUP_LATENCY``
+follows from them (:func:`setup_latency`). The reciprocal and its shift,
+loaded when lane 0 passes and read by the lanes behind it, are registers
+the builder holds, not places on a step.
 """
 
 from functools import lru_cache
@@ -41,12 +51,13 @@ from amaranth.lib.wiring import In, Out
 from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
                        RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
 from .arith import groups, leading_one, mul_terms, sum_mod
-from .divider import DIVIDER_LATENCY, divider_datapath
-from .pipeline import Stage, can_take, field_registers, load_ahead
+from .divider import divider_datapath
+from .pipeline import Stage, can_take, field_registers, load_ahead, measure
 
 
 __all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
-           "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_logic", "TriangleSetup"]
+           "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_latency", "setup_stages",
+           "setup_logic", "build_setup", "TriangleSetup"]
 
 #: A vertex of the triangle stream.
 VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.shape,
@@ -55,20 +66,39 @@ VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.s
 EDGE = StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape, "step": EDGE_STEP.shape,
                      "inc": EDGE_TERM.shape, "den": EDGE_TERM.shape})
 
-#: Triangle pipeline: compare; sort; differences; products; area; leading
-#: one; normalize.
-TRIANGLE_STAGES = 7
-#: Lane pipeline after its first register: three steps of the divider's
-#: operands (m, the channel's differences, the operands registered), the
-#: divider (the numerators alongside); then the rounded quotient; the correction's product and the
-#: gradient's; the remainder and the rounding; the correction and the
-#: gradient; three steps of the start value's product and sum (the edge's
-#: result in the first).
-LANE_STAGES = 3 + DIVIDER_LATENCY + 7
-#: Cycles from a triangle taken to its record valid, with no stall: the
-#: triangle pipeline, the lanes (the last issued seven cycles after the
-#: first), the record register.
-SETUP_LATENCY = TRIANGLE_STAGES + 1 + LANE_STAGES + (RASTER_LANES - 1) + 1
+
+def setup_latency(triangle_stages, lane_stages):
+    """Cycles from a triangle taken to its record valid, with no stall, for
+    triangle and lane stages of those latencies: the triangle steps, the
+    lane stage's input register, the lane steps after it, the seven cycles
+    by which the last lane is issued after the first, the record
+    register. (Two stages on two enables: each knows its own steps, and
+    this is how they follow each other.)"""
+    return triangle_stages + 1 + lane_stages + (RASTER_LANES - 1) + 1
+
+
+@lru_cache(maxsize=None)
+def setup_stages(cfg):
+    """``(TRIANGLE_STAGES, LANE_STAGES)`` of a configuration: the steps of
+    the triangle stage's outputs (from the input at step 0) and of the lane
+    stage's (from the issued lane at step 0), from a build on a throw-away
+    module (:func:`~hshade.hdl.pipeline.measure`)."""
+    def build(m):
+        return build_setup(m, cfg, stream.Signature(triangle_layout(cfg)).create(),
+                           stream.Signature(record_layout(cfg)).create())
+    built = measure(build)
+    return built.triangle.latency, built.lanes.latency
+
+
+def __getattr__(name):
+    # the set-up's latency constants, built on first use, for the default
+    # configuration (every configuration has the same steps:
+    # tests/test_schedule.py)
+    if name in ("TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY"):
+        triangle, lanes = setup_stages(RasterConfig())
+        return {"TRIANGLE_STAGES": triangle, "LANE_STAGES": lanes,
+                "SETUP_LATENCY": setup_latency(triangle, lanes)}[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def triangle_layout(cfg):
@@ -177,33 +207,22 @@ def _layouts(cfg):
     )
 
 
-def _carry(stage, view, cycles, *, name, control=False):
-    """A struct view delayed by ``cycles`` steps, still a view."""
-    return view.shape()(stage.delay(view.as_value(), cycles, name=name, control=control))
-
-
-def _carry_lane(stage, lane, side, keep, cycles, *, step):
-    """A lane's views ``cycles`` steps on: its lane (a valid bit, so reset),
-    side and keep."""
-    return (_carry(stage, lane, cycles, name=f"{step}_lane", control=True),
-            _carry(stage, side, cycles, name=f"{step}_side"),
-            _carry(stage, keep, cycles, name=f"{step}_keep"))
-
-
 def _bundle(stage, layout, fields, *, name, control=False):
     """Register ``fields`` (a dict) as one struct of ``layout`` (data unless
-    ``control``, see :class:`~hshade.hdl.pipeline.Stage`)."""
-    sig = Signal(layout, name=name, reset_less=not control)
+    ``control``, see :class:`~hshade.hdl.pipeline.Stage`), at the step
+    after theirs."""
+    sig = Signal(layout, name=stage.full_name(name), reset_less=not control)
     with stage.m.If(stage.advance):
         stage.m.d.sync += [sig[k].eq(v) for k, v in fields.items()]
-    return sig
+    return stage.made(sig, *(v for v in fields.values() if not isinstance(v, int)))
 
 
 def _skid_bundle(stage, held, layout, fields, *, name, control=False):
-    """Like :func:`_bundle`, for a stage's first register fed through a
+    """Like :func:`_bundle`, for a stage's input register fed through a
     skid register (``held``, set and cleared by the caller): when the stage
     advances it loads the waiting copy if one is held, else ``fields``; when
-    it does not and nothing is held, ``fields`` are parked in the copy."""
+    it does not and nothing is held, ``fields`` are parked in the copy. The
+    register is the stage's step 0."""
     m = stage.m
     sig = Signal(layout, name=name, reset_less=not control)
     copy = Signal(layout, name=f"{name}_skid", reset_less=True)
@@ -213,7 +232,7 @@ def _skid_bundle(stage, held, layout, fields, *, name, control=False):
         m.d.sync += sig.eq(Mux(held, copy.as_value(), fresh.as_value()))
     with m.Elif(~held):
         m.d.sync += copy.eq(fresh)
-    return sig
+    return stage.mark(sig, 0)
 
 
 def _fix(approx, rem, den):
@@ -252,13 +271,16 @@ def start_share(stage, factor, grad, base, width):
     on: base + factor * grad, the product in logic (shift and add, no DSP
     block): partial products in runs of four, their pairs, their sum."""
     terms = mul_terms(factor, grad, width, a_signed=True)
-    parts = [stage.reg(sum_mod(grp, width), name=f"s5_part{k}")
-             for k, grp in enumerate(groups(terms, 4))]
-    base = stage.reg(base, name="s5_base", shape=unsigned(width))
-    pairs = [stage.reg(sum_mod(grp, width), name=f"s6_pair{k}")
-             for k, grp in enumerate(groups(parts, 2))]
-    base = stage.reg(base, name="s6_base")
-    return stage.reg(sum_mod([base] + pairs, width), name="s7_share")
+    with stage.step("parts"):
+        parts = [stage.reg(sum_mod(grp, width), name=f"part{k}")
+                 for k, grp in enumerate(groups(terms, 4))]
+        base = stage.reg(base, name="base", shape=unsigned(width))
+    with stage.step("pairs"):
+        pairs = [stage.reg(sum_mod(grp, width), name=f"pair{k}")
+                 for k, grp in enumerate(groups(parts, 2))]
+        base = stage.reg(base, name="base")
+    with stage.step("sum"):
+        return stage.reg(sum_mod([base] + pairs, width), name="share")
 
 
 class TriangleSetup(wiring.Component):
@@ -292,8 +314,11 @@ class TriangleSetup(wiring.Component):
     #: A triangle is taken every RASTER_LANES cycles at most.
     initiation_interval = RASTER_LANES
 
-    #: Cycles from a triangle taken to its record valid, with no stall.
-    latency = SETUP_LATENCY
+    @property
+    def latency(self):
+        """Cycles from a triangle taken to its record valid, with no stall
+        (:func:`setup_latency` of the built stages)."""
+        return setup_latency(*setup_stages(self.cfg))
 
     def elaborate(self, platform):
         m = Module()
@@ -315,6 +340,16 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     register. With a dict ``probes``, ``probes["tri_adv"]`` (and, with
     ``ready_next``, ``probes["lane_adv"]``) is each enable and the value
     it must have, for tests (:func:`~hshade.hdl.pipeline.load_ahead`)."""
+    return build_setup(m, cfg, tri_in, rec_out, platform=platform, ready_next=ready_next,
+                       probes=probes).busy
+
+
+def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, probes=None):
+    """:func:`setup_logic`'s build: returns a namespace of ``busy``, the
+    busy signal, and ``triangle`` and ``lanes``, the two
+    :class:`~hshade.hdl.pipeline.Stage` objects (their latencies:
+    :func:`setup_stages`; their schedules:
+    :func:`~hshade.hdl.pipeline.schedule_of`)."""
     lay = _layouts(cfg)
     t_adv, l_adv = Signal(init=1, name="tri_adv"), Signal(init=1, name="lane_adv")
     tstage, lstage = Stage(m, t_adv, platform=platform), Stage(m, l_adv, platform=platform)
@@ -323,6 +358,7 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     tri = _differences(tstage, cfg, lay, tri)
     tri = _area(tstage, cfg, tri)
     tri = _normalize(tstage, cfg, tri)
+    tri = _triangle_out(tstage, tri)
 
     issuer = _lane_counter(m, tri, t_adv, l_adv, probes)
     m.d.comb += tri_in.ready.eq(t_adv)
@@ -331,140 +367,134 @@ def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     ops = _divider_operands(lstage, cfg, lay, first)
     keep = _channel_ends(lstage, cfg, lay, first)
     quot, _ = divider_datapath(cfg.divider, lstage, ops.div_a, ops.div_b, name="div")
-    after = _after_divider(lstage, ops, keep)
 
-    edge = _edge_result(lstage, cfg, quot, after)
-    grad = _gradient(lstage, cfg, quot, ops.numer, after)
-    share = _start_value(lstage, cfg, grad, after[4].keep)
-    gathered = SimpleNamespace(**vars(after[7]), grad=lstage.delay(grad, 3, name="s7_grad"),
-                               share=share, edge=_carry(lstage, edge, 2, name="s7_edge"))
-    _gather(m, cfg, rec_out, l_adv, gathered, ready_next, probes)
-    return _busy(m, tri_in, rec_out, tri)
+    edge = _edge_result(lstage, cfg, quot, ops)
+    grad = _gradient(lstage, cfg, quot, ops)
+    share = _start_value(lstage, cfg, grad, keep)
+    out = SimpleNamespace(**lstage.outputs({"side": ops.side, "keep": keep, "grad": grad,
+                                            "share": share, "edge": edge}),
+                          lane=lstage.at(ops.lane, lstage.latency, name="lane", control=True))
+    _gather(m, cfg, rec_out, l_adv, out, ready_next, probes)
+    busy = _busy(m, tri_in, rec_out, tri, tstage.latency + lstage.latency // RASTER_LANES + 3)
+    return SimpleNamespace(busy=busy, triangle=tstage, lanes=lstage)
 
 
 # -- the triangle steps --------------------------------------------------------
 
-def _carry_views(stage, n, views):
-    """``views`` one step on, as step ``n``'s (named ``t{n}_{k}``)."""
-    return [_carry(stage, v, 1, name=f"t{n}_{k}") for k, v in enumerate(views)]
-
-
-def _carry_triangle(stage, n, tri, **made):
-    """The triangle's fields that wait for the lanes (its geometry, channel
-    values, edges, switch row, tag and valid bit) one step on, as step
-    ``n``'s, with the values ``made`` in that step."""
-    geo, vals, *edges = _carry_views(stage, n, [tri.geo, tri.vals] + tri.edges)
-    return SimpleNamespace(
-        geo=geo, vals=vals, edges=edges,
-        y_switch=stage.reg(tri.y_switch, name=f"t{n}_yswitch"),
-        tag=stage.reg(tri.tag, name=f"t{n}_tag"),
-        valid=stage.reg(tri.valid, name=f"t{n}_valid", control=True), **made)
-
-
 def _sort(stage, tri_in):
-    """Steps 0 and 1: the order of the vertices' y (ties by input
-    position), then the vertices sorted by it."""
-    tri = tri_in.payload
+    """Steps 1 and 2: the order of the vertices' y (ties by input
+    position), then the vertices sorted by it. Marks the input, its tag
+    and its valid bit at step 0."""
+    tri = stage.mark(tri_in.payload, 0)
     verts = [tri.v[k] for k in range(3)]
-    raw = [stage.reg(v.as_value(), name=f"t0_v{k}") for k, v in enumerate(verts)]
-    before = {(j, k): stage.reg(verts[j].y <= verts[k].y, name=f"t0_before{j}{k}")
-              for j in range(3) for k in range(j + 1, 3)}
-    tag = stage.reg(tri.tag, name="t0_tag")
-    valid = stage.reg(tri_in.valid, name="t0_valid", control=True)
+    with stage.step("order"):
+        raw = [stage.reg(v.as_value(), name=f"v{k}") for k, v in enumerate(verts)]
+        before = {(j, k): stage.reg(verts[j].y <= verts[k].y, name=f"before{j}{k}")
+                  for j in range(3) for k in range(j + 1, 3)}
 
     def is_before(j, k):
         return before[(j, k)] if j < k else ~before[(k, j)]
-    ranks = [sum(is_before(j, k) for j in range(3) if j != k) for k in range(3)]
-    srt = [stage.reg(Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2])),
-                     name=f"t1_v{k}", shape=VERTEX) for k in range(3)]
-    return SimpleNamespace(v=srt, tag=stage.reg(tag, name="t1_tag"),
-                           valid=stage.reg(valid, name="t1_valid", control=True))
+    with stage.step("sort"):
+        ranks = [sum(is_before(j, k) for j in range(3) if j != k) for k in range(3)]
+        # (a register of a layout's shape would be a View, whose step the
+        # builder does not record: the register is plain, then viewed)
+        srt = [VERTEX(stage.reg(Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2])),
+                                name=f"v{k}", shape=unsigned(VERTEX.size))) for k in range(3)]
+    return SimpleNamespace(v=srt, tag=tri.tag, valid=stage.mark(tri_in.valid, 0))
 
 
 def _differences(stage, cfg, lay, tri):
-    """Step 2: the differences, rows and bounding box of the sorted
+    """Step 3: the differences, rows and bounding box of the sorted
     vertices; each vertex's channel values (depth, widened to signed, then
     the attributes)."""
     v0, v1, v2 = tri.v
     x0, y0, x1, y1, x2, y2 = v0.x, v0.y, v1.x, v1.y, v2.x, v2.y
-    geo = _bundle(stage, lay.geo, {
-        "x0": x0, "y0": y0, "x1": x1, "y1": y1, "y2": y2,
-        "dx1": x1 - x0, "dy1": y1 - y0, "dx2": x2 - x0, "dy2": y2 - y0,
-        "dx12": x2 - x1, "dy12": y2 - y1,
-        "y_start": Mux(y0 < 0, 0, y0), "y_end": Mux(y2 > cfg.height, cfg.height, y2),
-        # the bounding box misses the viewport's pixel centres
-        "off_x": ((x0 <= 0) & (x1 <= 0) & (x2 <= 0))
-                 | ((x0 >= cfg.width) & (x1 >= cfg.width) & (x2 >= cfg.width)),
-    }, name="t2_geo")
-    vals = Signal(lay.vals, name="t2_vals", reset_less=True)
-    with stage.m.If(stage.advance):
-        for k, v in enumerate(tri.v):
-            stage.m.d.sync += vals[0][k].eq(Cat(v.z, Const(0, 1)).as_signed())
-            stage.m.d.sync += [vals[1 + a][k].eq(v.attr[a]) for a in range(RASTER_ATTRS)]
-    return SimpleNamespace(geo=geo, vals=vals, tag=stage.reg(tri.tag, name="t2_tag"),
-                           valid=stage.reg(tri.valid, name="t2_valid", control=True))
+    with stage.step("differences"):
+        geo = _bundle(stage, lay.geo, {
+            "x0": x0, "y0": y0, "x1": x1, "y1": y1, "y2": y2,
+            "dx1": x1 - x0, "dy1": y1 - y0, "dx2": x2 - x0, "dy2": y2 - y0,
+            "dx12": x2 - x1, "dy12": y2 - y1,
+            "y_start": Mux(y0 < 0, 0, y0), "y_end": Mux(y2 > cfg.height, cfg.height, y2),
+            # the bounding box misses the viewport's pixel centres
+            "off_x": ((x0 <= 0) & (x1 <= 0) & (x2 <= 0))
+                     | ((x0 >= cfg.width) & (x1 >= cfg.width) & (x2 >= cfg.width)),
+        }, name="geo")
+        vals = Signal(lay.vals, name=stage.full_name("vals"), reset_less=True)
+        with stage.m.If(stage.advance):
+            for k, v in enumerate(tri.v):
+                stage.m.d.sync += vals[0][k].eq(Cat(v.z, Const(0, 1)).as_signed())
+                stage.m.d.sync += [vals[1 + a][k].eq(v.attr[a]) for a in range(RASTER_ATTRS)]
+        stage.made(vals, *tri.v)
+    return SimpleNamespace(geo=geo, vals=vals, tag=tri.tag, valid=tri.valid)
 
 
 def _area(stage, cfg, tri):
-    """Steps 3 and 4: the area's products, the switch row, the edges'
+    """Steps 4 and 5: the area's products, the switch row, the edges'
     visibility and the rows they skip above the viewport; then the area,
     its negation (for its magnitude a step later) and the empty flag."""
     g = tri.geo
-    edges = []
-    for e, (yt, yb) in enumerate([(g.y0, g.y2), (g.y0, g.y1), (g.y1, g.y2)]):
-        # a visible row: max(yt, 0) < min(yb, height), as compares side by side
-        edges.append(_bundle(stage, EdgeVisibility, {
-            "vis": (yt < yb) & (yb > 0) & (yt < cfg.height),
-            "skip": Mux(yt < 0, -yt, 0),
-        }, name=f"t3_edge{e}"))
-    p1 = stage.product(g.dx1, g.dy2, name="t3_p1")
-    p2 = stage.product(g.dx2, g.dy1, name="t3_p2")
-    y_sw = Mux(g.y1 < g.y_start, g.y_start, Mux(g.y1 > g.y_end, g.y_end, g.y1))
-    empty = stage.reg(g.off_x | (g.y_start >= g.y_end), name="t3_empty")
-    geo, vals = _carry_views(stage, 3, [g, tri.vals])
-    tri = SimpleNamespace(geo=geo, vals=vals, edges=edges,
-                          y_switch=stage.reg(y_sw, name="t3_yswitch", shape=signed(SCREEN.width)),
-                          tag=stage.reg(tri.tag, name="t3_tag"),
-                          valid=stage.reg(tri.valid, name="t3_valid", control=True))
-
-    area = p1 - p2
-    return _carry_triangle(
-        stage, 4, tri,
-        area=stage.reg(area, name="t4_area", shape=signed(cfg.area_width)),
-        narea=stage.reg(p2 - p1, name="t4_narea", shape=signed(cfg.area_width)),
-        empty=stage.reg(empty | (area == 0), name="t4_empty"))
+    with stage.step("products"):
+        edges = []
+        for e, (yt, yb) in enumerate([(g.y0, g.y2), (g.y0, g.y1), (g.y1, g.y2)]):
+            # a visible row: max(yt, 0) < min(yb, height), as compares side by side
+            edges.append(_bundle(stage, EdgeVisibility, {
+                "vis": (yt < yb) & (yb > 0) & (yt < cfg.height),
+                "skip": Mux(yt < 0, -yt, 0),
+            }, name=f"edge{e}"))
+        p1 = stage.product(g.dx1, g.dy2, name="p1")
+        p2 = stage.product(g.dx2, g.dy1, name="p2")
+        y_sw = Mux(g.y1 < g.y_start, g.y_start, Mux(g.y1 > g.y_end, g.y_end, g.y1))
+        y_switch = stage.reg(y_sw, name="yswitch", shape=signed(SCREEN.width))
+        empty = stage.reg(g.off_x | (g.y_start >= g.y_end), name="empty")
+    with stage.step("area"):
+        area = p1 - p2
+        return SimpleNamespace(
+            **vars(tri), edges=edges, y_switch=y_switch,
+            area=stage.reg(area, name="area", shape=signed(cfg.area_width)),
+            narea=stage.reg(p2 - p1, name="narea", shape=signed(cfg.area_width)),
+            empty=stage.reg(empty | (area == 0), name="empty"))
 
 
 def _normalize(stage, cfg, tri):
-    """Steps 5 and 6: the leading one of |area|; then |area| normalized to
-    AREA_NORM_BITS bits (truncated), its shift and its sign. Keeps step 5's
-    valid and empty bits, which the triangle steps' enable reads ahead."""
+    """Steps 6 and 7: the leading one of |area|; then |area| normalized to
+    AREA_NORM_BITS bits (truncated), its shift and its sign."""
     mag_width = cfg.area_width - 1
-    mag = Mux(tri.area < 0, tri.narea, tri.area)[:mag_width]
-    t5 = _carry_triangle(
-        stage, 5, tri,
-        msb=stage.reg(leading_one(mag), name="t5_msb", shape=range(mag_width)),
-        mag=stage.reg(mag, name="t5_mag"),
-        neg=stage.reg(tri.area < 0, name="t5_neg"),
-        empty=stage.reg(tri.empty, name="t5_empty"))
+    with stage.step("lead"):
+        mag = Mux(tri.area < 0, tri.narea, tri.area)[:mag_width]
+        msb = stage.reg(leading_one(mag), name="msb", shape=range(mag_width))
+        mag = stage.reg(mag, name="mag")
+        neg = stage.reg(tri.area < 0, name="neg")
+    with stage.step("normalize"):
+        top = mag_width - 1
+        norm = (mag << (top - msb)[:unsigned_width(top)])[:mag_width]
+        return SimpleNamespace(
+            **vars(tri), area_n=stage.reg(norm[mag_width - cfg.AREA_NORM_BITS:], name="arean"),
+            shift=stage.reg(msb - (cfg.AREA_NORM_BITS - 1), name="ashift", shape=signed(6)),
+            neg=stage.reg(neg, name="neg"))
 
-    top = mag_width - 1
-    norm = (t5.mag << (top - t5.msb)[:unsigned_width(top)])[:mag_width]
-    return _carry_triangle(
-        stage, 6, t5,
-        area_n=stage.reg(norm[mag_width - cfg.AREA_NORM_BITS:], name="t6_arean"),
-        shift=stage.reg(t5.msb - (cfg.AREA_NORM_BITS - 1), name="t6_ashift", shape=signed(6)),
-        neg=stage.reg(t5.neg, name="t6_neg"),
-        empty=stage.reg(t5.empty, name="t6_empty"),
-        valid5=t5.valid, empty5=t5.empty)
+
+def _triangle_out(stage, tri):
+    """The triangle at its last step (the triangle steps' latency), where
+    the lanes are issued from; its valid bit and empty flag there and a
+    step before, which the triangle steps' enable reads ahead."""
+    names = ("geo", "vals", "y_switch", "area_n", "shift", "neg", "empty")
+    out = stage.outputs({**{k: getattr(tri, k) for k in names},
+                         **{f"edge{e}": v for e, v in enumerate(tri.edges)}})
+    last = stage.latency
+    return SimpleNamespace(
+        **{k: out[k] for k in names}, edges=[out[f"edge{e}"] for e in range(3)],
+        tag=stage.at(tri.tag, last, name="tag"),
+        empty_before=stage.at(tri.empty, last - 1),
+        valid=stage.at(tri.valid, last, name="valid", control=True),
+        valid_before=stage.at(tri.valid, last - 1, name="valid", control=True))
 
 
 # -- the lane issuer: RASTER_LANES lanes per triangle -------------------------
 
-def _triangle_free(valid6, empty6, last_lane, held):
+def _triangle_free(valid, empty, last_lane, held):
     """The triangle steps' enable: the last one is empty, or its triangle
     leaves (dropped, or its last lane issued)."""
-    return ~valid6 | empty6 | (last_lane & ~held)
+    return ~valid | empty | (last_lane & ~held)
 
 
 def _lane_counter(m, tri, t_adv, l_adv, probes):
@@ -480,27 +510,28 @@ def _lane_counter(m, tri, t_adv, l_adv, probes):
     its net was on the path from them into the skid buffer before the
     rasterizer."""
     lane = Signal(range(RASTER_LANES), name="lane")
-    held = Signal(name="l0_held")
+    held = Signal(name="issue_held")
     last_lane = lane == RASTER_LANES - 1
     issue = tri.valid & ~tri.empty & ~held
     lane_next = Mux(issue, Mux(last_lane, 0, lane + 1), lane)
     held_next = Mux(l_adv, 0, Mux(issue, 1, held))
     m.d.sync += [lane.eq(lane_next), held.eq(held_next)]
-    load_ahead(m, t_adv, _triangle_free(Mux(t_adv, tri.valid5, tri.valid),
-                                        Mux(t_adv, tri.empty5, tri.empty),
+    load_ahead(m, t_adv, _triangle_free(Mux(t_adv, tri.valid_before, tri.valid),
+                                        Mux(t_adv, tri.empty_before, tri.empty),
                                         lane_next == RASTER_LANES - 1, held_next),
                _triangle_free(tri.valid, tri.empty, last_lane, held), probes=probes)
     return SimpleNamespace(lane=lane, held=held, issue=issue)
 
 
 def _issue_lanes(stage, cfg, lay, tri, issuer):
-    """The lane stage's first registers (behind the skid register): the
+    """The lane steps' input (step 0, behind the skid register): the
     lane's number, its edge's operands (lanes 1..6), the triangle's own
     fields (lanes 0 and 7), and its channel's values and factors."""
     lane, g = issuer.lane, tri.geo
 
     def issued(layout, fields, *, name, control=False):
-        return _skid_bundle(stage, issuer.held, layout, fields, name=name, control=control)
+        return _skid_bundle(stage, issuer.held, layout, fields, name=f"issue_{name}",
+                            control=control)
 
     # an edge on the divider: lanes 1..3 its step, lanes 4..6 its start
     edge_ops = [(g.x0, g.dx2, g.dy2), (g.x0, g.dx1, g.dy1), (g.x1, g.dx12, g.dy12)]
@@ -522,18 +553,18 @@ def _issue_lanes(stage, cfg, lay, tri, issuer):
         return out
 
     return SimpleNamespace(
-        lane=issued(Lane, {"valid": issuer.issue, "lane": lane}, name="l0_lane", control=True),
+        lane=issued(Lane, {"valid": issuer.issue, "lane": lane}, name="lane", control=True),
         op=issued(lay.op, {
             "xt": by_edge([op[0] for op in edge_ops]), "dx": by_edge([op[1] for op in edge_ops]),
             "dy": by_edge([op[2] for op in edge_ops]), "vis": by_edge([e.vis for e in tri.edges]),
             "skip": by_edge([e.skip for e in tri.edges]), "jump": lane >= 4,
             "area_n": tri.area_n,
-        }, name="l0_op"),
+        }, name="op"),
         # lanes 0 and 7 have no edge: their side fields carry the triangle's own
         tri0=issued(lay.tri0, {"ashift": tri.shift, "left_long": ~tri.neg, "tag": tri.tag},
-                    name="l0_tri0"),
+                    name="tri0"),
         tri7=issued(lay.tri7, {"y_start": g.y_start, "y_switch": tri.y_switch,
-                               "y_end": g.y_end}, name="l0_tri7"),
+                               "y_end": g.y_end}, name="tri7"),
         chan=issued(lay.chan, {
             "a": by_channel([tri.vals[c].as_value() for c in range(RASTER_CHANNELS)]),
             # x gradient: da1 dy2 - da2 dy1; y gradient: -(da1 dx2 - da2 dx1);
@@ -544,7 +575,7 @@ def _issue_lanes(stage, cfg, lay, tri, issuer):
             # v2's offsets from v0 on the lane's own axis
             "base": Mux(axis, g.y_start - g.y0, -g.x0),
             "d1": Mux(axis, g.dy1, g.dx1), "d2": Mux(axis, g.dy2, g.dx2),
-        }, name="l0_chan"))
+        }, name="chan"))
 
 
 # -- the lane steps ------------------------------------------------------------
@@ -554,21 +585,19 @@ def _lane_first(stage, cfg, lay, lanes):
     and the comparisons that find its smallest and largest vertex."""
     e, c = lanes.op, lanes.chan
     a0, a1, a2 = c.a[0], c.a[1], c.a[2]
-    return SimpleNamespace(
-        op=_bundle(stage, lay.op1, {
-            "half": (e.dx - e.dy - 1) >> 1, "dx": e.dx, "dy": e.dy,
-            "xt": e.xt, "vis": e.vis, "even": ~(e.dx - e.dy)[0], "jump": e.jump,
-        }, name="l1_op"),
-        mprod=stage.product(e.skip, e.dx, name="l1_mprod"),
-        tri0=_carry(stage, lanes.tri0, 1, name="l1_tri0"),
-        tri7=_carry(stage, lanes.tri7, 1, name="l1_tri7"),
-        area_n=stage.reg(e.area_n, name="l1_arean"),
-        chan=_bundle(stage, lay.chan1, {
-            "a": c.a, "lt01": a0 < a1, "lt02": a0 < a2, "lt12": a1 < a2,
-            "da1": a1 - a0, "da2": a2 - a0, "u": c.u, "v": c.v,
-            "axis": c.axis, "flip": c.flip, **{k: c[k] for k in ANCHOR_FIELDS},
-        }, name="l1_chan"),
-        lane=_carry(stage, lanes.lane, 1, name="l1_lane", control=True))
+    with stage.step("half"):
+        return SimpleNamespace(
+            op=_bundle(stage, lay.op1, {
+                "half": (e.dx - e.dy - 1) >> 1, "dx": e.dx, "dy": e.dy,
+                "xt": e.xt, "vis": e.vis, "even": ~(e.dx - e.dy)[0], "jump": e.jump,
+            }, name="op"),
+            mprod=stage.product(e.skip, e.dx, name="mprod"),
+            chan=_bundle(stage, lay.chan1, {
+                "a": c.a, "lt01": a0 < a1, "lt02": a0 < a2, "lt12": a1 < a2,
+                "da1": a1 - a0, "da2": a2 - a0, "u": c.u, "v": c.v,
+                "axis": c.axis, "flip": c.flip, **{k: c[k] for k in ANCHOR_FIELDS},
+            }, name="chan"),
+            lanes=lanes)
 
 
 def _divider_operands(stage, cfg, lay, first):
@@ -581,36 +610,40 @@ def _divider_operands(stage, cfg, lay, first):
     its place. The numerator's products. Step 3: about 2^23 / area_n (lane
     0, the reciprocal, ``cfg.recip_dividend``), |dx| / dy or |m| / dy
     (lanes 1..6); the numerator."""
-    m, div = stage.m, cfg.divider
-    side = Signal(lay.side, name="l2_side", reset_less=True)
-    with m.If(stage.advance):
-        with m.Switch(first.lane.lane):
-            with m.Case(0):
-                m.d.sync += side.tri0.eq(first.tri0)
-            with m.Case(RASTER_LANES - 1):
-                m.d.sync += side.tri7.eq(first.tri7)
-            with m.Default():
-                o = first.op
-                m.d.sync += [side.edge.num.eq(Mux(o.jump, Mux(o.vis, first.mprod + o.half, 0),
-                                                  o.dx)),
-                             side.edge.dy.eq(o.dy), side.edge.xt.eq(o.xt),
-                             side.edge.vis.eq(o.vis), side.edge.even.eq(o.even)]
-    area_n = stage.reg(first.area_n, name="l2_arean")
-    pa = stage.product(first.chan.da1, first.chan.u, name="l2_pa")
-    pb = stage.product(first.chan.da2, first.chan.v, name="l2_pb")
-    flip = stage.reg(first.chan.flip, name="l2_flip")
-    lane = _carry(stage, first.lane, 1, name="l2_lane", control=True)
-
-    num = side.edge.num
-    return SimpleNamespace(
-        side=side, lane=lane,
-        div_a=stage.reg(Mux(lane.lane == 0, cfg.recip_dividend,
-                            Mux(num < 0, -num, num)[:div.a_width]),
-                        name="l3_diva", shape=unsigned(div.a_width)),
-        div_b=stage.reg(Mux(lane.lane == 0, area_n, side.edge.dy), name="l3_divb",
-                        shape=unsigned(div.b_width)),
-        numer=stage.reg(Mux(flip, pb - pa, pa - pb), name="l3_numer",
-                        shape=signed(cfg.numer_width)))
+    m, div, issued = stage.m, cfg.divider, first.lanes
+    lane = issued.lane
+    with stage.step("dividend"):
+        side = Signal(lay.side, name=stage.full_name("side"), reset_less=True)
+        tri0, tri7, number = stage[issued.tri0], stage[issued.tri7], stage.at(
+            lane, name="lane", control=True).lane
+        with m.If(stage.advance):
+            with m.Switch(number):
+                with m.Case(0):
+                    m.d.sync += side.tri0.eq(tri0)
+                with m.Case(RASTER_LANES - 1):
+                    m.d.sync += side.tri7.eq(tri7)
+                with m.Default():
+                    o = first.op
+                    m.d.sync += [side.edge.num.eq(Mux(o.jump, Mux(o.vis, first.mprod + o.half,
+                                                                  0), o.dx)),
+                                 side.edge.dy.eq(o.dy), side.edge.xt.eq(o.xt),
+                                 side.edge.vis.eq(o.vis), side.edge.even.eq(o.even)]
+        stage.made(side, tri0, tri7, number, first.op, first.mprod)
+        pa = stage.product(first.chan.da1, first.chan.u, name="pa")
+        pb = stage.product(first.chan.da2, first.chan.v, name="pb")
+    with stage.step("operands"):
+        num, first_lane = side.edge.num, stage.at(lane, name="lane", control=True).lane == 0
+        return SimpleNamespace(
+            side=side, lane=lane,
+            div_a=stage.reg(Mux(first_lane, cfg.recip_dividend,
+                                Mux(num < 0, -num, num)[:div.a_width]),
+                            name="diva", shape=unsigned(div.a_width)),
+            div_b=stage.reg(Mux(first_lane, stage.at(issued.op.area_n, name="arean"),
+                                side.edge.dy),
+                            name="divb", shape=unsigned(div.b_width)),
+            numer=stage.reg(Mux(stage.at(first.chan.flip, name="flip"), pb - pa, pa - pb),
+                            name="numer",
+                            shape=signed(cfg.numer_width)))
 
 
 def _channel_ends(stage, cfg, lay, first):
@@ -623,100 +656,102 @@ def _channel_ends(stage, cfg, lay, first):
     lts = (c.lt01, c.lt02, c.lt12)
     smallest, largest = extremes(*lts, [c.a[k] for k in range(3)])
     d_low, d_high = extremes(*lts, [0, c.d1, c.d2])
-    return _bundle(stage, lay.keep, {
-        "asum": smallest + largest, "ext": Mux(c.axis, largest, smallest), "axis": c.axis,
-        "factor": anchor_factor(c.base, d_low, d_high, cfg.start_factor_width),
-    }, name="l2_keep")
+    with stage.step("ends", at=stage.step_of(c) + 1):
+        return _bundle(stage, lay.keep, {
+            "asum": smallest + largest, "ext": Mux(c.axis, largest, smallest), "axis": c.axis,
+            "factor": anchor_factor(c.base, d_low, d_high, cfg.start_factor_width),
+        }, name="keep")
 
 
-def _after_divider(stage, ops, keep):
-    """Each lane's number, side fields and kept channel values at the
-    divider's output step S (``[0]``) and the steps after it (``[n]`` at S
-    + n, for the n that read them)."""
-    dl = DIVIDER_LATENCY
-    at = {0: SimpleNamespace(lane=_carry(stage, ops.lane, dl + 1, name="l_lane", control=True),
-                             side=_carry(stage, ops.side, dl + 1, name="l_side"),
-                             keep=_carry(stage, keep, dl + 1, name="l_keep"))}
-    for n, (prev, step) in {1: (0, 1), 2: (1, 1), 3: (2, 1), 4: (3, 1), 7: (4, 3)}.items():
-        p = at[prev]
-        lane, side, kept = _carry_lane(stage, p.lane, p.side, p.keep, step, step=f"s{n}")
-        at[n] = SimpleNamespace(lane=lane, side=side, keep=kept)
-    return at
-
-
-def _edge_result(stage, cfg, quot, after):
-    """Steps S + 1 to S + 5: the divider's quotient rounded to an integer,
-    signed, corrected to the exact floor with its remainder (the
-    correction's product, the remainder, the correction), then the edge's
-    step (lanes 1..3) or start (lanes 4..6)."""
-    m = stage.m
+def _edge_result(stage, cfg, quot, ops):
+    """The edge lanes' steps after the divider's (S): the quotient
+    rounded to an integer, signed, corrected to the exact floor with its
+    remainder (the correction's product, the remainder, the correction),
+    then the edge's step (lanes 1..3) or start (lanes 4..6) at S + 5."""
+    m, side = stage.m, ops.side
     qf = cfg.RECIP_QUOT_FRAC
-    rounded = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
-    approx = stage.reg(Mux(after[0].side.edge.num < 0, -rounded, rounded), name="s1_approx",
-                       shape=signed(EDGE_X.width))
-    qprod = stage.product(approx, after[1].side.edge.dy, name="s2_qprod")
-    approx = stage.reg(approx, name="s2_approx")
-    rem = stage.reg(after[2].side.edge.num - qprod, name="s3_rem",
-                    shape=signed(EDGE_X.width + 1))
-    approx = stage.reg(approx, name="s3_approx")
-    qq, rr = _fix(approx, rem, after[3].side.edge.dy)
-    quot = stage.reg(qq, name="s4_quot", shape=signed(EDGE_X.width))
-    rem = stage.reg(rr, name="s4_rem", shape=unsigned(SCREEN.width))
+    with stage.scope("edge", start=quot):
+        with stage.step("round"):
+            rounded = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
+            approx = stage.reg(Mux(stage[side].edge.num < 0, -rounded, rounded), name="approx",
+                               shape=signed(EDGE_X.width))
+        with stage.step("product"):
+            qprod = stage.product(approx, stage[side].edge.dy, name="qprod")
+            approx = stage.reg(approx, name="approx")
+        with stage.step("remainder"):
+            rem = stage.reg(stage[side].edge.num - qprod, name="rem",
+                            shape=signed(EDGE_X.width + 1))
+            approx = stage.reg(approx, name="approx")
+        with stage.step("correct"):
+            qq, rr = _fix(approx, rem, stage[side].edge.dy)
+            quot = stage.reg(qq, name="quot", shape=signed(EDGE_X.width))
+            rem = stage.reg(rr, name="rem", shape=unsigned(SCREEN.width))
+        with stage.step("result"):
+            ed = stage[side].edge
+            number = stage.at(ops.lane, name="lane", control=True).lane
+            result = Signal(EdgeResult, name=stage.full_name("edge"), reset_less=True)
+            with m.If(stage.advance):
+                with m.If(~ed.vis):
+                    m.d.sync += result.eq(0)
+                with m.Elif(number >= 4):
+                    m.d.sync += [result.start.x.eq(ed.xt + quot + 1),
+                                 result.start.err.eq(((ed.dy - rem) << 1) - 1 - ed.even)]
+                with m.Else():
+                    m.d.sync += [result.step.step.eq(quot), result.step.inc.eq(rem << 1),
+                                 result.step.den.eq(ed.dy << 1)]
+            return stage.made(result, ed, number, quot, rem)
 
-    ed = after[4].side.edge
-    result = Signal(EdgeResult, name="s5_edge", reset_less=True)
-    with m.If(stage.advance):
-        with m.If(~ed.vis):
-            m.d.sync += result.eq(0)
-        with m.Elif(after[4].lane.lane >= 4):
-            m.d.sync += [result.start.x.eq(ed.xt + quot + 1),
-                         result.start.err.eq(((ed.dy - rem) << 1) - 1 - ed.even)]
-        with m.Else():
-            m.d.sync += [result.step.step.eq(quot), result.step.inc.eq(rem << 1),
-                         result.step.den.eq(ed.dy << 1)]
-    return result
 
+def _gradient(stage, cfg, quot, ops):
+    """The channel lanes' steps after the divider's (S): the gradient,
+    modulo 2^(K + 1), at S + 4: the numerator times lane 0's reciprocal, in
+    two halves of the numerator (two 18 x 18 multipliers), rounded and
+    shifted.
 
-def _gradient(stage, cfg, quot, numer, after):
-    """Steps S + 1 to S + 4: the channel's gradient, modulo 2^(K + 1): the
-    numerator times lane 0's reciprocal, caught at S + 1 for the lanes
-    behind it (a quotient of 2^18 or more is halved, with one more shift),
-    in two halves of the numerator (two 18 x 18 multipliers), rounded and
-    shifted."""
+    The reciprocal and its shift are caught from lane 0 at S + 1 and held
+    for the lanes behind it: registers loaded under a lane's condition, not
+    on the steps (a quotient of 2^18 or more is halved, with one more
+    shift)."""
     m = stage.m
-    recip = Signal(cfg.RECIP_WIDTH, name="s1_recip", reset_less=True)
-    gshift = Signal(range(cfg.grad_shift_min, cfg.grad_shift_max + 1), name="s1_gshift",
+    recip = Signal(cfg.RECIP_WIDTH, name="grad_recip", reset_less=True)
+    gshift = Signal(range(cfg.grad_shift_min, cfg.grad_shift_max + 1), name="grad_gshift",
                     reset_less=True)
     over = quot[cfg.RECIP_WIDTH]
-    lane = after[0].lane
-    with m.If(stage.advance & lane.valid & (lane.lane == 0)):
-        m.d.sync += [
-            recip.eq(Mux(over, quot[1:cfg.RECIP_WIDTH + 1], quot[:cfg.RECIP_WIDTH])),
-            gshift.eq(cfg.grad_shift_base + after[0].side.tri0.ashift - over),
-        ]
-    numer = stage.reg(stage.delay(numer, DIVIDER_LATENCY, name="l_numer"), name="s1_numer")
-
-    split = (cfg.numer_width + 1) // 2
-    plo = stage.product(numer[:split], recip, name="s2_plo")
-    phi = stage.product(numer[split:].as_signed(), recip, name="s2_phi")
-    gshift_s2 = stage.reg(gshift, name="s2_gshift")
-    # the rounding constant of the shift, decoded a step early: after
-    # gshift's decoder, the 3-input sum of S + 3 was a critical path
-    half = stage.reg(Const(1) << (gshift - 1)[:unsigned_width(cfg.grad_shift_max)],
-                     name="s2_half")
-
-    rounded = stage.reg((phi << split) + plo + half, name="s3_round")
-    gshift_s3 = stage.reg(gshift_s2, name="s3_gshift")
-    return stage.reg((rounded >> gshift_s3)[:cfg.interp.width + 1], name="s4_grad")
+    with stage.scope("grad", start=quot):
+        lane = stage.at(ops.lane, name="lane", control=True)
+        with m.If(stage.advance & lane.valid & (lane.lane == 0)):
+            m.d.sync += [
+                recip.eq(Mux(over, quot[1:cfg.RECIP_WIDTH + 1], quot[:cfg.RECIP_WIDTH])),
+                gshift.eq(cfg.grad_shift_base + stage[ops.side].tri0.ashift - over),
+            ]
+        with stage.step("numer"):
+            numer = stage.reg(stage[ops.numer], name="numer")
+        with stage.step("product"):
+            split = (cfg.numer_width + 1) // 2
+            plo = stage.product(numer[:split], recip, name="plo")
+            phi = stage.product(numer[split:].as_signed(), recip, name="phi")
+            shift = stage.reg(gshift, name="gshift")
+            # the rounding constant of the shift, decoded a step early:
+            # after gshift's decoder, the 3-input sum of the next step was
+            # a critical path
+            half = stage.reg(Const(1) << (gshift - 1)[:unsigned_width(cfg.grad_shift_max)],
+                             name="half")
+        with stage.step("round"):
+            rounded = stage.reg((phi << split) + plo + half, name="round")
+            shift = stage.reg(shift, name="gshift")
+        with stage.step("shift"):
+            return stage.reg((rounded >> shift)[:cfg.interp.width + 1], name="grad")
 
 
 def _start_value(stage, cfg, grad, keep):
-    """Steps S + 5 to S + 7: the lane's share of twice the start value,
-    modulo 2^(K + 1): x lanes (a_lo + a_hi) << frac + fx Gx; y lanes fy Gy
-    (their sum, halved, is the value at column 0 of the first visible row,
-    see :func:`hshade.model.setup.start_value`)."""
-    base = Mux(keep.axis, 0, keep.asum << cfg.attr_frac)
-    return start_share(stage, keep.factor, grad, base, cfg.interp.width + 1)
+    """The lane's share of twice the start value, modulo 2^(K + 1), three
+    steps after its gradient's: x lanes (a_lo + a_hi) << frac + fx Gx; y
+    lanes fy Gy (their sum, halved, is the value at column 0 of the first
+    visible row, see :func:`hshade.model.setup.start_value`)."""
+    with stage.scope("start", start=grad):
+        keep = stage[keep]
+        base = Mux(keep.axis, 0, keep.asum << cfg.attr_frac)
+        return start_share(stage, keep.factor, grad, base, cfg.interp.width + 1)
 
 
 # -- the record --------------------------------------------------------------
@@ -766,10 +801,9 @@ def _gather(m, cfg, rec_out, l_adv, lanes, ready_next, probes):
         m.d.sync += rec_out.valid.eq(0)
 
 
-def _busy(m, tri_in, rec_out, tri):
-    """Triangles in flight: taken, and not yet dropped (an empty one leaves
-    the last triangle step at once) or delivered."""
-    depth = TRIANGLE_STAGES + LANE_STAGES // RASTER_LANES + 3
+def _busy(m, tri_in, rec_out, tri, depth):
+    """Triangles in flight (at most ``depth``): taken, and not yet dropped
+    (an empty one leaves the last triangle step at once) or delivered."""
     inflight = Signal(range(depth + 1), name="inflight")
     came = tri_in.valid & tri_in.ready
     dropped = tri.valid & tri.empty

@@ -73,6 +73,24 @@ def test_public_latency_constants_are_the_builder_s():
         log2.NO_SUCH_LATENCY
 
 
+@pytest.mark.parametrize("params", [{}, {"width": 17, "height": 9}, {"tag_width": 12},
+                                    {"attr_frac": 10}, {"width": 1024, "height": 1024}])
+def test_setup_stages_are_the_builder_s(params):
+    """The set-up's two stages, measured: the triangle steps and the lane
+    steps (three before the divider, seven after it), the same for every
+    configuration; SETUP_LATENCY is their sum with the issue and the
+    record register."""
+    from hshade.hdl import divider, setup
+    assert setup.setup_stages(RasterConfig(**params)) == (7, 3 + divider.DIVIDER_LATENCY + 7)
+    assert (setup.TRIANGLE_STAGES, setup.LANE_STAGES, setup.SETUP_LATENCY) == (7, 25, 41)
+    from amaranth.hdl import Fragment
+    dut = setup.TriangleSetup(**params)
+    assert dut.latency == setup.SETUP_LATENCY
+    Fragment.get(dut, None)
+    with pytest.raises(AttributeError):
+        setup.NO_SUCH_LATENCY
+
+
 def test_every_divider_has_the_default_latency():
     """DIVIDER_LATENCY is the default divider's; the set-up embeds another."""
     from hshade.hdl.divider import DIVIDER_LATENCY
