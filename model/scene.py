@@ -10,6 +10,7 @@ field and the value.
 import json
 import math
 import os
+import reprlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,7 +20,10 @@ from .host import Camera, Geometry, cull_back_faces, project
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "get_scene", "auto_threshold", "MAX_VIEWPORT"]
+           "get_scene", "auto_threshold", "check_size", "MIN_SIZE", "MAX_VIEWPORT"]
+
+#: The smallest viewport a scene is built for.
+MIN_SIZE = 16
 
 
 class SceneError(ValueError):
@@ -161,8 +165,8 @@ BUILTIN_SCENES = {
 def check_size(size):
     if isinstance(size, bool) or not isinstance(size, int):
         raise SceneError(f"size must be an integer, not {size!r}")
-    if not 16 <= size <= MAX_VIEWPORT:
-        raise SceneError(f"size {size} is outside 16..{MAX_VIEWPORT}, the viewport the "
+    if not MIN_SIZE <= size <= MAX_VIEWPORT:
+        raise SceneError(f"size {size} is outside {MIN_SIZE}..{MAX_VIEWPORT}, the viewport the "
                          f"hardware can address")
     return size
 
@@ -186,16 +190,42 @@ _PRIMITIVES = {
 }
 
 
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+
+
+def _shown(value):
+    """``value`` for a one-line message: shortened (a scene file can hold a
+    long string or a deeply nested list) and with no line breaks."""
+    return _REPR.repr(value)
+
+
+def _name(text):
+    """A key, path or message as it reads, unless it holds characters (a
+    line break) that would not print on one line or is too long to read."""
+    if isinstance(text, str) and text.isprintable() and len(text) <= 80:
+        return text
+    return _shown(text)
+
+
+def _is_number(value):
+    return not isinstance(value, bool) and isinstance(value, (int, float))
+
+
 class _Fields:
     """Reads one table of a scene file, naming ``file: table.key`` in errors."""
     def __init__(self, path, table, data):
         self.path, self.table = path, table
         if not isinstance(data, dict):
-            self.fail(None, f"must be a table, not {data!r}")
+            self.fail(None, f"must be a table, not {_shown(data)}")
         self.data = data
 
     def fail(self, key, message):
-        where = f"{self.table}.{key}" if key and self.table else (key or self.table)
+        if key is None:
+            where = self.table or "the top level"
+        else:
+            name = _name(key) if key != "" else "''"
+            where = f"{self.table}.{name}" if self.table else name
         raise SceneError(f"{self.path}: {where} {message}")
 
     def known(self, keys):
@@ -205,25 +235,69 @@ class _Fields:
 
     def number(self, key, default, lo, hi):
         value = self.data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
-            self.fail(key, f"must be a number from {lo} to {hi}, not {value!r}")
+        # (a NaN fails the comparison too: JSON's reader accepts NaN and Infinity)
+        if not _is_number(value) or not lo <= value <= hi:
+            self.fail(key, f"must be a number from {lo} to {hi}, not {_shown(value)}")
         return float(value)
 
     def integer(self, key, default, lo, hi):
         value = self.data.get(key, default)
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-            self.fail(key, f"must be an integer from {lo} to {hi}, not {value!r}")
+            self.fail(key, f"must be an integer from {lo} to {hi}, not {_shown(value)}")
         return value
 
-    def vector(self, key, default, lo, hi, nonzero=False):
+    def vector(self, key, default, lo, hi):
         value = self.data.get(key, default)
         if (not isinstance(value, (list, tuple)) or len(value) != 3
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi
-                       for v in value)):
-            self.fail(key, f"must be three numbers from {lo} to {hi}, not {value!r}")
-        if nonzero and not any(value):
-            self.fail(key, "must not be the zero vector")
+                or any(not _is_number(v) or not lo <= v <= hi for v in value)):
+            self.fail(key, f"must be three numbers from {lo} to {hi}, not {_shown(value)}")
         return tuple(float(v) for v in value)
+
+    def direction(self, key, default, toward):
+        """A direction to normalize, as :class:`Lighting` will: its length
+        must be a positive float64 (``[1e-200, 1e-200, 0]`` is not zero,
+        but its squared length underflows to 0), and ``toward`` plus it
+        normalized must be too (the half vector of L and V)."""
+        value = self.vector(key, default, -1e6, 1e6)
+        if not any(value):
+            self.fail(key, "must not be the zero vector")
+        norm = np.linalg.norm(value)
+        if not (math.isfinite(norm) and norm > 0):
+            self.fail(key, f"is too short to normalize in float64: {_shown(list(value))}")
+        if not np.linalg.norm(np.asarray(value) / norm + np.asarray(toward)) > 0:
+            self.fail(key, f"must not point straight away from the viewer (who is towards "
+                           f"{_shown(list(toward))}): the half vector L + V would be zero; "
+                           f"not {_shown(list(value))}")
+        return value
+
+
+#: The largest mesh coordinate accepted: beyond any model's units, and far
+#: from where float64 squares (the projection's radius) overflow.
+MAX_COORDINATE = 1e12
+#: The smallest extent (the bounding box's longest side) a mesh may have,
+#: relative to max(1, its largest coordinate): so that its size and shape
+#: survive the float64 arithmetic of the projection (1e-9 keeps seven of
+#: the sixteen digits).
+MIN_EXTENT = 1e-9
+
+
+def _mesh_problem(mesh):
+    """Why ``mesh`` cannot be projected, or None: coordinates that are not
+    finite or absurdly large, or a mesh with no extent to scale to the
+    viewport."""
+    vertices = np.asarray(mesh.vertices, dtype=np.float64)
+    if not np.all(np.isfinite(vertices)):
+        return "has a vertex coordinate that is not a finite number"
+    largest = float(np.abs(vertices).max())
+    if largest > MAX_COORDINATE:
+        return f"has a coordinate of {largest:g}; at most {MAX_COORDINATE:g} is accepted"
+    extent = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
+    if extent == 0:
+        return "has all its vertices at one point"
+    if extent < MIN_EXTENT * max(1.0, largest):
+        return (f"is too small for its distance from the origin: it spans {extent:g} "
+                f"at coordinates up to {largest:g}")
+    return None
 
 
 def _read_file(path):
@@ -240,9 +314,72 @@ def _read_file(path):
             import tomllib
             return tomllib.loads(raw.decode())
     except (ValueError, UnicodeDecodeError) as exc:
-        first = str(exc).splitlines()[0]
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
         raise SceneError(f"{path}: not valid {ext[1:].upper()}: {first}") from None
+    except RecursionError:
+        # both readers recurse once per level of nesting
+        raise SceneError(f"{path}: nested too deeply to read") from None
     raise SceneError(f"{path}: a scene file must end in .json or .toml")
+
+
+def _mesh_file(top, path):
+    """The mesh that the ``mesh`` field names, read and checked."""
+    import trimesh
+    mesh_path = top.data["mesh"]
+    if not isinstance(mesh_path, str):
+        top.fail("mesh", f"must be a path, not {_shown(mesh_path)}")
+    full = os.path.join(os.path.dirname(os.path.abspath(path)), mesh_path)
+    if not os.path.isfile(full):
+        top.fail("mesh", f"file not found: {_name(mesh_path)}")
+    try:
+        # trimesh's own arithmetic on a bad file may overflow: what it
+        # returns is checked below, so its floating-point faults are not ours
+        with np.errstate(all="ignore"):
+            mesh = trimesh.load(full, force="mesh")
+    except Exception as exc:       # trimesh raises many kinds on a bad file
+        reason = (str(exc).splitlines() or [""])[0]
+        top.fail("mesh", f"cannot be read as a mesh ({type(exc).__name__}: {_name(reason)})")
+    if not hasattr(mesh, "faces") or len(mesh.faces) == 0:
+        top.fail("mesh", f"has no triangles: {_name(mesh_path)}")
+    problem = _mesh_problem(mesh)
+    if problem:
+        top.fail("mesh", f"{_name(mesh_path)} {problem}")
+    return mesh
+
+
+def _primitive(top):
+    import trimesh
+    name = top.data["primitive"]
+    if not isinstance(name, str) or name not in _PRIMITIVES:
+        top.fail("primitive", f"must be one of {', '.join(_PRIMITIVES)}, not {_shown(name)}")
+    return _PRIMITIVES[name](trimesh)
+
+
+def _camera(path, data):
+    cam = _Fields(path, "camera", data)
+    cam.known(["azimuth", "elevation", "fill"])
+    return Camera(azimuth=cam.number("azimuth", 30.0, -360, 360),
+                  elevation=cam.number("elevation", 20.0, -90, 90),
+                  fill=cam.number("fill", 0.9, 0.05, 4.0))
+
+
+def _lighting(path, light, material):
+    lit = _Fields(path, "light", light)
+    lit.known(["direction", "color", "ambient"])
+    mat = _Fields(path, "material", material)
+    mat.known(["ambient", "diffuse", "specular", "shininess", "threshold"])
+    color = np.array(lit.vector("color", (1.0, 1.0, 1.0), 0.0, 1.0))
+    ambient_light = np.array(lit.vector("ambient", (0.1, 0.1, 0.1), 0.0, 1.0))
+    threshold = mat.data.get("threshold")
+    if threshold is not None:
+        threshold = mat.number("threshold", None, 0.0, 1.0)
+    return Lighting(
+        light=lit.direction("direction", Lighting.light, Lighting.viewer),
+        ambient=tuple(ambient_light * mat.vector("ambient", (0.8, 0.6, 0.5), 0.0, 1.0)),
+        diffuse=tuple(color * mat.vector("diffuse", (0.7, 0.45, 0.3), 0.0, 1.0)),
+        specular=tuple(color * mat.vector("specular", (0.6, 0.6, 0.6), 0.0, 1.0)),
+        shininess=mat.integer("shininess", 32, 1, 128),
+        threshold=threshold)
 
 
 def load_scene(path, size=None):
@@ -252,61 +389,24 @@ def load_scene(path, size=None):
     ``primitive`` (sphere, torus, cube, cylinder, capsule); ``size``;
     ``[camera]`` azimuth, elevation, fill; ``[light]`` direction, color,
     ambient; ``[material]`` ambient, diffuse, specular (ka, kd, ks), shininess,
-    threshold.
+    threshold. ``size``, if given, replaces the file's (which is checked
+    all the same, so that a file is good or bad whatever the caller asks).
     """
-    import trimesh
     top = _Fields(path, "", _read_file(path))
     top.known(["mesh", "primitive", "size", "camera", "light", "material"])
     if ("mesh" in top.data) == ("primitive" in top.data):
         top.fail("mesh", "or primitive: give exactly one")
-    if "mesh" in top.data:
-        mesh_path = top.data["mesh"]
-        if not isinstance(mesh_path, str):
-            top.fail("mesh", f"must be a path, not {mesh_path!r}")
-        full = os.path.join(os.path.dirname(os.path.abspath(path)), mesh_path)
-        if not os.path.isfile(full):
-            top.fail("mesh", f"file not found: {mesh_path}")
-        try:
-            mesh = trimesh.load(full, force="mesh")
-        except Exception as exc:       # trimesh raises many kinds on a bad file
-            top.fail("mesh", f"cannot be read as a mesh ({type(exc).__name__}: {exc})")
-        if not hasattr(mesh, "faces") or len(mesh.faces) == 0:
-            top.fail("mesh", f"has no triangles: {mesh_path}")
-    else:
-        name = top.data["primitive"]
-        if name not in _PRIMITIVES:
-            top.fail("primitive", f"must be one of {', '.join(_PRIMITIVES)}, not {name!r}")
-        mesh = _PRIMITIVES[name](trimesh)
-    if size is None:
-        size = top.integer("size", 64, 16, MAX_VIEWPORT)
-    size = check_size(size)
-    cam = _Fields(path, "camera", top.data.get("camera", {}))
-    cam.known(["azimuth", "elevation", "fill"])
-    camera = Camera(azimuth=cam.number("azimuth", 30.0, -360, 360),
-                    elevation=cam.number("elevation", 20.0, -90, 90),
-                    fill=cam.number("fill", 0.9, 0.05, 4.0))
-    lit = _Fields(path, "light", top.data.get("light", {}))
-    lit.known(["direction", "color", "ambient"])
-    mat = _Fields(path, "material", top.data.get("material", {}))
-    mat.known(["ambient", "diffuse", "specular", "shininess", "threshold"])
-    color = np.array(lit.vector("color", (1.0, 1.0, 1.0), 0.0, 1.0))
-    ambient_light = np.array(lit.vector("ambient", (0.1, 0.1, 0.1), 0.0, 1.0))
-    threshold = mat.data.get("threshold")
-    if threshold is not None:
-        threshold = mat.number("threshold", None, 0.0, 1.0)
-    lighting = Lighting(
-        light=lit.vector("direction", Lighting.light, -1e6, 1e6, nonzero=True),
-        ambient=tuple(ambient_light * mat.vector("ambient", (0.8, 0.6, 0.5), 0.0, 1.0)),
-        diffuse=tuple(color * mat.vector("diffuse", (0.7, 0.45, 0.3), 0.0, 1.0)),
-        specular=tuple(color * mat.vector("specular", (0.6, 0.6, 0.6), 0.0, 1.0)),
-        shininess=mat.integer("shininess", 32, 1, 128),
-        threshold=threshold)
+    file_size = top.integer("size", 64, MIN_SIZE, MAX_VIEWPORT)
+    size = check_size(file_size if size is None else size)
+    camera = _camera(path, top.data.get("camera", {}))
+    lighting = _lighting(path, top.data.get("light", {}), top.data.get("material", {}))
+    mesh = _mesh_file(top, path) if "mesh" in top.data else _primitive(top)
     name = os.path.splitext(os.path.basename(path))[0]
     return _mesh_scene(name, mesh, size, lighting, camera)
 
 
 def get_scene(spec, size=None):
     """A built-in scene by name, or a scene file by path."""
-    if spec.endswith((".json", ".toml")) or os.sep in spec:
+    if spec.lower().endswith((".json", ".toml")) or os.sep in spec:
         return load_scene(spec, size)
     return builtin_scene(spec, 64 if size is None else size)

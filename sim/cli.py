@@ -1,21 +1,105 @@
 """The ``hshade`` command line.
 
-Every error a user can cause (a bad parameter, an unknown unit, a file that
-cannot be written) ends with one line on stderr and exit code 2.
+Every error a user can cause (a bad flag value, parameter, scene file or
+output path) ends with one line on stderr, naming the flag or file and the
+value, and exit code 2, found before any work is done or any output
+written. Anything else is a bug: its traceback and exit code 1.
 """
 
 import argparse
 import json
+import math
 import os
 import re
 import sys
 
+import numpy as np
 
-__all__ = ["main"]
+from ..model.scene import MAX_VIEWPORT, MIN_SIZE, SceneError
+from .units import ParameterError
+
+
+__all__ = ["main", "UsageError", "USER_ERRORS"]
 
 
 class UsageError(Exception):
     """A problem with what the user asked for: one line, exit code 2."""
+
+
+#: The errors a user can cause. Only these are reported as one line: a
+#: ``ValueError`` or ``TypeError`` from anywhere else is a bug.
+USER_ERRORS = (UsageError, SceneError, ParameterError)
+
+#: The highest clock ``--freq`` and ``--clock`` take, in MHz: beyond any
+#: FPGA these designs are placed on.
+MAX_MHZ = 1000.0
+#: The largest ``--scale``: a 1024-pixel frame makes an 8192-pixel PNG.
+MAX_SCALE = 8
+#: The most ``--runs`` of ``bench``: each is a full simulation per engine.
+MAX_RUNS = 100
+#: nextpnr reads its ``--seed`` as a C ``int``.
+MAX_SEED = 2 ** 31 - 1
+
+#: The reserved words of Verilog-2005 (IEEE 1364-2005, Annex B).
+VERILOG_KEYWORDS = frozenset("""
+    always and assign automatic begin buf bufif0 bufif1 case casex casez cell cmos config
+    deassign default defparam design disable edge else end endcase endconfig endfunction
+    endgenerate endmodule endprimitive endspecify endtable endtask event for force forever
+    fork function generate genvar highz0 highz1 if ifnone incdir include initial inout input
+    instance integer join large liblist library localparam macromodule medium module nand
+    negedge nmos nor noshowcancelled not notif0 notif1 or output parameter pmos posedge
+    primitive pull0 pull1 pulldown pullup pulsestyle_ondetect pulsestyle_onevent rcmos real
+    realtime reg release repeat rnmos rpmos rtran rtranif0 rtranif1 scalared showcancelled
+    signed small specify specparam strong0 strong1 supply0 supply1 table task time tran
+    tranif0 tranif1 tri tri0 tri1 triand trior trireg unsigned use uwire vectored wait wand
+    weak0 weak1 while wire wor xnor xor
+""".split())
+
+
+def _is_identifier(name):
+    """A plain Verilog identifier (Yosys would write anything else as an
+    escaped one, which every tool downstream must then quote)."""
+    return (re.fullmatch(r"[A-Za-z_][A-Za-z0-9_$]*", name) is not None
+            and name not in VERILOG_KEYWORDS)
+
+
+# -- checks, each made before the command does any work ----------------------
+
+def _check_size(size):
+    """``--size``, when given: a viewport the hardware can address."""
+    if size is not None and not MIN_SIZE <= size <= MAX_VIEWPORT:
+        raise UsageError(f"--size {size} is outside {MIN_SIZE}..{MAX_VIEWPORT}, the viewport "
+                         f"the hardware can address")
+
+
+def _check_int(flag, value, lo, hi):
+    if not lo <= value <= hi:
+        raise UsageError(f"{flag} must be from {lo} to {hi}, not {value}")
+
+
+def _check_mhz(flag, value):
+    """A clock in MHz: finite and positive (``float()`` reads "nan", "inf"
+    and "1e309" too)."""
+    if not (math.isfinite(value) and 0 < value <= MAX_MHZ):
+        raise UsageError(f"{flag} must be more than 0 and at most {MAX_MHZ:g} MHz, "
+                         f"not {value:g}")
+
+
+def _check_output(flag, path):
+    """An output file: refused at once if it could never be written (its
+    folder missing, or the path a folder), not after the work that makes
+    it. A failure that only writing finds (a full disk) is caught there."""
+    if path is None:
+        return
+    if not path:
+        raise UsageError(f"{flag} needs a file name, not ''")
+    folder = os.path.dirname(os.path.abspath(path))
+    if os.path.isdir(path) or path.endswith(os.sep):
+        raise UsageError(f"cannot write {path} ({flag}): it is a folder")
+    if not os.path.isdir(folder):
+        raise UsageError(f"cannot write {path} ({flag}): no folder {folder}")
+    if not os.access(folder, os.W_OK):
+        raise UsageError(f"cannot write {path} ({flag}): folder {folder} is not writable")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -27,12 +111,16 @@ def _module_name(path, unit):
     """The output file's stem, so that the module and its file agree (as
     Verilator's DECLFILENAME asks), when the stem is a Verilog identifier."""
     stem = os.path.splitext(os.path.basename(path))[0]
-    return stem if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_$]*", stem) else f"hshade_{unit}"
+    return stem if _is_identifier(stem) else f"hshade_{unit}"
 
 
 def _cmd_generate(args):
     from .units import build_unit, parse_params
     from .verilog import to_verilog
+    if args.name is not None and not _is_identifier(args.name):
+        raise UsageError(f"--name {args.name!r} is not a Verilog identifier (letters, digits, "
+                         f"_ and $, not starting with a digit or $, not a keyword)")
+    _check_output("-o", args.output)
     unit = build_unit(args.unit, parse_params(args.param))
     text = to_verilog(unit, name=args.name or _module_name(args.output, args.unit))
     try:
@@ -108,18 +196,34 @@ def _cmd_accuracy(args):
               f"n = {figures['power']['worst_n']}; {figures['power']['max_abs_err'] * 512:.2f}/512")
 
 
+def _check_synth(args):
+    from .synth import DEVICES
+    _check_mhz("--freq", args.freq)
+    _check_int("--seed", args.seed, 0, MAX_SEED)
+    _check_int("--lut-mul-width", args.lut_mul_width, 0, 64)
+    if not (math.isfinite(args.timeout) and args.timeout >= 0):
+        raise UsageError(f"--timeout must be 0 or more minutes, not {args.timeout:g} "
+                         f"(0: no limit)")
+    has_dsp = DEVICES[args.device][-1]
+    if args.dsp_registers is not None and not has_dsp:
+        raise UsageError(f"--dsp-registers places registers in ECP5's MULT18X18D; "
+                         f"{args.device} has no such block (Yosys infers its DSPs)")
+    if args.keep is not None and (not args.keep or os.path.exists(args.keep)
+                                  and not os.path.isdir(args.keep)):
+        raise UsageError(f"--keep {args.keep!r} must name a folder, not a file")
+
+
 def _cmd_synth(args):
-    from .synth import synthesize, SynthError
+    from .synth import check_tools, synthesize, SynthError
     from .units import build_unit, parse_params
-    if not 0 <= args.lut_mul_width <= 64:
-        raise UsageError(f"--lut-mul-width must be from 0 to 64, not {args.lut_mul_width}")
-    if not args.timeout >= 0:
-        raise UsageError(f"--timeout must be 0 or more minutes, not {args.timeout:g}")
-    unit = build_unit(args.unit, parse_params(args.param))
+    _check_synth(args)
     try:
+        # before the unit is built: one built and not elaborated warns
+        check_tools(args.device)
+        unit = build_unit(args.unit, parse_params(args.param))
         figures = synthesize(unit, device=args.device, freq_mhz=args.freq, seed=args.seed,
                              lut_mul_width=args.lut_mul_width,
-                             dsp_registers=args.dsp_registers, keep=args.keep,
+                             dsp_registers=args.dsp_registers or "input", keep=args.keep,
                              timeout_min=args.timeout or None)
     except SynthError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
@@ -136,14 +240,25 @@ def _cmd_synth(args):
 def _save(path, write):
     try:
         write(path)
-    except (OSError, ValueError, KeyError) as exc:
-        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    except OSError as exc:
+        reason = exc.strerror or str(exc) or type(exc).__name__
         raise UsageError(f"cannot write {path}: {reason}") from None
+
+
+def _check_render(args):
+    _check_size(args.size)
+    _check_int("--scale", args.scale, 1, MAX_SCALE)
+    if args.vcd is not None and args.engine != "rtl":
+        raise UsageError(f"--vcd needs --engine rtl (the Amaranth simulator writes it), "
+                         f"not {args.engine}")
+    _check_output("--vcd", args.vcd)
+    _check_output("-o", args.output)
 
 
 def _cmd_render(args):
     from .images import save_png
     from .render import run_frame
+    _check_render(args)
     frame = run_frame(args.scene, args.mode, args.engine, size=args.size, vcd=args.vcd,
                       progress=True)
     _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
@@ -155,6 +270,8 @@ def _cmd_render(args):
 def _cmd_figure(args):
     from .images import figure
     from .render import run_frame
+    _check_size(args.size)
+    _check_output("-o", args.output)
     panels = []
     for letter, mode in zip("abcd", ("flat", "gouraud", "phong", "htest")):
         frame = run_frame(args.scene, mode, args.engine, size=args.size, progress=True)
@@ -194,17 +311,21 @@ def _format_report(rep):
 
 def _cmd_report(args):
     from .render import report
+    _check_size(args.size)
+    _check_mhz("--clock", args.clock)
     rep = report(args.scene, args.mode, args.engine, size=args.size, clock_mhz=args.clock,
                  progress=not args.json)
     if args.json:
-        print(json.dumps(rep, indent=2))
+        print(json.dumps(rep, indent=2, allow_nan=False))
     else:
         print(_format_report(rep))
 
 
 def _cmd_bench(args):
     from .bench import bench_sim
-    fig = bench_sim(args.scene, args.mode, args.size or 64, runs=args.runs)
+    _check_size(args.size)
+    _check_int("--runs", args.runs, 1, MAX_RUNS)
+    fig = bench_sim(args.scene, args.mode, args.size, runs=args.runs)
     if args.json:
         print(json.dumps(fig, indent=2))
         return
@@ -218,7 +339,9 @@ def _cmd_bench(args):
 
 def _cmd_quality(args):
     from ..model.quality import quality_report, plot_sweeps
-    rep = quality_report(size=args.size or 64)
+    _check_size(args.size)
+    _check_output("--plot", args.plot)
+    rep = quality_report(size=args.size)
     if args.plot:
         _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p))
     if args.json:
@@ -243,7 +366,8 @@ def _cmd_quality(args):
 def _scene_args(p, engines):
     p.add_argument("--scene", required=True,
                    help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
-    p.add_argument("--size", type=int, help="viewport N x N (default 64, at most 1024)")
+    p.add_argument("--size", type=int, help=f"viewport N x N ({MIN_SIZE} to {MAX_VIEWPORT}; "
+                                            f"default: the scene file's, or 64)")
     p.add_argument("--engine", default=engines[0], choices=engines)
 
 
@@ -268,12 +392,13 @@ def build_parser():
     syn.add_argument("--device", default="ecp5-25k", choices=["ecp5-25k", "ecp5-45k",
                                                               "ice40-up5k"])
     syn.add_argument("--param", action="append", metavar="KEY=VALUE")
-    syn.add_argument("--freq", type=float, default=100.0, help="target MHz (default 100)")
+    syn.add_argument("--freq", type=float, default=100.0,
+                     help=f"target MHz (default 100, at most {MAX_MHZ:g})")
     syn.add_argument("--seed", type=int, default=1, help="placer seed (default 1)")
     syn.add_argument("--lut-mul-width", type=int, default=LUT_MUL_WIDTH, metavar="BITS",
                      help="build a multiplier from logic, not a DSP block, when an operand "
                           f"is narrower than BITS (default {LUT_MUL_WIDTH}; 0: all in DSP)")
-    syn.add_argument("--dsp-registers", default="input", choices=DSP_REGISTERS,
+    syn.add_argument("--dsp-registers", choices=DSP_REGISTERS,
                      help="which registers of a light unit's multiplication go into its "
                           "MULT18X18D on ECP5: all, input (default), output, or none")
     syn.add_argument("--timeout", type=float, default=60.0, metavar="MINUTES",
@@ -290,12 +415,13 @@ def build_parser():
     ren.add_argument("--mode", required=True, choices=modes)
     ren.add_argument("-o", "--output", required=True, metavar="FILE")
     ren.add_argument("--vcd", metavar="FILE", help="waveform of the RTL run (engine rtl)")
-    ren.add_argument("--scale", type=int, default=1, help="pixels per frame pixel in the PNG")
+    ren.add_argument("--scale", type=int, default=1,
+                     help=f"pixels per frame pixel in the PNG (1 to {MAX_SCALE})")
     ren.set_defaults(func=_cmd_render)
 
     fig = sub.add_parser("figure", help="the paper's Figure 1: flat, Gouraud, Phong, H-test")
     fig.add_argument("--scene", default="sphere")
-    fig.add_argument("--size", type=int)
+    fig.add_argument("--size", type=int, help="viewport N x N")
     fig.add_argument("--engine", default="model", choices=["model", "rtl", "verilator"])
     fig.add_argument("-o", "--output", required=True, metavar="FILE")
     fig.set_defaults(func=_cmd_figure)
@@ -304,7 +430,8 @@ def build_parser():
     _scene_args(rep, ["rtl", "verilator"])
     rep.add_argument("--mode", required=True, choices=modes)
     rep.add_argument("--clock", type=float, default=68.9, metavar="MHZ",
-                     help="clock for the rates (default 68.9, the paper's)")
+                     help=f"clock for the rates (default 68.9, the paper's; at most "
+                          f"{MAX_MHZ:g})")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=_cmd_report)
 
@@ -312,14 +439,14 @@ def build_parser():
     ben.add_argument("what", choices=["sim"])
     ben.add_argument("--scene", default="sphere")
     ben.add_argument("--mode", default="phong", choices=modes)
-    ben.add_argument("--size", type=int)
+    ben.add_argument("--size", type=int, default=64, help="viewport N x N (default 64)")
     ben.add_argument("--runs", type=int, default=3,
-                     help="runs per engine, the fastest counted (default 3)")
+                     help=f"runs per engine, the fastest counted (default 3, at most {MAX_RUNS})")
     ben.add_argument("--json", action="store_true")
     ben.set_defaults(func=_cmd_bench)
 
     qua = sub.add_parser("quality", help="image quality against the float64 ideal; H-test sweep")
-    qua.add_argument("--size", type=int, help="viewport N x N (default 64)")
+    qua.add_argument("--size", type=int, default=64, help="viewport N x N (default 64)")
     qua.add_argument("--json", action="store_true")
     qua.add_argument("--plot", metavar="FILE", help="write the threshold sweep plot (PNG)")
     qua.set_defaults(func=_cmd_quality)
@@ -338,12 +465,20 @@ def build_parser():
     return parser
 
 
+def _one_line(exc):
+    return " ".join(str(exc).splitlines()) or type(exc).__name__
+
+
 def main(argv=None):
     try:
         args = build_parser().parse_args(argv)
-        args.func(args)
-    except (UsageError, ValueError, TypeError) as exc:
-        print(f"hshade: error: {exc}", file=sys.stderr)
+        # the inputs are checked so that no floating-point fault can happen:
+        # one that does is a bug, raised where it happens rather than warned
+        # about and carried on as NaN (underflow to zero is harmless)
+        with np.errstate(over="raise", divide="raise", invalid="raise"):
+            args.func(args)
+    except USER_ERRORS as exc:
+        print(f"hshade: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     return 0
 

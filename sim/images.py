@@ -8,6 +8,8 @@ __all__ = ["save_png", "figure"]
 
 def _image(rgb, scale):
     from PIL import Image
+    if isinstance(scale, bool) or not isinstance(scale, int) or scale < 1:
+        raise ValueError(f"scale must be a positive integer, not {scale!r}")
     rgb = np.asarray(rgb, dtype=np.uint8)
     img = Image.fromarray(rgb, "RGB")
     if scale > 1:

@@ -5,6 +5,7 @@ An *engine* runs a frame's command stream: ``model`` (NumPy,
 :func:`hshade.sim.shader_sim.run_shader`). Both return a :class:`Frame`.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +128,10 @@ def report(scene_spec, mode, engine="rtl", *, size=None, clock_mhz=PAPER_CLOCK_M
         raise ValueError("report needs a cycle-accurate engine: --engine rtl")
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    if (isinstance(clock_mhz, bool) or not isinstance(clock_mhz, (int, float))
+            or not (math.isfinite(clock_mhz) and clock_mhz > 0)):
+        # the rates scale with it: a NaN would reach the JSON, which has none
+        raise ValueError(f"clock_mhz must be a positive finite number, not {clock_mhz!r}")
     from ..hdl.shader import PIXEL_INTERVAL
     from .shader_sim import polygon_report
     scene, setup, commands = prepare(scene_spec, mode, size)

@@ -11,6 +11,7 @@ from PIL import Image
 
 from hshade.model.scene import load_scene
 from hshade.sim.cli import main
+from test_cli import assert_refused, forbid, run_cli
 
 
 def hshade(*args, cwd=None):
@@ -117,3 +118,126 @@ def test_bad_arguments(args, message, tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert message in proc.stderr
+
+
+DEEP = 5000
+
+
+@pytest.mark.parametrize("name,text", [
+    ("deep.json", '{"primitive": "cube", "camera": ' + "[" * DEEP + "]" * DEEP + "}"),
+    ("deep.toml", 'primitive = "cube"\ncamera = ' + "[" * DEEP + "]" * DEEP + "\n"),
+    ("deeper.json", "[" * 100_000 + "]" * 100_000),
+])
+@pytest.mark.parametrize("command", [["render", "-o", "x.png"], ["report"]])
+def test_deeply_nested_scene_files(name, text, command, tmp_path, monkeypatch):
+    """Both readers recurse once per level: past Python's limit it is one
+    line naming the file, not a RecursionError."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / name).write_text(text)
+    assert_refused(run_cli(*command, "--scene", name, "--mode", "flat"),
+                   f"{name}: nested too deeply")
+    assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("scene,words", [
+    ({"primitive": ["sphere"]}, ["primitive must be one of", "not ['sphere']"]),
+    ({"primitive": {"name": "sphere"}}, ["primitive must be one of", "not {'name': 'sphere'}"]),
+    ({"primitive": "cube", "light": {"direction": [1e-200, 1e-200, 0]}},
+     ["light.direction is too short to normalize", "1e-200"]),
+    ({"primitive": "cube", "light": {"direction": [0, 0, -2]}},
+     ["light.direction must not point straight away from the viewer"]),
+    ({"primitive": "cube", "camera": {"fill": float("nan")}}, ["camera.fill", "not nan"]),
+    ({"primitive": "cube", "camera": {"azimuth": float("inf")}}, ["camera.azimuth", "not inf"]),
+    ({"primitive": "cube", "size": 16.0}, ["size must be an integer", "not 16.0"]),
+    ({"primitive": "cube", "light": ["x" * 1000]}, ["light must be a table", "..."]),
+    ([1, 2], ["the top level must be a table"]),
+    ({"primitive": "cube", "bad\nkey": 1}, ["'bad\\nkey' is not a known field"]),
+    ({"mesh": "same.obj"}, ["mesh same.obj has all its vertices at one point"]),
+    ({"mesh": "huge.obj"}, ["mesh huge.obj has a coordinate of 1e+300"]),
+    ({"mesh": "tiny.obj"}, ["mesh tiny.obj"]),
+    ({"mesh": "far.obj"}, ["mesh far.obj is too small for its distance from the origin"]),
+    ({"mesh": "nan.obj"}, ["mesh"]),
+    ({"mesh": 7}, ["mesh must be a path, not 7"]),
+])
+def test_bad_values_in_scene_files(scene, words, tmp_path, monkeypatch):
+    """One line naming the file, the field and the value, and no numpy
+    warning on the way (run_cli makes one an error)."""
+    monkeypatch.chdir(tmp_path)
+    meshes = {"same": [(1, 1, 1)] * 3, "huge": [(1e300, 0, 0), (0, 1e300, 0), (0, 0, 1e300)],
+              "tiny": [(1e-300, 0, 0), (0, 1e-300, 0), (0, 0, 1e-300)],
+              "far": [(1e9, 0, 0), (1e9, 1e-1, 0), (1e9, 0, 1e-1)],
+              "nan": [(float("nan"), 0, 0), (0, 1, 0), (0, 0, 1)]}
+    for name, vertices in meshes.items():
+        lines = [f"v {x!r} {y!r} {z!r}" for x, y, z in vertices] + ["f 1 2 3"]
+        (tmp_path / f"{name}.obj").write_text("\n".join(lines) + "\n")
+    (tmp_path / "scene.json").write_text(json.dumps(scene))
+    assert_refused(run_cli("render", "--scene", "scene.json", "--mode", "phong", "-o", "x.png"),
+                   "scene.json: ", *words)
+    assert not (tmp_path / "x.png").exists()
+
+
+def test_the_file_size_is_checked_even_with_size_given(tmp_path):
+    path = tmp_path / "scene.json"
+    path.write_text('{"primitive": "cube", "size": 0}')
+    assert_refused(run_cli("render", "--scene", path, "--mode", "flat", "--size", "16",
+                           "-o", tmp_path / "x.png"), "size must be an integer from 16")
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--scale", "0"], ["--scale", "not 0"]),
+    (["--scale", "-3"], ["--scale", "not -3"]),
+    (["--scale", "9"], ["--scale", "not 9"]),
+    (["--size", "0"], ["--size 0"]),
+    (["--vcd", "x.vcd"], ["--vcd needs --engine rtl", "not model"]),
+    (["--vcd", "x.vcd", "--engine", "verilator"], ["--vcd needs --engine rtl", "not verilator"]),
+    (["--vcd", "/nonexistent/x.vcd", "--engine", "rtl"],
+     ["cannot write /nonexistent/x.vcd (--vcd): no folder /nonexistent"]),
+    (["--vcd", ".", "--engine", "rtl"], ["cannot write . (--vcd): it is a folder"]),
+    (["-o", "."], ["cannot write . (-o): it is a folder"]),
+    (["-o", "/nonexistent/y.png"], ["cannot write /nonexistent/y.png (-o)"]),
+])
+def test_render_refuses_before_work(args, words, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    forbid(monkeypatch, "hshade.sim.render.run_frame")
+    argv = ["render", "--scene", "cube", "--mode", "flat", "-o", "x.png", *args]
+    assert_refused(run_cli(*argv), *words)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--clock", "nan"], ["--clock", "not nan"]),
+    (["--clock", "-1"], ["--clock", "not -1"]),
+    (["--clock", "0"], ["--clock", "not 0"]),
+    (["--clock", "inf"], ["--clock", "not inf"]),
+    (["--size", "8"], ["--size 8"]),
+])
+def test_report_refuses_before_work(args, words, monkeypatch):
+    forbid(monkeypatch, "hshade.sim.render.report")
+    assert_refused(run_cli("report", "--scene", "cube", "--mode", "flat", "--json", *args),
+                   *words)
+
+
+@pytest.mark.parametrize("clock", [float("nan"), float("inf"), -1.0, 0])
+def test_report_checks_its_clock(clock, monkeypatch):
+    from hshade.sim.render import report
+    forbid(monkeypatch, "hshade.sim.render.prepare")
+    with pytest.raises(ValueError, match="clock_mhz must be a positive finite number"):
+        report("cube", "flat", "rtl", clock_mhz=clock)
+
+
+def test_figure_refuses_before_work(monkeypatch):
+    forbid(monkeypatch, "hshade.sim.render.run_frame")
+    assert_refused(run_cli("figure", "--size", "4096", "-o", "fig.png"), "--size 4096")
+    assert_refused(run_cli("figure", "-o", "/nonexistent/fig.png"), "(-o)")
+
+
+def test_an_empty_view_renders_black(tmp_path):
+    """A mesh seen only from behind is culled whole: a black frame, not an
+    error (the file is good; nothing faces the camera)."""
+    (tmp_path / "back.obj").write_text("v 1 0 0\nv 0 1 0\nv 0 0 1\nf 3 2 1\n")
+    (tmp_path / "back.json").write_text('{"mesh": "back.obj", "size": 16}')
+    code, out, err = run_cli("render", "--scene", tmp_path / "back.json", "--mode", "phong",
+                             "-o", tmp_path / "x.png")
+    assert (code, err) == (0, "") and "0 fragments" in out
+    with Image.open(tmp_path / "x.png") as png:
+        assert np.asarray(png).max() == 0
