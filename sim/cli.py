@@ -37,6 +37,9 @@ MAX_MHZ = 1000.0
 MAX_SCALE = 8
 #: The most ``--runs`` of ``bench``: each is a full simulation per engine.
 MAX_RUNS = 100
+#: The most random triangles per viewport of ``accuracy --raster`` (the
+#: default is 400; each is set up and walked by the model).
+MAX_ACCURACY_COUNT = 100_000
 #: nextpnr reads its ``--seed`` as a C ``int``.
 MAX_SEED = 2 ** 31 - 1
 
@@ -176,12 +179,14 @@ def _format_accuracy(figures):
 
 def _cmd_accuracy(args):
     if args.raster:
+        from ..formats import RasterConfig
         from ..model.raster import ACCURACY_COUNT, raster_error_figures
-        from .units import parse_params
+        from .units import construct, parse_params
         count = ACCURACY_COUNT if args.count is None else args.count
-        if count < 0:
-            raise UsageError(f"--count must be 0 or more, not {count}")
-        figures = raster_error_figures(count=count, **parse_params(args.param))
+        _check_int("--count", count, 0, MAX_ACCURACY_COUNT)
+        params = parse_params(args.param)
+        construct(RasterConfig, params, what="raster")     # a bad --param, before the work
+        figures = raster_error_figures(count=count, **params)
         print(json.dumps(figures, indent=2) if args.json else _format_accuracy(figures))
         return
     if args.count is not None or args.param:
@@ -194,6 +199,13 @@ def _cmd_accuracy(args):
         print(_format_accuracy(figures))
         print(f"power: absolute error in units of full scale (1.0), worst at "
               f"n = {figures['power']['worst_n']}; {figures['power']['max_abs_err'] * 512:.2f}/512")
+
+
+def _cmd_schedule(args):
+    from .schedule import format_schedule, schedule
+    from .units import parse_params
+    sched = schedule(args.unit, parse_params(args.param))
+    print(json.dumps(sched, indent=2) if args.json else format_schedule(sched))
 
 
 def _check_synth(args):
@@ -462,6 +474,15 @@ def build_parser():
     acc.add_argument("--param", action="append", metavar="KEY=VALUE",
                      help="with --raster: a rasterizer parameter, e.g. table_size=256")
     acc.set_defaults(func=_cmd_accuracy)
+
+    from .schedule import SCHEDULED_UNITS
+    sch = sub.add_parser("schedule", help="a unit's pipeline steps and latency, from its build")
+    sch.add_argument("--unit", required=True, choices=list(SCHEDULED_UNITS), metavar="NAME",
+                     help=f"one of: {', '.join(SCHEDULED_UNITS)}")
+    sch.add_argument("--param", action="append", metavar="KEY=VALUE",
+                     help="a constructor parameter of the unit (repeatable)")
+    sch.add_argument("--json", action="store_true", help="print the schedule as JSON")
+    sch.set_defaults(func=_cmd_schedule)
     return parser
 
 
@@ -480,6 +501,11 @@ def main(argv=None):
     except USER_ERRORS as exc:
         print(f"hshade: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away (`hshade schedule ... | head`): not an error;
+        # stdout is pointed at /dev/null so that closing it at exit is quiet
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     return 0
 
 

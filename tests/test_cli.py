@@ -224,3 +224,13 @@ def test_a_bug_exits_1_with_its_traceback(tmp_path):
                           cwd=tmp_path)
     assert proc.returncode == 1
     assert "Traceback" in proc.stderr and "ValueError: a bug" in proc.stderr
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--param", "table_size=3"], ["table_size must be a power of two, not 3"]),
+    (["--param", "bogus=3"], ["has no parameter 'bogus'"]),
+    (["--count", "-1"], ["--count", "-1"]),
+])
+def test_accuracy_raster_refuses_before_work(args, words, monkeypatch):
+    forbid(monkeypatch, "hshade.model.raster.raster_error_figures")
+    assert_refused(run_cli("accuracy", "--raster", *args), *words)

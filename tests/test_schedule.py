@@ -155,3 +155,22 @@ def test_docs_quote_the_current_schedules(doc):
         assert quoted == doc_block_text(unit, params), (
             f"{doc}: the schedule of {unit} {params} has changed; run "
             f"python -m hshade.sim.schedule --docs")
+
+
+def test_schedule_command_json(capsys):
+    """``hshade schedule --json``: the keys the docs name, and the latency
+    the unit reports."""
+    import json
+    from hshade.hdl.divider import DIVIDER_LATENCY
+    from hshade.sim.cli import main
+    assert main(["schedule", "--unit", "divider", "--json"]) == 0
+    sched = json.loads(capsys.readouterr().out)
+    assert sched["unit"] == "divider" and sched["latency"] == DIVIDER_LATENCY
+    assert all(set(row) >= {"step", "name", "values"} for row in sched["steps"])
+    assert max(row["step"] for row in sched["steps"]) == DIVIDER_LATENCY
+
+
+def test_schedule_command_refuses_a_bad_parameter(capsys):
+    from hshade.sim.cli import main
+    assert main(["schedule", "--unit", "log2", "--param", "table_size=3"]) == 2
+    assert "table_size must be a power of two, not 3" in capsys.readouterr().err
