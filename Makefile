@@ -13,11 +13,13 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $@
 
+# the suite on every core (pytest-xdist); the Verilator builds it shares
+# are cached by content and written by rename, so workers may race for one
 test: install
-	$(PYTEST) -m "not slow"
+	$(PYTEST) -n auto -m "not slow"
 
 test-slow: install
-	$(PYTEST) -m slow
+	$(PYTEST) -n auto -m slow
 
 formal: install
 	$(PY) -m hshade.sim.formal
