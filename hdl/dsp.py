@@ -14,8 +14,8 @@ as its output register (``"all"`` or ``"output"``; ``"input"`` keeps it in
 the fabric), all clocked by ``sync`` and enabled by the stage's
 ``advance`` on ``CE0``. Yosys infers the block but never packs its
 registers on ECP5, so the registers would sit in slices, where placement
-puts them far from the block (the whole module's critical path was such a
-multiplication, 6.6 of its 11.1 ns routing). The block's registers do not
+puts them far from the block, and a path of routing alone from a slice to
+its block sets the clock (docs/timing.md). The block's registers do not
 reset (``RST0`` is 0); neither do the fabric ones (data registers, see
 :class:`~hshade.hdl.pipeline.Stage`). Same integers either way: the block
 computes ``P = A * B`` in 36 bits of operands sign- or zero-extended to 18,
@@ -104,8 +104,8 @@ def product_register(stage, a, b, *, name, platform=None):
     with that register as its output register (whatever ``registers``
     says: the operands' registers belong to the caller, only the product's
     can move into the block). Yosys would infer the same block bare, its
-    register in a slice: the product's 3.9 ns and the routes to and from a
-    block far from its logic were then one path (10.6 ns on an ECP5)."""
+    register in a slice: the product's delay and the routes to and from a
+    block far from its logic would then be one path (docs/timing.md)."""
     a, b = Value.cast(a), Value.cast(b)
     if not fits_dsp(a.shape(), b.shape(), platform):
         return stage.reg(a * b, name=name)
