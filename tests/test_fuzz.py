@@ -320,13 +320,19 @@ def output_paths(draw, folder, name):
     return path, kind == "good"
 
 
+def _int_flag(draw, argv, bad, flag, lo, hi):
+    """Maybe ``flag`` with a drawn value (good ones from lo..hi); adds it
+    to ``bad`` unless the value is good."""
+    if draw(st.booleans()):
+        text = draw(flag_values(st.integers(lo, hi)))
+        argv.append(f"{flag}={text}")
+        if not _int_ok(text, lo, hi):
+            bad.append(flag)
+
+
 def _size(draw, argv, bad):
     """Maybe a --size flag; adds it to ``bad`` unless it is good."""
-    if draw(st.booleans()):
-        text = draw(flag_values(st.integers(16, 1024)))
-        argv.append(f"--size={text}")
-        if not _int_ok(text, 16, 1024):
-            bad.append("--size")
+    _int_flag(draw, argv, bad, "--size", 16, 1024)
 
 
 def _fake_frame(*args, **kwargs):
@@ -342,11 +348,7 @@ def check_render_flags(data):
         argv, bad = ["render", "--scene", "cube", "--mode", data.draw(st.sampled_from(MODES)),
                      f"--engine={engine}"], []
         _size(data.draw, argv, bad)
-        if data.draw(st.booleans()):
-            text = data.draw(flag_values(st.integers(1, 8)))
-            argv.append(f"--scale={text}")
-            if not _int_ok(text, 1, 8):
-                bad.append("--scale")
+        _int_flag(data.draw, argv, bad, "--scale", 1, 8)
         vcd = None
         if data.draw(st.booleans()):
             vcd, good = data.draw(output_paths(folder, "run.vcd"))
@@ -399,11 +401,7 @@ def check_bench_flags(data):
         mp.setattr("hshade.sim.bench.bench_sim", work)
         argv, bad = ["bench", "sim"], []
         _size(data.draw, argv, bad)
-        if data.draw(st.booleans()):
-            text = data.draw(flag_values(st.integers(1, 100)))
-            argv.append(f"--runs={text}")
-            if not _int_ok(text, 1, 100):
-                bad.append("--runs")
+        _int_flag(data.draw, argv, bad, "--runs", 1, 100)
         check_flags(argv, bad, work)
 
 
