@@ -19,6 +19,8 @@ Configuration, clear and read-out wait until everything before them has left
 the pipeline (``status.busy`` low); triangles stream.
 """
 
+from types import SimpleNamespace
+
 from amaranth.hdl import Cat, Module, Signal, Mux, unsigned
 from amaranth.lib import enum, stream, wiring
 from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
@@ -141,6 +143,19 @@ class ShadingModule(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
+        parts = self._blocks(m)
+        config = Signal(CONFIG_LAYOUT, name="config")
+        m.d.comb += [parts.vertex.setup.eq(config), parts.light.setup.eq(config)]
+        busy = self._busy(m, parts)
+        self._decoder(m, parts, config, busy)
+        self._vertex_to_raster(m, parts)
+        self._raster_to_light(m, parts)
+        self._light_to_depth(m, parts)
+        self._outputs(m, parts)
+        return m
+
+    def _blocks(self, m):
+        """The units and the register slices between them."""
         m.submodules.vertex = vertex = self.vertex
         m.submodules.raster = raster = self.raster
         m.submodules.pixel_light = light = self.pixel_light
@@ -158,36 +173,43 @@ class ShadingModule(wiring.Component):
         # the polygon ids and Phong bits of the fragments inside the depth
         # unit (it keeps their order and emits one result per fragment)
         m.submodules.poly_fifo = poly_fifo = SyncFIFO(width=1 + POLY_ID_WIDTH, depth=4)
+        return SimpleNamespace(vertex=vertex, raster=raster, light=light, depth=depth,
+                               tri_skid=tri_skid, raster_skid=raster_skid, lit_skid=lit_skid,
+                               poly_fifo=poly_fifo)
 
-        config = Signal(CONFIG_LAYOUT, name="config")
-        m.d.comb += [vertex.setup.eq(config), light.setup.eq(config)]
-        status = self.status
-
-        # -- the pipeline's occupancy
+    def _busy(self, m, parts):
+        """``status.busy`` and its cycle counter; returns the busy register."""
+        light, status = parts.light, self.status
         light_inside = Signal(range(light.latency + 2), name="pixel_light_inside")
         m.d.sync += light_inside.eq(light_inside + (light.i.valid & light.i.ready)
                                     - (light.o.valid & light.o.ready))
         inside = Signal(name="pipeline_inside")
-        m.d.comb += inside.eq(vertex.busy | tri_skid.busy | raster.busy | raster_skid.busy
-                              | (light_inside != 0)
-                              | lit_skid.busy | poly_fifo.r_rdy
-                              | depth.busy | self.frame.valid)
+        m.d.comb += inside.eq(parts.vertex.busy | parts.tri_skid.busy | parts.raster.busy
+                              | parts.raster_skid.busy | (light_inside != 0)
+                              | parts.lit_skid.busy | parts.poly_fifo.r_rdy
+                              | parts.depth.busy | self.frame.valid)
         # ``busy`` is that OR over every block, registered: the command
         # decoder's ready and the config register's enable hang on it, and
         # combinational it was the module's critical path. A command that
         # brings work in is inside on the next cycle, so the register takes
         # it in too: busy is high on every cycle with work inside, and low
         # one cycle after the last.
-        cmd = self.cmd.payload
-        is_tri = cmd.op == Op.TRIANGLE
-        is_buffer_op = (cmd.op == Op.CLEAR) | (cmd.op == Op.READ_OUT)
+        op = self.cmd.payload.op
+        brings_work = (op == Op.TRIANGLE) | (op == Op.CLEAR) | (op == Op.READ_OUT)
         busy = Signal(name="pipeline_busy")
-        m.d.sync += busy.eq(inside | (self.cmd.valid & self.cmd.ready & (is_tri | is_buffer_op)))
+        m.d.sync += busy.eq(inside | (self.cmd.valid & self.cmd.ready & brings_work))
         m.d.comb += status.busy.eq(busy)
         with m.If(busy):
             m.d.sync += status.cycles.eq(status.cycles + 1)
+        return busy
 
-        # -- command decoder
+    def _decoder(self, m, parts, config, busy):
+        """Commands to the vertex stage (triangles), the configuration
+        register and the depth unit (clear, read-out)."""
+        vertex, depth, status = parts.vertex, parts.depth, self.status
+        cmd = self.cmd.payload
+        is_tri = cmd.op == Op.TRIANGLE
+        is_buffer_op = (cmd.op == Op.CLEAR) | (cmd.op == Op.READ_OUT)
         tri = cmd.body.triangle
         poly = Signal(POLY_ID_WIDTH, name="next_poly")
         m.d.comb += [
@@ -216,7 +238,10 @@ class ShadingModule(wiring.Component):
         with m.If(self.cmd.valid & (cmd.op == Op.CONFIG) & ~busy):
             m.d.sync += config.eq(cmd.body.config)
 
-        # -- vertex stage to rasterizer: normals for Phong, colours otherwise
+    def _vertex_to_raster(self, m, parts):
+        """Lit triangles to the rasterizer: normals for Phong, colours
+        otherwise, the Phong bit and polygon id in the tag."""
+        tri_skid, raster = parts.tri_skid, parts.raster
         done = tri_skid.o.payload
         tag = Signal(_raster_tag(), name="raster_tag")
         m.d.comb += [
@@ -233,9 +258,12 @@ class ShadingModule(wiring.Component):
                 m.d.comb += v.attr[c].eq(Mux(done.phong, done.tri.v[k].normal[c],
                                              done.rgb[k][c]))
         with m.If(tri_skid.o.valid & tri_skid.o.ready & done.phong):
-            m.d.sync += status.phong_polygons.eq(status.phong_polygons + 1)
+            m.d.sync += self.status.phong_polygons.eq(self.status.phong_polygons + 1)
 
-        # -- rasterizer to the pixel light unit
+    def _raster_to_light(self, m, parts):
+        """Fragments to the pixel light unit: a Phong fragment's normal to be
+        lit, every fragment's position, depth and colour in the tag."""
+        raster_skid, light = parts.raster_skid, parts.light
         frag = raster_skid.o.payload
         frag_tag = Signal(_raster_tag(), name="frag_tag")
         pixel = Signal(_pixel_tag(self.raster_cfg), name="pixel_tag")
@@ -252,7 +280,11 @@ class ShadingModule(wiring.Component):
                      light.i.valid.eq(raster_skid.o.valid),
                      raster_skid.o.ready.eq(light.i.ready)]
 
-        # -- pixel light unit to the depth unit
+    def _light_to_depth(self, m, parts):
+        """Shaded pixels to the depth unit (the lit colour for Phong, the
+        interpolated one otherwise); their Phong bit and polygon id wait in
+        the FIFO beside it."""
+        lit_skid, depth, poly_fifo = parts.lit_skid, parts.depth, parts.poly_fifo
         lit = lit_skid.o.payload
         done_px = Signal(_pixel_tag(self.raster_cfg), name="lit_tag")
         m.d.comb += done_px.as_value().eq(lit.tag)
@@ -267,7 +299,10 @@ class ShadingModule(wiring.Component):
             poly_fifo.w_data.eq(Cat(done_px.phong, done_px.poly)),
         ]
 
-        # -- depth unit to the outputs
+    def _outputs(self, m, parts):
+        """The depth unit's results, joined with their Phong bit and polygon
+        id, to ``frag``; its read-out to ``frame``."""
+        depth, poly_fifo = parts.depth, parts.poly_fifo
         res = depth.o.payload
         out = self.frag.payload
         m.d.comb += [
@@ -277,7 +312,6 @@ class ShadingModule(wiring.Component):
             self.frag.valid.eq(depth.o.valid & poly_fifo.r_rdy),
             depth.o.ready.eq(self.frag.ready & poly_fifo.r_rdy),
             poly_fifo.r_en.eq(self.frag.valid & self.frag.ready),
-            status.fragments.eq(depth.written),
+            self.status.fragments.eq(depth.written),
         ]
         wiring.connect(m, wiring.flipped(self.frame), depth.frame)
-        return m
