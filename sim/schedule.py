@@ -5,6 +5,9 @@
 reads its schedule from the pipeline builder
 (:func:`~hshade.hdl.pipeline.schedule_of`): the latency, each step with the
 registers made there, the delay lines, the registers of held values.
+Two schedules are put together from others: the set-up's, from its two
+stages (:func:`setup_schedule`), and the whole module's, from its units'
+latencies (:func:`shader_schedule`).
 :func:`format_schedule` is its text form. ``python -m hshade.sim.schedule
 --docs`` rewrites the marked schedule blocks of ``docs/`` from it
 (``tests/test_schedule.py`` checks that they are current).
@@ -23,22 +26,27 @@ from ..hdl.pipeline import schedule_of
 from .units import ParameterError, build_unit
 
 
-__all__ = ["SCHEDULED_UNITS", "schedule", "format_schedule", "DOC_BLOCK", "doc_blocks",
-           "update_docs"]
+__all__ = ["SCHEDULED_UNITS", "schedule", "setup_schedule", "shader_schedule",
+           "vertex_latency", "format_schedule", "DOC_BLOCK", "doc_blocks", "update_docs"]
 
 #: Width of the text form's lines.
 LINE_WIDTH = 96
 
-#: The units whose pipelines the builder places (the set-up, the rasterizer
-#: and the whole module count their steps by hand, so far).
-SCHEDULED_UNITS = ("log2", "exp2", "divider", "power", "light")
+#: The units with a schedule: those whose pipelines the builder places; the
+#: set-up, whose two stages it places (:func:`setup_schedule`); and the
+#: whole module, whose units' latencies add up to its own
+#: (:func:`shader_schedule`). The span walker and the depth unit count
+#: their steps by hand, so far, so ``raster`` and ``depth`` have none.
+SCHEDULED_UNITS = ("log2", "exp2", "divider", "power", "light", "setup", "shader")
 
 
 def schedule(unit_name, params=None):
     """``{"unit", "params", "latency", "steps", "delays", "held"}`` of unit
     ``unit_name`` built with ``params`` (see
-    :meth:`~hshade.hdl.pipeline.Stage.schedule`). Raises
-    :class:`~hshade.sim.units.ParameterError` for a unit without one."""
+    :meth:`~hshade.hdl.pipeline.Stage.schedule`; the set-up's and the
+    whole module's also have ``notes``, and the module's
+    ``latency_by_mode``). Raises :class:`~hshade.sim.units.ParameterError`
+    for a unit without one."""
     if unit_name not in SCHEDULED_UNITS and unit_name in _unit_names():
         raise ParameterError(f"unit {unit_name!r} has no schedule: its steps are counted by "
                              f"hand (units with one: {', '.join(SCHEDULED_UNITS)})")
@@ -47,11 +55,170 @@ def schedule(unit_name, params=None):
         # the unit is built to be measured, not elaborated: collected here
         warnings.simplefilter("ignore", UnusedElaboratable)
         unit = build_unit(unit_name, params)
-        result = schedule_of(unit)
+        result = _COMPOSED.get(unit_name, schedule_of)(unit)
         del unit
         gc.collect()
     return {"unit": unit_name, "params": params, **{k: v for k, v in result.items()
                                                     if k != "unit"}}
+
+
+# -- the set-up: its two stages, one after the other -----------------------------
+
+def _shifted(sched, offset, prefix):
+    """The rows and delays of a stage's schedule (:func:`schedule_of`),
+    ``offset`` steps later, the rows' names prefixed."""
+    steps = [{**r, "step": r["step"] + offset, "name": prefix + (r["name"] or "-")}
+             for r in sched["steps"]]
+    delays = [{**d, "from": None if d["from"] is None else d["from"] + offset,
+               "to": None if d["to"] is None else d["to"] + offset} for d in sched["delays"]]
+    return steps, delays
+
+
+def setup_schedule(unit):
+    """The schedule of a :class:`~hshade.hdl.setup.TriangleSetup`, its steps
+    counted in cycles from the triangle taken: the triangle stage's steps;
+    the issue of lane 0 into the lane stage's input register (that stage's
+    step 0), a cycle after the triangle's last step; the lane stage's steps
+    as lane 0 passes them; lane 7 at the lane stage's last step,
+    ``RASTER_LANES - 1`` cycles behind lane 0; the record register, which
+    lane 7 completes. Both stages' schedules are the builder's
+    (:func:`~hshade.hdl.pipeline.schedule_of` of the stages of
+    :func:`~hshade.hdl.setup.build_setup`), and the last row is at the
+    unit's latency (:func:`~hshade.hdl.setup.setup_latency` of them)."""
+    from amaranth.lib import stream
+    from ..formats import RASTER_LANES
+    from ..hdl.pipeline import measure
+    from ..hdl.setup import build_setup, record_layout, triangle_layout
+    cfg = unit.cfg
+    built = measure(lambda m: build_setup(m, cfg, stream.Signature(triangle_layout(cfg)).create(),
+                                          stream.Signature(record_layout(cfg)).create()))
+    tri, lanes = schedule_of(built.triangle), schedule_of(built.lanes)
+    issue = tri["latency"] + 1                      # lane 0 at the lane stage's step 0
+    last = issue + lanes["latency"] + RASTER_LANES - 1
+    record = last + 1
+    if record != unit.latency:
+        raise AssertionError(f"setup: the record at cycle {record}, the latency is "
+                             f"{unit.latency}")
+    tri_steps, tri_delays = _shifted(tri, 0, "triangle.")
+    lane_steps, lane_delays = _shifted(lanes, issue, "lanes.")
+    steps = (tri_steps
+             + [{"step": issue, "name": "lanes.issue",
+                 "values": ["lane 0 in the issue registers (the lane stage's step 0)"]}]
+             + lane_steps
+             + [{"step": last, "name": "lanes.last",
+                 "values": [f"lane {RASTER_LANES - 1} at the lane stage's step "
+                            f"{lanes['latency']}"]},
+                {"step": record, "name": "record",
+                 "values": ["rec (the lanes gathered, lane by lane)", "o.valid"]}])
+    notes = [f"lanes: lane 0's cycles; lanes 1..{RASTER_LANES - 1} follow one a cycle (the "
+             f"triangle held at step {tri['latency']})",
+             f"one triangle every {unit.initiation_interval} cycles"]
+    return {"unit": type(unit).__name__, "latency": record, "steps": steps,
+            "delays": tri_delays + lane_delays, "held": tri["held"] + lanes["held"],
+            "notes": notes}
+
+
+# -- the whole module: its units, one after the other ----------------------------
+
+#: Cycles from an entry written into an empty ``SyncFIFOBuffered`` (the
+#: vertex stage's FIFO) to it readable: Amaranth's ``SyncFIFO`` has it
+#: readable the next cycle, and the buffered one, whose read port is a
+#: register, a cycle later (Amaranth's documentation of the class;
+#: ``tests/test_schedule.py`` measures the module's latency with it).
+FIFO_BUFFERED_LATENCY = 2
+
+
+def vertex_latency(vertex, mode):
+    """Cycles from a triangle of ``mode`` (a number, as
+    :data:`hshade.model.vertex.MODE_NAMES` has them) taken by an idle
+    :class:`~hshade.hdl.vertex.VertexStage` to it valid on its ``o``, with
+    no stall and no wait for the light unit's phase.
+
+    Without a light pass (Phong) the triangle is in the FIFO
+    (:data:`FIFO_BUFFERED_LATENCY`), then the output register. With ``n``
+    passes: the triangle into the sequencer's register, which offers the
+    first pass to the light unit the cycle after; the other passes one per
+    initiation interval; the light unit's latency; the collector counts the
+    last result; the output register."""
+    from ..model.vertex import passes_of
+    n = int(passes_of(mode))
+    light = vertex.light
+    passes = 1 + (n - 1) * light.initiation_interval + light.latency + 1 if n else 0
+    return max(FIFO_BUFFERED_LATENCY, passes) + 1
+
+
+def _skid_latency(shape):
+    """The latency of a :class:`~hshade.hdl.skid.SkidBuffer` of ``shape``,
+    as the module's register slices are built (in its elaboration); the
+    one asked is elaborated, so that it does not warn as never used."""
+    from amaranth.hdl import Fragment
+    from ..hdl.skid import SkidBuffer
+    skid = SkidBuffer(shape=shape)
+    Fragment.get(skid, None)
+    return skid.latency
+
+
+def shader_schedule(unit):
+    """The schedule of a :class:`~hshade.hdl.shader.ShadingModule`: a row
+    for each unit on the way from ``cmd`` to ``frag``, at the cycle its
+    output is valid, counted from a Phong TRIANGLE command taken by an idle
+    module, for a triangle whose first row has a pixel; the last row's
+    cycle is the latency, to the first fragment valid on ``frag``. Each
+    figure is the unit's own ``latency`` (the vertex stage's from its light
+    unit's, :func:`vertex_latency`). ``latency_by_mode``: that latency for
+    each mode; flat, Gouraud and H-test triangles take the vertex stage's
+    light passes first."""
+    from ..hdl.layouts import Mode
+    from ..model.vertex import MODE_NAMES, passes_of
+    vertex, raster, light, depth = unit.vertex, unit.raster, unit.pixel_light, unit.depth
+    rows, at = [], 0
+
+    def row(name, cycles, *values):
+        nonlocal at
+        at += cycles
+        rows.append({"step": at, "name": name, "values": list(values)})
+
+    row("decoder", 0, "the TRIANGLE command taken into the vertex stage")
+    phong = vertex_latency(vertex, Mode.PHONG.value)
+    row("vertex", phong, f"Phong: no light pass; the FIFO ({FIFO_BUFFERED_LATENCY}), the "
+        f"output register (1)")
+    def skid(name, shape):
+        cycles = _skid_latency(shape)
+        row(name, cycles, f"latency {cycles}")
+
+    skid("tri_skid", vertex.o.payload.shape())
+    row("raster.setup", raster.setup_latency,
+        f"the record (latency {raster.setup_latency}: hshade schedule --unit setup)")
+    walker = raster.latency - raster.setup_latency
+    row("raster.walker", walker, f"the first fragment (latency {walker}), the first row "
+        f"having a pixel")
+    skid("raster_skid", raster.o.payload.shape())
+    row("pixel_light", light.latency,
+        f"lit (latency {light.latency}{', normalize' if light.cfg.normalize else ''}; "
+        f"takes a normal every {light.initiation_interval} cycles)")
+    skid("lit_skid", light.o.payload.shape())
+    row("depth", depth.latency, f"depth-tested (latency {depth.latency}), on frag (with its "
+        f"polygon id from the FIFO beside the depth unit)")
+    by_mode = {name: at - phong + vertex_latency(vertex, mode)
+               for mode, name in sorted(MODE_NAMES.items())}
+    others = {}
+    for mode, name in sorted(MODE_NAMES.items()):
+        if mode != Mode.PHONG.value:
+            others.setdefault((by_mode[name], int(passes_of(mode))), []).append(name)
+    notes = ["the latency is a Phong triangle's; " + "; ".join(
+        f"{' and '.join(names)}: {cycles}, the vertex stage's "
+        f"{cycles - at + phong} with {passes} light pass{'es' if passes > 1 else ''} first"
+        for (cycles, passes), names in sorted(others.items())),
+        "a light unit takes a normal only on even cycles of its phase, which toggles on "
+        "every cycle from reset: a normal that reaches one on an odd cycle waits a cycle, "
+        "which these figures leave out (a TRIANGLE taken at cycle 1 after reset, right after "
+        "a CONFIG, waits for none)"]
+    return {"unit": type(unit).__name__, "latency": at, "steps": rows, "delays": [],
+            "held": [], "latency_by_mode": by_mode, "notes": notes}
+
+
+#: The units whose schedule is put together here, not read from one stage.
+_COMPOSED = {"setup": setup_schedule, "shader": shader_schedule}
 
 
 def _unit_names():
@@ -61,12 +228,13 @@ def _unit_names():
 
 def _segments(delays):
     """The delay lines as text, one per value: ``name: 1 -> 9 (ring) -> 10``."""
-    lines = {}
+    lines, ends = {}, {}
     for d in delays:
         path = lines.setdefault(d["value"], [d["from"]])
-        if path[-1] != d["from"]:           # a second segment from an earlier tap
+        if ends.get(d["value"], d["from"]) != d["from"]:   # a segment from an earlier tap
             path.append(f"| {d['from']}")
         path.append(f"{d['to']}{' (ring)' if d['ring'] else ''}")
+        ends[d["value"]] = d["to"]
     return [f"{name}: {' -> '.join(str(p) for p in path).replace('-> |', '|')}"
             for name, path in lines.items()]
 
@@ -97,6 +265,9 @@ def format_schedule(sched, *, delays=True):
         lines += [f"  {line}" for line in _segments(sched["delays"])]
     if delays and sched["held"]:
         lines += [f"held: {', '.join(sched['held'])}"]
+    for note in sched.get("notes", ()):
+        lines += textwrap.wrap(note, LINE_WIDTH, initial_indent="note: ", subsequent_indent="  ",
+                               break_on_hyphens=False)
     return "\n".join(lines)
 
 
@@ -142,7 +313,7 @@ def update_docs(paths):
 
 
 #: The documents with schedule blocks.
-DOCS = ("docs/arithmetic.md", "docs/light.md")
+DOCS = ("docs/arithmetic.md", "docs/light.md", "docs/raster.md", "docs/shader.md")
 
 
 if __name__ == "__main__":

@@ -9,13 +9,14 @@ from amaranth.hdl import UnusedElaboratable
 
 __all__ = ["UNITS", "DEFAULT_UNIT", "ParameterError", "build_unit", "construct", "parse_params"]
 
-#: name -> (module, class, Verilog top name)
+#: name -> (module, class)
 UNITS = {
     "log2": ("hshade.hdl.log2", "Log2Unit"),
     "exp2": ("hshade.hdl.exp2", "Exp2Unit"),
     "divider": ("hshade.hdl.divider", "DividerUnit"),
     "power": ("hshade.hdl.power", "PowerUnit"),
     "light": ("hshade.hdl.light", "LightUnit"),
+    "setup": ("hshade.hdl.setup", "TriangleSetup"),
     "raster": ("hshade.hdl.raster", "Rasterizer"),
     "depth": ("hshade.hdl.depth", "DepthUnit"),
     "shader": ("hshade.hdl.shader", "ShadingModule"),

@@ -127,9 +127,12 @@ def test_text_form():
 def test_units_without_a_schedule_are_refused():
     with pytest.raises(ParameterError, match="unit 'raster' has no schedule"):
         schedule("raster")
+    with pytest.raises(ParameterError, match="unit 'depth' has no schedule"):
+        schedule("depth")
     with pytest.raises(ParameterError, match="unknown unit 'nope'"):
         schedule("nope")
-    assert set(SCHEDULED_UNITS) <= {u for u, _ in CASES}
+    # every unit with a schedule has its latency measured on the RTL here
+    assert set(SCHEDULED_UNITS) <= {u for u, _ in CASES} | {"setup", "shader"}
 
 
 def test_schedule_of_a_unit_is_that_of_its_build():
@@ -174,3 +177,133 @@ def test_schedule_command_refuses_a_bad_parameter(capsys):
     from hshade.sim.cli import main
     assert main(["schedule", "--unit", "log2", "--param", "table_size=3"]) == 2
     assert "table_size must be a power of two, not 3" in capsys.readouterr().err
+
+
+# -- the set-up and the whole module: schedules put together -------------------
+
+#: A triangle with pixels on its first row: (0, 0), (20, 0), (0, 20).
+CORNER = [(0, 0), (20, 0), (0, 20)]
+
+
+@pytest.mark.parametrize("params", [{}, {"width": 16, "height": 16, "tag_width": 4}],
+                         ids=["default", "16x16-tag4"])
+def test_setup_schedule_latency_is_the_rtl_latency(params):
+    """The set-up's schedule: the triangle stage's steps, lane 0 through the
+    lane stage, lane 7 and the record; its latency is the unit's and the
+    cycles from a real triangle taken to its record valid on the RTL (the
+    record the model's)."""
+    from hshade.hdl.setup import TriangleSetup, setup_stages
+    from hshade.model.setup import record_payload, setup, triangle_payload
+    sched = schedule("setup", params)
+    dut = TriangleSetup(**params)
+    triangle = triangle_payload([(x, y, z) for (x, y), z in zip(CORNER, (1000, 2000, 3000))],
+                                [(255, 0, 0), (0, 255, 0), (0, 0, 255)], tag=3)
+    record = setup(triangle, dut.cfg)
+    assert record is not None
+    run = run_stream(dut, [triangle], gap=0, stall=0, name="setup_latency")
+    assert run.outputs == [record_payload(record)]
+    assert sched["latency"] == dut.latency == run.latencies[0]
+    steps = [r["step"] for r in sched["steps"]]
+    assert steps == sorted(steps) and steps[-1] == sched["latency"]
+    triangle_steps, lane_steps = setup_stages(dut.cfg)
+    rows = {r["name"]: r["step"] for r in sched["steps"]}
+    assert rows["triangle.normalize"] == triangle_steps
+    assert rows["lanes.issue"] == triangle_steps + 1
+    from hshade.hdl.divider import DIVIDER_LATENCY
+    # the divider's last step, after the lanes' three before it
+    assert rows["lanes.div_sign"] == triangle_steps + 1 + 3 + DIVIDER_LATENCY
+    assert rows["lanes.start_sum"] == triangle_steps + 1 + lane_steps
+    assert rows["lanes.last"] == rows["lanes.start_sum"] + 7
+    assert sched["steps"][-1]["name"] == "record"
+    assert max(d["to"] for d in sched["delays"]) == triangle_steps + 1 + lane_steps
+
+
+def _shader_run(mode, configs):
+    """A 4 x 4 module, ``configs`` CONFIG commands and a triangle of
+    ``mode``: the cycles from the triangle taken to its first fragment."""
+    from hshade.hdl.shader import ShadingModule
+    from hshade.model.light import LightSetup
+    from hshade.model.scene import builtin_scene
+    from hshade.model.shader import OP_CONFIG, triangle_command
+    from hshade.model.vertex import MODE_NAMES
+    from hshade.sim.render import threshold_of
+    from hshade.sim.shader_sim import run_shader
+    lighting = builtin_scene("square10").lighting
+    light = LightSetup.from_lighting(lighting, threshold=threshold_of(lighting))
+    up = [0, 0, 1 << 14]
+    mode_number = {name: number for number, name in MODE_NAMES.items()}[mode]
+    commands = ([{"op": OP_CONFIG, "body": {"config": light.port_value()}}] * configs
+                + [triangle_command(CORNER, [100] * 3, [up] * 3, up, mode_number)])
+    run = run_shader(ShadingModule(width=4, height=4), commands, name=f"latency_{mode}")
+    assert len(run.cmd_cycles) == len(commands) and run.frag_cycles
+    return run.frag_cycles[0] - run.cmd_cycles[-1], run
+
+
+def test_shader_schedule_rows():
+    sched = schedule("shader", {"width": 4, "height": 4})
+    names = [r["name"] for r in sched["steps"]]
+    assert names == ["decoder", "vertex", "tri_skid", "raster.setup", "raster.walker",
+                     "raster_skid", "pixel_light", "lit_skid", "depth"]
+    rows = {r["name"]: r["step"] for r in sched["steps"]}
+    from hshade.hdl.raster import Rasterizer
+    assert rows["raster.walker"] - rows["tri_skid"] == Rasterizer.latency == 48
+    assert rows["raster.setup"] - rows["tri_skid"] == schedule("setup")["latency"]
+    assert sched["steps"][-1]["step"] == sched["latency"] == sched["latency_by_mode"]["phong"]
+    by_mode = sched["latency_by_mode"]
+    assert by_mode["gouraud"] == by_mode["htest"] > by_mode["flat"] > by_mode["phong"]
+    # the figure does not depend on the viewport
+    assert schedule("shader")["latency_by_mode"] == by_mode
+
+
+@pytest.mark.parametrize("mode", ["phong", "flat", "gouraud", "htest"])
+def test_shader_schedule_latency_is_the_rtl_latency(mode):
+    """The whole module's latency for each mode, from a TRIANGLE command
+    taken right after a CONFIG (at cycle 1 after reset, when neither light
+    unit makes it wait for its phase) to its first fragment on ``frag``,
+    measured on the 4 x 4 module; the formal proof's bound (sim/formal.py)
+    counts the Phong one from reset, a cycle more."""
+    sched = schedule("shader", {"width": 4, "height": 4})
+    cycles, run = _shader_run(mode, 1)
+    assert run.cmd_cycles[-1] == 1
+    assert cycles == sched["latency_by_mode"][mode]
+    if mode == "phong":
+        assert cycles == sched["latency"]
+
+
+def test_shader_latency_waits_for_the_light_unit_s_phase():
+    """A Phong triangle taken a cycle later (after two CONFIG commands) has
+    its first fragment reach the pixel light unit on an odd cycle of its
+    phase: it waits one, which the schedule's figure leaves out."""
+    cycles, run = _shader_run("phong", 2)
+    assert run.cmd_cycles[-1] == 2
+    assert cycles == schedule("shader", {"width": 4, "height": 4})["latency"] + 1
+
+
+@pytest.mark.parametrize("unit", ["setup", "shader"])
+def test_schedule_command_of_a_composed_schedule(unit, capsys):
+    """``hshade schedule --unit setup|shader``: the text form (with its
+    notes) and the JSON, whose latency is the unit's."""
+    import json
+    from hshade.sim.cli import main
+    from hshade.sim.units import build_unit
+    assert main(["schedule", "--unit", unit]) == 0
+    text = capsys.readouterr().out.splitlines()
+    sched = schedule(unit)
+    assert text[0] == f"{unit}: latency {sched['latency']}"
+    assert any(line.startswith("note: ") for line in text)
+    assert main(["schedule", "--unit", unit, "--json"]) == 0
+    loaded = json.loads(capsys.readouterr().out)
+    assert loaded == json.loads(json.dumps(sched))
+    assert set(loaded) >= {"unit", "params", "latency", "steps", "delays", "held"}
+    assert max(row["step"] for row in loaded["steps"]) == loaded["latency"]
+    if unit == "setup":
+        from hshade.hdl.setup import SETUP_LATENCY
+        assert loaded["latency"] == SETUP_LATENCY
+
+
+@pytest.mark.parametrize("unit", ["setup", "shader"])
+def test_schedule_command_refuses_a_bad_viewport(unit, capsys):
+    from hshade.sim.cli import main
+    assert main(["schedule", "--unit", unit, "--param", "width=0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hshade: error: ") and err.count("\n") == 1 and "width" in err
