@@ -63,7 +63,7 @@ multipliers) are declared with :meth:`Stage.share`.
 import contextlib
 from dataclasses import dataclass
 
-from amaranth.hdl import Cat, Fragment, Module, Shape, Signal, Value
+from amaranth.hdl import Assert, Cat, Fragment, Module, Shape, Signal, Value
 from amaranth.lib import data, wiring, stream
 from amaranth.lib.memory import Memory
 from amaranth.lib.wiring import In, Out
@@ -73,7 +73,8 @@ from .dsp import product_register
 
 __all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
            "StreamPipeline", "measure", "latency_of", "built_latency", "schedule_of",
-           "field_registers", "load_ahead", "payload_register", "can_take"]
+           "field_registers", "CheckInvariants", "checks_invariants", "load_ahead",
+           "payload_register", "can_take"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
 MEMORY_DELAY_MIN = 8
@@ -101,18 +102,32 @@ def payload_register(m, payload, *, name):
     return reg
 
 
-def load_ahead(m, reg, ahead, now, *, probes=None):
+class CheckInvariants:
+    """The platform of an elaboration that checks the design's own
+    invariants (:func:`load_ahead`'s): each becomes an ``Assert``, which
+    the formal flow proves from reset (``sim/formal.py``) and the Amaranth
+    simulator checks on every cycle of a run (``sim/harness.py``,
+    ``sim/shader_sim.py``). Verilog and synthesis elaborations pass no such
+    platform, so the generated Verilog holds no assertion."""
+
+
+def checks_invariants(platform):
+    return isinstance(platform, CheckInvariants)
+
+
+def load_ahead(m, reg, ahead, now, *, platform=None):
     """Load ``reg`` on every cycle with ``ahead``, a function's value on the
     next state, so that it holds that function of the current state,
     ``now`` (its ``init`` being the value on the reset state). A wide
     enable so built starts at a flip-flop, and the control logic, which
     computes ``now`` on nets of a few loads, stays off its fan-out
-    (docs/raster.md, "Enables"). With a dict ``probes``,
-    ``probes[reg.name]`` is ``(reg, now)``, for a test to check them equal
-    on every cycle."""
+    (docs/raster.md, "Enables"). On a :class:`CheckInvariants` platform,
+    ``reg == now`` is asserted on every cycle."""
     m.d.sync += reg.eq(ahead)
-    if probes is not None:
-        probes[reg.name] = (reg, now)
+    if checks_invariants(platform):
+        # checked at each clock edge, on the settled values (a comb assertion
+        # would see the simulator's delta cycles between the two)
+        m.d.sync += Assert(reg == now, f"{reg.name} differs from the free it is loaded ahead with")
     return reg
 
 

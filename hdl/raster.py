@@ -40,10 +40,10 @@ from amaranth.lib.wiring import In, Out
 from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
 from .pipeline import load_ahead, payload_register
 from .arith import groups, mul_terms, sum_mod
-from .setup import EDGE, SETUP_LATENCY, record_layout, setup_logic, triangle_layout
+from .setup import EDGE, SETUP_LATENCY, TriangleSetup, record_layout, triangle_layout
 
 
-__all__ = ["fragment_layout", "WALKER_LATENCY", "walker_logic", "SpanWalker", "Rasterizer"]
+__all__ = ["fragment_layout", "span_layout", "WALKER_LATENCY", "SpanWalker", "Rasterizer"]
 
 #: Cycles from a record offered to an idle walker to its first fragment
 #: valid: the record buffer, row, clip, multiply, start, pixel, output.
@@ -54,6 +54,22 @@ def fragment_layout(cfg):
     return StructLayout({
         "x": unsigned(cfg.x_width), "y": unsigned(cfg.y_width), "z": SCREEN_DEPTH.shape,
         "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS), "tag": unsigned(cfg.tag_width),
+    })
+
+
+def span_layout(cfg):
+    """A row's span between the clip and pixel steps: its row, first and
+    end columns, each channel's value at the first column and its
+    per-column step, the channels' ranges, the tag."""
+    k = cfg.interp.width
+    return StructLayout({
+        "y": unsigned(cfg.y_width), "xs": unsigned(cfg.x_width),
+        "xe": unsigned(cfg.column_width),
+        "v": ArrayLayout(unsigned(k), RASTER_CHANNELS),
+        "dx": ArrayLayout(unsigned(k), RASTER_CHANNELS),
+        "lo": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
+        "hi": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
+        "tag": unsigned(cfg.tag_width),
     })
 
 
@@ -71,6 +87,10 @@ def _step(m, dst, src):
 class SpanWalker(wiring.Component):
     """Walks set-up records into fragments.
 
+    Every step's *free* depends on registered state only (the output's skid
+    register, the pixel step's last-pixel flag, the steps' valid bits): no
+    combinational path runs from ``o.ready`` or from ``i`` to ``o``.
+
     Parameters
     ----------
     cfg : RasterConfig
@@ -79,6 +99,10 @@ class SpanWalker(wiring.Component):
     -------
     i : In(stream.Signature(record_layout(cfg)))
     o : Out(stream.Signature(fragment_layout(cfg)))
+    i_ready_next : Out(1)
+        ``i.ready``'s value on the next cycle, from this cycle's state (the
+        set-up's lanes load their enable with it:
+        :class:`~hshade.hdl.setup.TriangleSetup`'s ``ready_ahead``).
     busy : Out(1)
         A record is being walked or a fragment is on its way.
     """
@@ -87,6 +111,7 @@ class SpanWalker(wiring.Component):
         super().__init__({
             "i": In(stream.Signature(record_layout(cfg))),
             "o": Out(stream.Signature(fragment_layout(cfg))),
+            "i_ready_next": Out(1),
             "busy": Out(1),
         })
 
@@ -94,7 +119,16 @@ class SpanWalker(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        m.d.comb += self.busy.eq(walker_logic(m, self.cfg, self.i, self.o))
+        r = _walker_registers(self.cfg)
+        now, en = _handshakes(m, r, self.i, self.o, self.i_ready_next, platform)
+        _record_step(m, r, self.i)
+        _row_step(m, r, now, en)
+        _clip_step(m, self.cfg, r, en)
+        _multiply_start_steps(m, self.cfg, r, en)
+        _pixel_step(m, self.cfg, r, en)
+        _output_step(m, self.cfg, r, en, self.o)
+        m.d.comb += self.busy.eq(r.nxt_valid | r.active | r.clip_valid | r.m1_valid
+                                 | r.m2_valid | r.pvalid | self.o.valid | r.skid_valid)
         return m
 
 
@@ -122,6 +156,7 @@ class _WalkerControl:
         self.clip_free = ~clip_valid | ~clip_has | m1_free    # an empty row is dropped
         self.row_go = active & self.clip_free
         self.fill = ~active | (self.row_go & last_row & nxt_valid)
+        self.load = (~active | (self.row_go & last_row)) & nxt_valid
 
 
 #: The frees that are also registers, for the data registers' enables.
@@ -133,204 +168,196 @@ _ENABLES = ("emit", "pix_take", "m2_free", "clip_free", "row_go", "fill")
 _RESET_ENABLES = {"emit": 0, "pix_take": 1, "m2_free": 1, "clip_free": 1, "row_go": 0, "fill": 1}
 
 
-def _enable_registers(m, now, ahead, probes):
-    """A register ``en_<name>`` for each of :data:`_ENABLES`, holding its
-    value on ``now`` (:func:`~hshade.hdl.pipeline.load_ahead` with its
-    value on the next control state ``ahead``)."""
-    return SimpleNamespace(**{
-        name: load_ahead(m, Signal(init=_RESET_ENABLES[name], name=f"en_{name}"),
-                         getattr(ahead, name), getattr(now, name), probes=probes)
-        for name in _ENABLES})
+#: The control registers (valid bits and the flags the frees read): the
+#: only registers of the walker with a reset, by namespace name and net name.
+_CONTROL = {"nxt_valid": "next_valid", "active": "row_active", "last_row": "row_last",
+            "clip_valid": "clip_valid", "clip_has": "clip_has", "m1_valid": "mul_valid",
+            "m2_valid": "start_valid", "pvalid": "pix_valid", "plast": "pix_last",
+            "skid_valid": "out_skid_valid"}
 
 
-def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
-    """Build the walker into module ``m`` between streams ``rec_in``
-    (records) and ``frag_out`` (fragments); returns its busy signal.
+def _walker_registers(cfg):
+    """The registers of each step. Payloads have no reset (see
+    :class:`~hshade.hdl.pipeline.Stage`); only :data:`_CONTROL` do."""
+    k, span = cfg.interp.width, span_layout(cfg)
 
-    ``ready_next``, if given, is a signal the walker drives with
-    ``rec_in.ready``'s value on the next cycle (for the set-up's lanes,
-    :func:`~hshade.hdl.setup.setup_logic`). With a dict ``probes``, each of
-    the enable registers and ``mul_free`` maps to ``(register, the free it
-    must equal)`` there (:func:`~hshade.hdl.pipeline.load_ahead`), for
-    tests.
-
-    Every step's *free* depends on registered state only (the output's skid
-    register, the pixel step's last-pixel flag, the steps' valid bits): no
-    combinational path runs from ``frag_out.ready`` or from one record
-    stream to the other."""
-    k = cfg.interp.width
-    span_layout = StructLayout({
-        "y": unsigned(cfg.y_width), "xs": unsigned(cfg.x_width),
-        "xe": unsigned(cfg.column_width),
-        "v": ArrayLayout(unsigned(k), RASTER_CHANNELS),
-        "dx": ArrayLayout(unsigned(k), RASTER_CHANNELS),
-        "lo": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
-        "hi": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
-        "tag": unsigned(cfg.tag_width),
-    })
-
-    # -- the registers of each step (payloads without reset: only the valid
-    # bits and the flags the frees read reset; see hdl.pipeline.Stage) ----
-    nxt = Signal(record_layout(cfg), name="next_rec", reset_less=True)
-    nxt_valid = Signal(name="next_valid")
-    active = Signal(name="row_active")
-    y = Signal(cfg.row_width, name="row_y", reset_less=True)
-    last_row = Signal(name="row_last")            # y + 1 == y_end
-    switch = Signal(name="row_switch")            # y + 1 == y_switch
-    cur = Signal(record_layout(cfg), name="row_rec", reset_less=True)      # the record's constants
-    long = Signal(EDGE, name="row_long", reset_less=True)
-    short = Signal(EDGE, name="row_short", reset_less=True)
-    v0 = [Signal(k, name=f"row_v{c}", reset_less=True) for c in range(RASTER_CHANNELS)]
-    clip_valid, clip_has = Signal(name="clip_valid"), Signal(name="clip_has")
-    cs = Signal(span_layout, name="clip_span", reset_less=True)
-    m1_valid = Signal(name="mul_valid")
-    m1 = Signal(span_layout, name="mul_span", reset_less=True)
-    m2_valid = Signal(name="start_valid")
-    m2 = Signal(span_layout, name="start_span", reset_less=True)
+    def data(shape, name):
+        return Signal(shape, name=name, reset_less=True)
+    r = SimpleNamespace(**{key: Signal(name=name) for key, name in _CONTROL.items()})
+    r.nxt = data(record_layout(cfg), "next_rec")
+    r.y = data(cfg.row_width, "row_y")
+    r.switch = Signal(name="row_switch")             # y + 1 == y_switch
+    r.cur = data(record_layout(cfg), "row_rec")      # the record's constants
+    r.long, r.short = data(EDGE, "row_long"), data(EDGE, "row_short")
+    r.v0 = [data(k, f"row_v{c}") for c in range(RASTER_CHANNELS)]
+    r.has = Signal(name="clip_row_has")              # the row being clipped has a pixel
+    r.cs, r.m1, r.m2 = data(span, "clip_span"), data(span, "mul_span"), data(span, "start_span")
+    r.m1_free = Signal(init=1, name="mul_free")
     # xs * dx, a multiplier in logic: partial sums of up to 4 partial
     # products at the multiply step, their sum with the column-0 value at the
     # start step
     n_parts = len(groups(list(range(cfg.x_width)), 4))
-    m2_parts = [[Signal(k, name=f"start_part{c}_{j}", reset_less=True) for j in range(n_parts)]
-                for c in range(RASTER_CHANNELS)]
-    pvalid, plast = Signal(name="pix_valid"), Signal(name="pix_last")
-    px = Signal(cfg.x_width, name="pix_x", reset_less=True)
-    pspan = Signal(span_layout, name="pix_span", reset_less=True)   # y, xe and constants
-    pv = [Signal(k, name=f"pix_v{c}", reset_less=True) for c in range(RASTER_CHANNELS)]
-    skid_valid = Signal(name="out_skid_valid")
-    skid = Signal(fragment_layout(cfg), name="out_skid", reset_less=True)
+    r.m2_parts = [[data(k, f"start_part{c}_{j}") for j in range(n_parts)]
+                  for c in range(RASTER_CHANNELS)]
+    r.px = data(cfg.x_width, "pix_x")
+    r.pspan = data(span, "pix_span")                 # y, xe and constants
+    r.pv = [data(k, f"pix_v{c}") for c in range(RASTER_CHANNELS)]
+    r.skid = data(fragment_layout(cfg), "out_skid")
+    return r
 
-    # -- the handshakes -----------------------------------------------------
-    # The control logic (the valid bits, the row's state) reads the frees
-    # computed from the control registers. The data registers' enables are
-    # registers of their own, loaded with the same frees of the control
-    # registers' next values, so they equal the computed frees on every
-    # cycle: the nets that fan out to hundreds of clock enables start at a
-    # flip-flop and carry no control path (the chains from the output back
-    # through those nets set the clock, docs/raster.md).
-    m1_free = Signal(init=1, name="mul_free")
-    now = _WalkerControl(pvalid=pvalid, skid_valid=skid_valid, plast=plast, m2_valid=m2_valid,
-                         m1_valid=m1_valid, m1_free=m1_free, clip_valid=clip_valid,
-                         clip_has=clip_has, active=active, last_row=last_row,
-                         nxt_valid=nxt_valid)
-    load = (~active | (now.row_go & last_row)) & nxt_valid
 
-    # the control registers' next values; they are loaded here and nowhere
-    # else, so the enable registers always hold the frees of them
+def _control(r, **next_values):
+    """:class:`_WalkerControl` of the registers ``r``, with some of them
+    replaced by ``next_values``."""
+    return _WalkerControl(**{name: next_values.get(name, getattr(r, name))
+                             for name in (*_CONTROL, "m1_free")})
+
+
+def _handshakes(m, r, rec_in, frag_out, ready_next, platform):
+    """The control registers' next values (they are loaded here and nowhere
+    else), ``rec_in.ready`` and ``ready_next``. Returns the frees of the
+    present state and the enable registers.
+
+    The control logic reads the frees computed from the control registers.
+    The data registers' enables are registers of their own, loaded with
+    the same frees of the control registers' next values, so they equal the
+    computed frees on every cycle: the nets that fan out to hundreds of
+    clock enables start at a flip-flop and carry no control path (the
+    chains from the output back through those nets set the clock,
+    docs/raster.md)."""
+    now = _control(r)
     taken = frag_out.valid & frag_out.ready
-    pvalid_next = Mux(now.pix_take, m2_valid, pvalid)
-    skid_valid_next = ~taken & (skid_valid | (now.emit & frag_out.valid))
-    plast_next = Mux(now.pix_take, m2.xs + 1 == m2.xe,
-                     Mux(now.emit, px + 2 == pspan.xe, plast))
-    m2_valid_next = Mux(now.m2_free, m1_valid, m2_valid)
-    m1_valid_next = Mux(m1_free, clip_valid & clip_has, m1_valid)
+    nxt = dict(
+        pvalid=Mux(now.pix_take, r.m2_valid, r.pvalid),
+        skid_valid=~taken & (r.skid_valid | (now.emit & frag_out.valid)),
+        plast=Mux(now.pix_take, r.m2.xs + 1 == r.m2.xe,
+                  Mux(now.emit, r.px + 2 == r.pspan.xe, r.plast)),
+        m2_valid=Mux(now.m2_free, r.m1_valid, r.m2_valid),
+        m1_valid=Mux(r.m1_free, r.clip_valid & r.clip_has, r.m1_valid),
+        clip_valid=Mux(now.clip_free, now.row_go, r.clip_valid),
+        clip_has=Mux(now.clip_free, r.has, r.clip_has),
+        active=Mux(now.load, 1, Mux(now.row_go & r.last_row, 0, r.active)),
+        last_row=Mux(now.load, r.nxt.y_start + 1 == r.nxt.y_end,
+                     Mux(now.row_go, r.y + 2 == r.cur.y_end, r.last_row)),
+        nxt_valid=Mux(rec_in.valid & ~r.nxt_valid, 1, Mux(now.load, 0, r.nxt_valid)),
+    )
+    m.d.sync += [getattr(r, name).eq(value) for name, value in nxt.items()]
     # (mul_free, read by the control logic too, cuts the chain of frees
     # from the output back to the row step in two)
-    m1_free_next = _m1_free(m1_valid_next, m2_valid_next, pvalid_next, skid_valid_next,
-                            plast_next)
-    has = Signal(name="clip_row_has")             # the row being clipped has a pixel
-    clip_valid_next = Mux(now.clip_free, now.row_go, clip_valid)
-    clip_has_next = Mux(now.clip_free, has, clip_has)
-    active_next = Mux(load, 1, Mux(now.row_go & last_row, 0, active))
-    last_row_next = Mux(load, nxt.y_start + 1 == nxt.y_end,
-                        Mux(now.row_go, y + 2 == cur.y_end, last_row))
-    nxt_valid_next = Mux(rec_in.valid & ~nxt_valid, 1, Mux(load, 0, nxt_valid))
-    m.d.sync += [pvalid.eq(pvalid_next), skid_valid.eq(skid_valid_next), plast.eq(plast_next),
-                 m2_valid.eq(m2_valid_next), m1_valid.eq(m1_valid_next),
-                 clip_valid.eq(clip_valid_next),
-                 clip_has.eq(clip_has_next), active.eq(active_next),
-                 last_row.eq(last_row_next), nxt_valid.eq(nxt_valid_next)]
-    ahead = _WalkerControl(pvalid=pvalid_next, skid_valid=skid_valid_next, plast=plast_next,
-                           m2_valid=m2_valid_next, m1_valid=m1_valid_next,
-                           m1_free=m1_free_next, clip_valid=clip_valid_next,
-                           clip_has=clip_has_next, active=active_next,
-                           last_row=last_row_next, nxt_valid=nxt_valid_next)
-    load_ahead(m, m1_free, m1_free_next,
-               _m1_free(m1_valid, m2_valid, pvalid, skid_valid, plast), probes=probes)
-    en = _enable_registers(m, now, ahead, probes)
+    m1_free_next = _m1_free(nxt["m1_valid"], nxt["m2_valid"], nxt["pvalid"],
+                            nxt["skid_valid"], nxt["plast"])
+    load_ahead(m, r.m1_free, m1_free_next,
+               _m1_free(r.m1_valid, r.m2_valid, r.pvalid, r.skid_valid, r.plast),
+               platform=platform)
+    ahead = _control(r, m1_free=m1_free_next, **nxt)
+    en = SimpleNamespace(**{
+        name: load_ahead(m, Signal(init=_RESET_ENABLES[name], name=f"en_{name}"),
+                         getattr(ahead, name), getattr(now, name), platform=platform)
+        for name in _ENABLES})
+    m.d.comb += [rec_in.ready.eq(~r.nxt_valid), ready_next.eq(~nxt["nxt_valid"])]
+    return now, en
 
-    # -- 0: the next record -------------------------------------------------
-    m.d.comb += rec_in.ready.eq(~nxt_valid)
-    if ready_next is not None:
-        m.d.comb += ready_next.eq(~nxt_valid_next)
-    with m.If(rec_in.valid & ~nxt_valid):
-        m.d.sync += nxt.eq(rec_in.payload)
 
-    # -- 1: row: the edges' DDA, the channels' column-0 values --------------
-    # The row's data registers (the record, the edges, the column-0 values)
-    # load on `fill`, which is also high while the walker is idle with no
-    # record waiting, when nothing reads them.
-    with m.If(load):
-        m.d.sync += [y.eq(nxt.y_start), switch.eq(nxt.y_start + 1 == nxt.y_switch)]
+def _record_step(m, r, rec_in):
+    """0: the next record, taken while the buffer is empty."""
+    with m.If(rec_in.valid & ~r.nxt_valid):
+        m.d.sync += r.nxt.eq(rec_in.payload)
+
+
+def _row_step(m, r, now, en):
+    """1: the row: the edges' DDA, the channels' column-0 values. The row's
+    data registers (the record, the edges, the column-0 values) load on
+    ``fill``, which is also high while the walker is idle with no record
+    waiting, when nothing reads them."""
+    nxt, cur = r.nxt, r.cur
+    with m.If(now.load):
+        m.d.sync += [r.y.eq(nxt.y_start), r.switch.eq(nxt.y_start + 1 == nxt.y_switch)]
     with m.Elif(now.row_go):
-        m.d.sync += [y.eq(y + 1), switch.eq(y + 2 == cur.y_switch)]
+        m.d.sync += [r.y.eq(r.y + 1), r.switch.eq(r.y + 2 == cur.y_switch)]
     with m.If(en.fill):
         m.d.sync += [
-            cur.eq(nxt), long.eq(nxt.edge[0]),
-            short.eq(Mux(nxt.y_start < nxt.y_switch, nxt.edge[1].as_value(),
-                         nxt.edge[2].as_value())),
-        ] + [v0[c].eq(nxt.chan[c].start) for c in range(RASTER_CHANNELS)]
+            cur.eq(nxt), r.long.eq(nxt.edge[0]),
+            r.short.eq(Mux(nxt.y_start < nxt.y_switch, nxt.edge[1].as_value(),
+                           nxt.edge[2].as_value())),
+        ] + [r.v0[c].eq(nxt.chan[c].start) for c in range(RASTER_CHANNELS)]
     with m.Elif(en.row_go):
-        _step(m, long, long)
-        with m.If(switch):
-            m.d.sync += short.eq(cur.edge[2])
+        _step(m, r.long, r.long)
+        with m.If(r.switch):
+            m.d.sync += r.short.eq(cur.edge[2])
         with m.Else():
-            _step(m, short, short)
-        m.d.sync += [v0[c].eq(v0[c] + cur.chan[c].dy) for c in range(RASTER_CHANNELS)]
+            _step(m, r.short, r.short)
+        m.d.sync += [r.v0[c].eq(r.v0[c] + cur.chan[c].dy) for c in range(RASTER_CHANNELS)]
 
-    # -- 2: clip: the row's span within the viewport --------------------------
-    left = EDGE(Mux(cur.left_long, long.as_value(), short.as_value()))
-    right = EDGE(Mux(cur.left_long, short.as_value(), long.as_value()))
+
+def _clip_step(m, cfg, r, en):
+    """2: the row's span, clipped to the viewport, and whether it has a
+    pixel (an empty row is dropped here)."""
+    cur = r.cur
+    left = EDGE(Mux(cur.left_long, r.long.as_value(), r.short.as_value()))
+    right = EDGE(Mux(cur.left_long, r.short.as_value(), r.long.as_value()))
 
     def clip(x):
         return Mux(x < 0, 0, Mux(x > cfg.width, cfg.width, x))[:cfg.column_width]
-    xs, xe = clip(left.x), clip(right.x)
     # xs < xe, from the unclipped columns (three compares side by side)
-    m.d.comb += has.eq((left.x < right.x) & (right.x > 0) & (left.x < cfg.width))
+    m.d.comb += r.has.eq((left.x < right.x) & (right.x > 0) & (left.x < cfg.width))
+    cs = r.cs
     with m.If(en.clip_free):
         m.d.sync += [
-            cs.y.eq(y), cs.xs.eq(xs), cs.xe.eq(xe), cs.tag.eq(cur.tag),
-        ] + [cs.v[c].eq(v0[c]) for c in range(RASTER_CHANNELS)] + [
+            cs.y.eq(r.y), cs.xs.eq(clip(left.x)), cs.xe.eq(clip(right.x)), cs.tag.eq(cur.tag),
+        ] + [cs.v[c].eq(r.v0[c]) for c in range(RASTER_CHANNELS)] + [
             cs[f][c].eq(cur.chan[c][f]) for f in ("dx", "lo", "hi")
             for c in range(RASTER_CHANNELS)]
 
-    # -- 3: multiply ----------------------------------------------------------
-    with m.If(m1_free):
-        m.d.sync += m1.eq(cs)
 
-    # -- 4: start -------------------------------------------------------------
+def _multiply_start_steps(m, cfg, r, en):
+    """3, 4: the span waits a step for the multiply step's free; the start
+    step holds the partial sums of ``xs * dx`` (modulo 2^interp.width), in
+    groups of four partial products."""
+    k = cfg.interp.width
+    with m.If(r.m1_free):
+        m.d.sync += r.m1.eq(r.cs)
     with m.If(en.m2_free):
-        m.d.sync += m2.eq(m1)
+        m.d.sync += r.m2.eq(r.m1)
         for c in range(RASTER_CHANNELS):
-            terms = mul_terms(m1.xs, m1.dx[c], k, a_signed=False)
+            terms = mul_terms(r.m1.xs, r.m1.dx[c], k, a_signed=False)
             m.d.sync += [part.eq(sum_mod(grp, k))
-                         for part, grp in zip(m2_parts[c], groups(terms, 4))]
+                         for part, grp in zip(r.m2_parts[c], groups(terms, 4))]
 
-    # -- 5: pixel -------------------------------------------------------------
+
+def _pixel_step(m, cfg, r, en):
+    """5: the span's start values (the column-0 value plus the partial
+    sums), then one pixel per emitted fragment: x steps, each channel adds
+    ``dx``. ``pix_v`` holds the value plus half an output LSB, so that
+    rounding is a shift."""
+    k = cfg.interp.width
     with m.If(en.pix_take):
-        m.d.sync += [px.eq(m2.xs), pspan.eq(m2)]
-        # (pix_v holds the value plus half an output LSB, so that rounding
-        # is a shift)
+        m.d.sync += [r.px.eq(r.m2.xs), r.pspan.eq(r.m2)]
         half = Const(1 << (cfg.attr_frac - 1), k)
-        m.d.sync += [pv[c].eq(sum_mod([m2.v[c], half] + m2_parts[c], k))
+        m.d.sync += [r.pv[c].eq(sum_mod([r.m2.v[c], half] + r.m2_parts[c], k))
                      for c in range(RASTER_CHANNELS)]
     with m.Elif(en.emit):
-        m.d.sync += px.eq(px + 1)
-        m.d.sync += [pv[c].eq(pv[c] + pspan.dx[c]) for c in range(RASTER_CHANNELS)]
+        m.d.sync += r.px.eq(r.px + 1)
+        m.d.sync += [r.pv[c].eq(r.pv[c] + r.pspan.dx[c]) for c in range(RASTER_CHANNELS)]
 
-    # -- 6: output, with a skid register -------------------------------------
+
+def _output_step(m, cfg, r, en, frag_out):
+    """6: the fragment, its values rounded half up and clamped to the
+    vertices' range, into the output register, or into the skid register
+    while the output waits (so the pixel step's enable does not depend on
+    ``frag_out.ready``)."""
     new = Signal(fragment_layout(cfg), name="out_new")
     out = payload_register(m, frag_out.payload, name="out")
     outs = []
     for c in range(RASTER_CHANNELS):
-        rounded = pv[c].as_signed() >> cfg.attr_frac
-        lo, hi = pspan.lo[c], pspan.hi[c]
+        rounded = r.pv[c].as_signed() >> cfg.attr_frac
+        lo, hi = r.pspan.lo[c], r.pspan.hi[c]
         outs.append(Mux(rounded < lo, lo, Mux(rounded > hi, hi, rounded)))
-    m.d.comb += [new.x.eq(px), new.y.eq(pspan.y), new.tag.eq(pspan.tag), new.z.eq(outs[0])]
+    m.d.comb += [new.x.eq(r.px), new.y.eq(r.pspan.y), new.tag.eq(r.pspan.tag),
+                 new.z.eq(outs[0])]
     m.d.comb += [new.attr[a].eq(outs[1 + a]) for a in range(RASTER_ATTRS)]
-    with m.If(taken):
-        with m.If(skid_valid):
-            m.d.sync += out.eq(skid)
+    with m.If(frag_out.valid & frag_out.ready):
+        with m.If(r.skid_valid):
+            m.d.sync += out.eq(r.skid)
         with m.Elif(en.emit):
             m.d.sync += out.eq(new)
         with m.Else():
@@ -339,10 +366,7 @@ def walker_logic(m, cfg, rec_in, frag_out, *, ready_next=None, probes=None):
         with m.If(~frag_out.valid):
             m.d.sync += [out.eq(new), frag_out.valid.eq(1)]
         with m.Else():
-            m.d.sync += skid.eq(new)
-
-    return (nxt_valid | active | clip_valid | m1_valid | m2_valid | pvalid | frag_out.valid
-            | skid_valid)
+            m.d.sync += r.skid.eq(new)
 
 
 class Rasterizer(wiring.Component):
@@ -370,9 +394,6 @@ class Rasterizer(wiring.Component):
     """
     def __init__(self, **params):
         self.cfg = cfg = RasterConfig(**params)
-        #: A dict to fill, before elaboration, with the enable registers and
-        #: the values they must hold (see :func:`walker_logic`), for tests.
-        self.probes = None
         super().__init__({
             "i": In(stream.Signature(triangle_layout(cfg))),
             "o": Out(stream.Signature(fragment_layout(cfg))),
@@ -391,11 +412,11 @@ class Rasterizer(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        records = stream.Signature(record_layout(self.cfg)).create(path=("rec",))
-        ready_next = Signal(name="rec_ready_next")
-        setup_busy = setup_logic(m, self.cfg, self.i, records, platform=platform,
-                                 ready_next=ready_next, probes=self.probes)
-        walker_busy = walker_logic(m, self.cfg, records, self.o, ready_next=ready_next,
-                                   probes=self.probes)
-        m.d.comb += self.busy.eq(setup_busy | walker_busy)
+        m.submodules.setup = setup = TriangleSetup(self.cfg, ready_ahead=True)
+        m.submodules.walker = walker = SpanWalker(self.cfg)
+        wiring.connect(m, wiring.flipped(self.i), setup.i)
+        wiring.connect(m, setup.o, walker.i)
+        wiring.connect(m, walker.o, wiring.flipped(self.o))
+        m.d.comb += [setup.o_ready_next.eq(walker.i_ready_next),
+                     self.busy.eq(setup.busy | walker.busy)]
         return m

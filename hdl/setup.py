@@ -57,7 +57,7 @@ from .pipeline import Stage, can_take, field_registers, load_ahead, measure
 
 __all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
            "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_latency", "setup_stages",
-           "setup_logic", "build_setup", "TriangleSetup"]
+           "build_setup", "TriangleSetup"]
 
 #: A vertex of the triangle stream.
 VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.shape,
@@ -287,12 +287,18 @@ class TriangleSetup(wiring.Component):
     """Triangle set-up for the scanline rasterizer: a triangle in, its
     record out (none for a triangle with no pixel to walk).
 
-    Parameters (keyword-only; see :class:`hshade.formats.RasterConfig`)
+    Parameters
     ----------
-    width, height : the viewport
-    tag_width : bits of the triangle's tag
-    attr_frac : fractional bits of the interpolators
-    table_size, log_frac, mant_frac : the divider's precision
+    cfg : RasterConfig, or its parameters as keywords (the viewport
+        ``width``, ``height``; ``tag_width``; ``attr_frac``; the divider's
+        ``table_size``, ``log_frac``, ``mant_frac``)
+    ready_ahead : bool
+        The consumer tells ``o.ready`` a cycle ahead, on ``o_ready_next``
+        (the walker's record buffer can, :class:`~hshade.hdl.raster.SpanWalker`):
+        the lanes' enable, which some 3,000 flip-flops read, is then a
+        register loaded with its next value instead of logic after
+        ``o.ready``. (The triangle steps' enable, ``i.ready``, is always
+        such a register.)
 
     Members
     -------
@@ -300,16 +306,24 @@ class TriangleSetup(wiring.Component):
         Three vertices (x, y, z, attr[3]) and a tag.
     o : Out(stream.Signature(record_layout(cfg)))
         The record, as :func:`hshade.model.setup.setup` computes it.
+    o_ready_next : In(1), with ``ready_ahead``
+        ``o.ready`` on the next cycle, as a function of this cycle's state.
     busy : Out(1)
         A triangle is in the set-up.
     """
-    def __init__(self, cfg=None, **params):
+    def __init__(self, cfg=None, *, ready_ahead=False, **params):
         self.cfg = cfg = RasterConfig(**params) if cfg is None else cfg
-        super().__init__({
+        if not isinstance(ready_ahead, bool):
+            raise TypeError(f"ready_ahead must be a bool, not {ready_ahead!r}")
+        self.ready_ahead = ready_ahead
+        members = {
             "i": In(stream.Signature(triangle_layout(cfg))),
             "o": Out(stream.Signature(record_layout(cfg))),
             "busy": Out(1),
-        })
+        }
+        if ready_ahead:
+            members["o_ready_next"] = In(1)
+        super().__init__(members)
 
     #: A triangle is taken every RASTER_LANES cycles at most.
     initiation_interval = RASTER_LANES
@@ -322,32 +336,18 @@ class TriangleSetup(wiring.Component):
 
     def elaborate(self, platform):
         m = Module()
-        m.d.comb += self.busy.eq(setup_logic(m, self.cfg, self.i, self.o, platform=platform))
+        ready_next = self.o_ready_next if self.ready_ahead else None
+        built = build_setup(m, self.cfg, self.i, self.o, platform=platform, ready_next=ready_next)
+        m.d.comb += self.busy.eq(built.busy)
         return m
 
 
-def setup_logic(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, probes=None):
+def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None):
     """Build the set-up into module ``m`` between streams ``tri_in``
-    (triangles) and ``rec_out`` (records); returns its busy signal. (A
-    function, so that the rasterizer holds the set-up and the walker in one
-    Verilog module.)
-
-    ``ready_next``, if given, is ``rec_out.ready`` on the next cycle, as a
-    function of this cycle's state (the walker's record buffer can tell):
-    the lanes' enable, which some 3,000 flip-flops read, is then a register
-    loaded with its next value instead of logic after ``rec_out.ready``.
-    The triangle steps' enable (``tri_in.ready``) is always such a
-    register. With a dict ``probes``, ``probes["tri_adv"]`` (and, with
-    ``ready_next``, ``probes["lane_adv"]``) is each enable and the value
-    it must have, for tests (:func:`~hshade.hdl.pipeline.load_ahead`)."""
-    return build_setup(m, cfg, tri_in, rec_out, platform=platform, ready_next=ready_next,
-                       probes=probes).busy
-
-
-def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, probes=None):
-    """:func:`setup_logic`'s build: returns a namespace of ``busy``, the
-    busy signal, and ``triangle`` and ``lanes``, the two
-    :class:`~hshade.hdl.pipeline.Stage` objects (their latencies:
+    (triangles) and ``rec_out`` (records), with ``ready_next`` as
+    :class:`TriangleSetup`'s ``o_ready_next`` (or None). Returns a
+    namespace of ``busy``, the busy signal, and ``triangle`` and ``lanes``,
+    the two :class:`~hshade.hdl.pipeline.Stage` objects (their latencies:
     :func:`setup_stages`; their schedules:
     :func:`~hshade.hdl.pipeline.schedule_of`)."""
     lay = _layouts(cfg)
@@ -360,7 +360,7 @@ def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     tri = _normalize(tstage, cfg, tri)
     tri = _triangle_out(tstage, tri)
 
-    issuer = _lane_counter(m, tri, t_adv, l_adv, probes)
+    issuer = _lane_counter(m, tri, t_adv, l_adv, platform)
     m.d.comb += tri_in.ready.eq(t_adv)
     lanes = _issue_lanes(lstage, cfg, lay, tri, issuer)
     first = _lane_first(lstage, cfg, lay, lanes)
@@ -374,7 +374,7 @@ def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None, prob
     out = SimpleNamespace(**lstage.outputs({"side": ops.side, "keep": keep, "grad": grad,
                                             "share": share, "edge": edge}),
                           lane=lstage.at(ops.lane, lstage.latency, name="lane", control=True))
-    _gather(m, cfg, rec_out, l_adv, out, ready_next, probes)
+    _gather(m, cfg, rec_out, l_adv, out, ready_next, platform)
     busy = _busy(m, tri_in, rec_out, tri, tstage.latency + lstage.latency // RASTER_LANES + 3)
     return SimpleNamespace(busy=busy, triangle=tstage, lanes=lstage)
 
@@ -497,7 +497,7 @@ def _triangle_free(valid, empty, last_lane, held):
     return ~valid | empty | (last_lane & ~held)
 
 
-def _lane_counter(m, tri, t_adv, l_adv, probes):
+def _lane_counter(m, tri, t_adv, l_adv, platform):
     """The lane count of the triangle in the last triangle step, the skid
     register's flag, and the triangle steps' enable ``t_adv``.
 
@@ -519,7 +519,7 @@ def _lane_counter(m, tri, t_adv, l_adv, probes):
     load_ahead(m, t_adv, _triangle_free(Mux(t_adv, tri.valid_before, tri.valid),
                                         Mux(t_adv, tri.empty_before, tri.empty),
                                         lane_next == RASTER_LANES - 1, held_next),
-               _triangle_free(tri.valid, tri.empty, last_lane, held), probes=probes)
+               _triangle_free(tri.valid, tri.empty, last_lane, held), platform=platform)
     return SimpleNamespace(lane=lane, held=held, issue=issue)
 
 
@@ -756,7 +756,7 @@ def _start_value(stage, cfg, grad, keep):
 
 # -- the record --------------------------------------------------------------
 
-def _gather(m, cfg, rec_out, l_adv, lanes, ready_next, probes):
+def _gather(m, cfg, rec_out, l_adv, lanes, ready_next, platform):
     """The lanes gathered into the record register, lane by lane, and the
     lanes' enable ``l_adv``: they advance only when the record register is
     free or being taken, so a waiting record never changes."""
@@ -793,7 +793,7 @@ def _gather(m, cfg, rec_out, l_adv, lanes, ready_next, probes):
         m.d.comb += l_adv.eq(free)
     else:
         valid_next = done | (rec_out.valid & ~rec_out.ready)
-        load_ahead(m, l_adv, ~valid_next | ready_next, free, probes=probes)
+        load_ahead(m, l_adv, ~valid_next | ready_next, free, platform=platform)
     with m.If(done):
         m.d.sync += [rec_out.valid.eq(1), rec.y_start.eq(side.tri7.y_start),
                      rec.y_switch.eq(side.tri7.y_switch), rec.y_end.eq(side.tri7.y_end)]

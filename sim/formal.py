@@ -15,6 +15,7 @@ import tempfile
 from amaranth.back import rtlil
 
 from ..hdl.contract import StreamContract
+from ..hdl.pipeline import CheckInvariants
 
 
 __all__ = ["prove", "BLOCKS", "BLOCK_DEPTH", "TOP_DEPTH", "main"]
@@ -33,7 +34,9 @@ def prove(block, *, drain, depth=20, name="block", keep=None, streams=("i", "o")
     work = keep or tempfile.mkdtemp(prefix=f"hshade-formal-{name}-")
     os.makedirs(work, exist_ok=True)
     contract = StreamContract(block, drain=drain, i=streams[0], o=streams[1])
-    text = rtlil.convert(contract, name="top", ports=contract.free_inputs(), emit_src=False)
+    # the design's own invariants are asserted too (CheckInvariants)
+    text = rtlil.convert(contract, name="top", platform=CheckInvariants(),
+                         ports=contract.free_inputs(), emit_src=False)
     with open(os.path.join(work, "top.il"), "w") as f:
         f.write(text)
     with open(os.path.join(work, "contract.sby"), "w") as f:

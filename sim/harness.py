@@ -23,9 +23,11 @@ import os
 import random
 from dataclasses import dataclass, field
 
-from amaranth.hdl import Shape, Value
+from amaranth.hdl import Fragment, Shape, Value
 from amaranth.lib import data
 from amaranth.sim import Simulator
+
+from ..hdl.pipeline import CheckInvariants
 
 
 __all__ = ["pack", "unpack", "unpacker", "StreamRun", "run_stream", "compare", "CosimMismatch",
@@ -303,7 +305,8 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
         if finish is not None:
             run.finish = await finish(ctx)
 
-    sim = Simulator(dut)
+    # elaborated to check its invariants on every cycle (CheckInvariants)
+    sim = Simulator(Fragment.get(dut, CheckInvariants()))
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
     with maybe_vcd(sim, name, vcd):

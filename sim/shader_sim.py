@@ -27,6 +27,7 @@ from amaranth.sim import Simulator
 
 from ..hdl.depth import DepthUnit
 from ..hdl.light import LightUnit
+from ..hdl.pipeline import CheckInvariants
 from ..hdl.raster import Rasterizer
 from ..hdl.setup import TriangleSetup
 from .harness import pack, unpack, CosimMismatch, maybe_vcd, refusal_cycles
@@ -366,7 +367,9 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
         run.cycles = await drive(ctx, after, run, max_cycles, name, done=before)
         run.status = unpack(dut.status.shape(), ctx.get(Value.cast(dut.status)))
 
-    sim = Simulator(dut if reset is None else ResetInserter(rst)(dut))
+    top = dut if reset is None else ResetInserter(rst)(dut)
+    # elaborated to check its invariants on every cycle (CheckInvariants)
+    sim = Simulator(Fragment.get(top, CheckInvariants()))
     sim.add_clock(1e-8)
     sim.add_testbench(bench)
     try:

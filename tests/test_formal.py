@@ -1,12 +1,13 @@
 """The stream contract's proofs can fail: a handshake that ignores
-back-pressure is caught, and a real block passes (``make formal`` proves
-them all)."""
+back-pressure is caught, an enable register that does not hold its free
+is caught, and a real block passes (``make formal`` proves them all)."""
 
-from amaranth.hdl import Module
+from amaranth.hdl import Module, Signal
 from amaranth.lib import wiring, stream
 from amaranth.lib.wiring import In, Out
 
 from hshade.hdl.exp2 import Exp2Unit
+from hshade.hdl.pipeline import can_take, load_ahead
 from hshade.sim.formal import prove, failures
 
 
@@ -19,6 +20,22 @@ class IgnoresReady(wiring.Component):
         m = Module()
         m.d.comb += self.i.ready.eq(1)
         m.d.sync += [self.o.valid.eq(self.i.valid), self.o.payload.eq(self.i.payload)]
+        return m
+
+
+class LateEnable(wiring.Component):
+    """A register stage whose load enable is loaded ahead with the wrong
+    next value (its free of the present state, one cycle late)."""
+    i: In(stream.Signature(8))
+    o: Out(stream.Signature(8))
+
+    def elaborate(self, platform):
+        m = Module()
+        free = can_take(self.o)
+        en = load_ahead(m, Signal(init=1, name="en_late"), free, free, platform=platform)
+        m.d.comb += self.i.ready.eq(free)
+        with m.If(en):
+            m.d.sync += [self.o.valid.eq(self.i.valid), self.o.payload.eq(self.i.payload)]
         return m
 
 
@@ -45,6 +62,14 @@ def test_broken_handshake_is_caught():
 def test_broken_valid_is_caught():
     ok, log = prove(DropsItems(), drain=3, depth=8, name="drops_items")
     assert not ok
+
+
+def test_wrong_enable_register_is_caught():
+    """The flow proves the design's own invariants too: an enable register
+    that does not hold its free fails the block's assertion (the
+    contract's are the wrapper's, ``top``'s)."""
+    ok, log = prove(LateEnable(), drain=2, depth=8, name="late_enable")
+    assert not ok and "Assert failed in top.block:" in failures(log)
 
 
 def test_real_block_passes():

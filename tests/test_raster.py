@@ -19,15 +19,19 @@
 from fractions import Fraction
 import itertools
 import math
+import re
 
 import numpy as np
 import pytest
-from amaranth.hdl import Module
+from amaranth.back import rtlil
+from amaranth.hdl import Module, Signal
 from amaranth.lib import stream, wiring
 from amaranth.lib.wiring import In, Out
+from amaranth.sim import Simulator
 
 from hshade.formats import DepthConfig, RasterConfig
 from hshade.hdl.depth import DepthCommand, DepthUnit, frame_layout
+from hshade.hdl.pipeline import CheckInvariants, load_ahead
 from hshade.hdl.raster import Rasterizer, fragment_layout
 from hshade.hdl.setup import TriangleSetup, triangle_layout
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
@@ -482,29 +486,49 @@ def test_stalls_hold_output():
     check_raster(tris, name="raster_stall", gap=0.1, stall=0.8, seed=42, buffers=False)
 
 
-def test_enable_registers_hold_their_frees():
-    """The walker's data enables and ``mul_free``, and the set-up's lane
-    and triangle enables, are registers loaded a cycle ahead: on every
-    cycle of a run with random gaps and stalls each equals the free it
-    stands for, computed from the control registers."""
-    dut = Rasterizer()
-    dut.probes = {}
-    seen = set()
+#: The enable registers loaded a cycle ahead (hdl.pipeline.load_ahead):
+#: the walker's data enables and ``mul_free``, the set-up's lane and
+#: triangle enables.
+ENABLE_REGISTERS = {"tri_adv", "lane_adv", "mul_free", "en_emit", "en_pix_take", "en_m2_free",
+                    "en_clip_free", "en_row_go", "en_fill"}
 
-    def monitor(ctx, cycle):
-        for name, (reg, free) in dut.probes.items():
-            value = ctx.get(reg)
-            if value != ctx.get(free):
-                raise CosimMismatch(f"cycle {cycle}: enable register {name} is {value}, "
-                                    f"its free {1 - value}")
-            seen.add((name, value))
+
+def test_enable_registers_are_asserted():
+    """Elaborated to check its invariants, the rasterizer asserts of each
+    enable register that it equals the free it stands for; the formal flow
+    proves it (tests/test_formal.py) and every simulated run checks it on
+    every cycle (sim/harness.py)."""
+    text = rtlil.convert(Rasterizer(width=8, height=8), platform=CheckInvariants())
+    asserted = set(re.findall(r"(\w+) differs from the free it is loaded ahead with", text))
+    assert asserted == ENABLE_REGISTERS
+    assert "differs from the free" not in rtlil.convert(Rasterizer(width=8, height=8))
+
+
+def test_enable_registers_hold_their_frees():
+    """A run with random gaps and stalls, each enable register checked
+    against its free on every cycle."""
     tris = random_triangles(40, 7, "small") + squares(2) + random_triangles(10, 8, "thin")
     frags, _ = rasterize(tris, RasterConfig())
-    cosim(dut, tris, fragment_payloads(frags), name="enables", seed=5, gap=0.3, stall=0.4,
-          n_outputs=len(frags), extra_cycles=30, monitor=monitor)
-    assert set(dut.probes) == {"tri_adv", "lane_adv", "mul_free", "en_emit", "en_pix_take",
-                               "en_m2_free", "en_clip_free", "en_row_go", "en_fill"}
-    assert seen == {(name, v) for name in dut.probes for v in (0, 1)}   # each seen both ways
+    cosim(Rasterizer(), tris, fragment_payloads(frags), name="enables", seed=5, gap=0.3,
+          stall=0.4, n_outputs=len(frags), extra_cycles=30)
+
+
+def test_a_wrong_enable_is_caught():
+    """An enable register loaded with the wrong next value fails the
+    simulated run at its first wrong cycle."""
+    m = Module()
+    count, en = Signal(3, name="count"), Signal(name="en_wrong")
+    m.d.sync += count.eq(count + 1)
+    load_ahead(m, en, count == 3, count == 3, platform=CheckInvariants())   # ahead is late
+    sim = Simulator(m)
+    sim.add_clock(1e-8)
+
+    async def bench(ctx):
+        for _ in range(8):
+            await ctx.tick()
+    sim.add_testbench(bench)
+    with pytest.raises(AssertionError, match="en_wrong differs from the free"):
+        sim.run()
 
 
 def test_busy_falls():
