@@ -4,18 +4,19 @@ from amaranth.hdl import Mux, unsigned
 from amaranth.lib import enum
 from amaranth.lib.data import ArrayLayout, StructLayout
 
-from ..formats import NORMAL, SCREEN, SCREEN_DEPTH
+from ..formats import MODE_PASSES, NORMAL, SCREEN, SCREEN_DEPTH
 
 
 __all__ = ["Mode", "VERTEX_LAYOUT", "TRIANGLE_CMD_LAYOUT", "TRIANGLE_LAYOUT", "POLY_ID_WIDTH",
-           "passes_of"]
+           "PASSES", "passes_of"]
 
 #: Polygon ids wrap at this many bits.
 POLY_ID_WIDTH = 16
 
 
 class Mode(enum.Enum, shape=2):
-    """The shading mode of a polygon."""
+    """The shading mode of a polygon (numbered as
+    :data:`hshade.formats.MODE_NAMES`)."""
     FLAT = 0
     GOURAUD = 1
     PHONG = 2
@@ -46,6 +47,12 @@ TRIANGLE_LAYOUT = StructLayout({
 })
 
 
+#: Light passes a polygon of each mode needs in the vertex stage
+#: (:data:`hshade.formats.MODE_PASSES`).
+PASSES = {mode: MODE_PASSES[mode.value] for mode in Mode}
+
+
 def passes_of(mode):
-    """Light passes a polygon of ``mode`` needs in the vertex stage."""
-    return Mux(mode == Mode.FLAT, 1, Mux(mode == Mode.PHONG, 0, 3))
+    """:data:`PASSES` of ``mode``, a value of the :class:`Mode` shape."""
+    return Mux(mode == Mode.FLAT, PASSES[Mode.FLAT],
+               Mux(mode == Mode.PHONG, PASSES[Mode.PHONG], PASSES[Mode.GOURAUD]))

@@ -394,7 +394,7 @@ class Stage:
         with self.m.If(self.advance):
             self.m.d.sync += sig.eq(value)
         if made is not None:
-            self._record(sig, made + 1, kind)
+            self._record(Value.cast(sig), made + 1, kind)   # a layout's View: its Signal
         elif kind != "delay":
             self._held.append((self._block[0] if self._block else "", name))
         return sig

@@ -396,10 +396,8 @@ def _sort(stage, tri_in):
         return before[(j, k)] if j < k else ~before[(k, j)]
     with stage.step("sort"):
         ranks = [sum(is_before(j, k) for j in range(3) if j != k) for k in range(3)]
-        # (a register of a layout's shape would be a View, whose step the
-        # builder does not record: the register is plain, then viewed)
-        srt = [VERTEX(stage.reg(Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2])),
-                                name=f"v{k}", shape=unsigned(VERTEX.size))) for k in range(3)]
+        srt = [stage.reg(Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2])),
+                         name=f"v{k}", shape=VERTEX) for k in range(3)]
     return SimpleNamespace(v=srt, tag=tri.tag, valid=stage.mark(tri_in.valid, 0))
 
 

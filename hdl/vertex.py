@@ -26,12 +26,12 @@ from amaranth.lib.fifo import SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
 from ..formats import INTENSITY
-from .layouts import Mode, TRIANGLE_LAYOUT, passes_of
+from .layouts import Mode, PASSES, TRIANGLE_LAYOUT, passes_of
 from .light import CONFIG_LAYOUT, LightUnit
 from .pipeline import can_take, payload_register
 
 
-__all__ = ["VertexStage", "VERTEX_OUT_LAYOUT"]
+__all__ = ["VertexStage", "VERTEX_OUT_LAYOUT", "FIFO_LATENCY"]
 
 #: A triangle with its vertex colours and the Phong/Gouraud decision.
 VERTEX_OUT_LAYOUT = StructLayout({
@@ -39,6 +39,13 @@ VERTEX_OUT_LAYOUT = StructLayout({
     "rgb": ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
     "phong": 1,
 })
+
+
+#: Cycles from an entry written into an empty ``SyncFIFOBuffered`` (the
+#: stage's FIFO) to it readable: the plain ``SyncFIFO`` has it readable the
+#: next cycle, and the buffered one, whose read port is a register, a cycle
+#: later (Amaranth's documentation of the class).
+FIFO_LATENCY = 2
 
 
 class VertexStage(wiring.Component):
@@ -72,6 +79,23 @@ class VertexStage(wiring.Component):
             "setup": In(CONFIG_LAYOUT),
             "busy": Out(1),
         })
+
+    def latency_of(self, mode):
+        """Cycles from a triangle of ``mode`` (a :class:`Mode` or its value)
+        taken by an idle stage to it valid on ``o``, with no stall and no
+        wait for the light unit's phase (``tests/test_schedule.py``
+        measures it in every mode).
+
+        Without a light pass (Phong) the triangle is in the FIFO
+        (:data:`FIFO_LATENCY`), then the output register. With ``n``
+        passes: the triangle into the sequencer's register, which offers the
+        first pass to the light unit the cycle after; the other passes one
+        per initiation interval; the light unit's latency; the collector
+        counts the last result; the output register."""
+        n = PASSES[Mode(mode)]
+        light = self.light
+        passes = 1 + (n - 1) * light.initiation_interval + light.latency + 1 if n else 0
+        return max(FIFO_LATENCY, passes) + 1
 
     def elaborate(self, platform):
         m = Module()

@@ -809,3 +809,18 @@ class DepthConfig(_Viewport):
         """The farthest depth: with the strict less-than test, nothing at
         this depth is ever written after a clear."""
         return SCREEN_DEPTH.raw_max
+
+
+# -- shading modes --------------------------------------------------------------
+
+#: The shading modes by number (a triangle command's ``mode`` field), as the
+#: CLI spells them: :class:`hshade.hdl.layouts.Mode` and
+#: :mod:`hshade.model.vertex` are numbered from it.
+MODE_NAMES = {0: "flat", 1: "gouraud", 2: "phong", 3: "htest"}
+
+#: Light passes a polygon of each mode needs in the vertex stage: the face
+#: normal (flat), none (Phong), the three vertex normals (Gouraud, and the
+#: H-test, whose passes are also its Gouraud intensities).
+MODE_PASSES = {0: 1, 1: 3, 2: 0, 3: 3}
+
+__all__ += ["MODE_NAMES", "MODE_PASSES"]

@@ -2,21 +2,21 @@
 
 import numpy as np
 
-from ..formats import LightConfig
+from ..formats import MODE_NAMES, MODE_PASSES, LightConfig
 from .arith import as_int
 from .light import light
 
 
 __all__ = ["FLAT", "GOURAUD", "PHONG", "HTEST", "MODE_NAMES", "passes_of", "vertex_stage"]
 
-FLAT, GOURAUD, PHONG, HTEST = range(4)
-#: Mode number -> name, as the CLI spells them.
-MODE_NAMES = {FLAT: "flat", GOURAUD: "gouraud", PHONG: "phong", HTEST: "htest"}
+_NUMBERS = {name: number for number, name in MODE_NAMES.items()}
+FLAT, GOURAUD, PHONG, HTEST = (_NUMBERS[name] for name in ("flat", "gouraud", "phong", "htest"))
 
 
 def passes_of(mode):
+    """:data:`hshade.formats.MODE_PASSES` of each of ``mode``."""
     mode = as_int(mode)
-    return np.where(mode == FLAT, 1, np.where(mode == PHONG, 0, 3))
+    return np.array([MODE_PASSES[n] for n in range(len(MODE_PASSES))])[mode]
 
 
 def vertex_stage(normals, face, mode, setup, cfg=LightConfig()):

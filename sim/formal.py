@@ -90,7 +90,7 @@ def BLOCKS():
                       ("power", PowerUnit)):
         blocks[name] = (cls, lambda unit: unit.latency)
     blocks["light"] = (lambda: LightUnit(tag_width=4), lambda unit: unit.latency + 2)
-    blocks["vertex"] = (VertexStage, lambda unit: 3 * 2 + unit.light.latency + 5)
+    blocks["vertex"] = (VertexStage, _vertex_drain)
     # small buffers keep the memories small for the solver; the handshake
     # logic does not depend on their size
     blocks["depth"] = (lambda: DepthUnit(width=4, height=4), lambda unit: unit.latency + 2)
@@ -98,6 +98,13 @@ def BLOCKS():
     blocks["skid"] = (lambda: SkidBuffer(shape=8), lambda unit: unit.latency + 2)
     blocks["shader"] = (_top, lambda unit: None)
     return blocks
+
+
+def _vertex_drain(unit):
+    """The vertex stage's drain: its slowest mode's latency, behind one more
+    triangle's light passes."""
+    from ..hdl.layouts import Mode, PASSES
+    return unit.latency_of(Mode.GOURAUD) + PASSES[Mode.GOURAUD] * unit.light.initiation_interval
 
 
 #: The whole module: commands in, fragments out (a varying number).

@@ -27,7 +27,7 @@ from .units import ParameterError, build_unit
 
 
 __all__ = ["SCHEDULED_UNITS", "schedule", "setup_schedule", "shader_schedule",
-           "vertex_latency", "format_schedule", "DOC_BLOCK", "doc_blocks", "update_docs"]
+           "format_schedule", "DOC_BLOCK", "doc_blocks", "update_docs"]
 
 #: Width of the text form's lines.
 LINE_WIDTH = 96
@@ -120,33 +120,6 @@ def setup_schedule(unit):
 
 # -- the whole module: its units, one after the other ----------------------------
 
-#: Cycles from an entry written into an empty ``SyncFIFOBuffered`` (the
-#: vertex stage's FIFO) to it readable: Amaranth's ``SyncFIFO`` has it
-#: readable the next cycle, and the buffered one, whose read port is a
-#: register, a cycle later (Amaranth's documentation of the class;
-#: ``tests/test_schedule.py`` measures the module's latency with it).
-FIFO_BUFFERED_LATENCY = 2
-
-
-def vertex_latency(vertex, mode):
-    """Cycles from a triangle of ``mode`` (a number, as
-    :data:`hshade.model.vertex.MODE_NAMES` has them) taken by an idle
-    :class:`~hshade.hdl.vertex.VertexStage` to it valid on its ``o``, with
-    no stall and no wait for the light unit's phase.
-
-    Without a light pass (Phong) the triangle is in the FIFO
-    (:data:`FIFO_BUFFERED_LATENCY`), then the output register. With ``n``
-    passes: the triangle into the sequencer's register, which offers the
-    first pass to the light unit the cycle after; the other passes one per
-    initiation interval; the light unit's latency; the collector counts the
-    last result; the output register."""
-    from ..model.vertex import passes_of
-    n = int(passes_of(mode))
-    light = vertex.light
-    passes = 1 + (n - 1) * light.initiation_interval + light.latency + 1 if n else 0
-    return max(FIFO_BUFFERED_LATENCY, passes) + 1
-
-
 def _skid_latency(shape):
     """The latency of a :class:`~hshade.hdl.skid.SkidBuffer` of ``shape``,
     as the module's register slices are built (in its elaboration); the
@@ -164,12 +137,13 @@ def shader_schedule(unit):
     output is valid, counted from a Phong TRIANGLE command taken by an idle
     module, for a triangle whose first row has a pixel; the last row's
     cycle is the latency, to the first fragment valid on ``frag``. Each
-    figure is the unit's own ``latency`` (the vertex stage's from its light
-    unit's, :func:`vertex_latency`). ``latency_by_mode``: that latency for
-    each mode; flat, Gouraud and H-test triangles take the vertex stage's
-    light passes first."""
-    from ..hdl.layouts import Mode
-    from ..model.vertex import MODE_NAMES, passes_of
+    figure is the unit's own ``latency`` (the vertex stage's
+    :meth:`~hshade.hdl.vertex.VertexStage.latency_of`). ``latency_by_mode``:
+    that latency for each mode; flat, Gouraud and H-test triangles take the
+    vertex stage's light passes first."""
+    from ..hdl.layouts import Mode, PASSES
+    from ..hdl.vertex import FIFO_LATENCY
+    from ..model.vertex import MODE_NAMES
     vertex, raster, light, depth = unit.vertex, unit.raster, unit.pixel_light, unit.depth
     rows, at = [], 0
 
@@ -179,9 +153,10 @@ def shader_schedule(unit):
         rows.append({"step": at, "name": name, "values": list(values)})
 
     row("decoder", 0, "the TRIANGLE command taken into the vertex stage")
-    phong = vertex_latency(vertex, Mode.PHONG.value)
-    row("vertex", phong, f"Phong: no light pass; the FIFO ({FIFO_BUFFERED_LATENCY}), the "
+    phong = vertex.latency_of(Mode.PHONG)
+    row("vertex", phong, f"Phong: no light pass; the FIFO ({FIFO_LATENCY}), the "
         f"output register (1)")
+
     def skid(name, shape):
         cycles = _skid_latency(shape)
         row(name, cycles, f"latency {cycles}")
@@ -199,12 +174,12 @@ def shader_schedule(unit):
     skid("lit_skid", light.o.payload.shape())
     row("depth", depth.latency, f"depth-tested (latency {depth.latency}), on frag (with its "
         f"polygon id from the FIFO beside the depth unit)")
-    by_mode = {name: at - phong + vertex_latency(vertex, mode)
+    by_mode = {name: at - phong + vertex.latency_of(mode)
                for mode, name in sorted(MODE_NAMES.items())}
     others = {}
     for mode, name in sorted(MODE_NAMES.items()):
         if mode != Mode.PHONG.value:
-            others.setdefault((by_mode[name], int(passes_of(mode))), []).append(name)
+            others.setdefault((by_mode[name], PASSES[Mode(mode)]), []).append(name)
     notes = ["the latency is a Phong triangle's; " + "; ".join(
         f"{' and '.join(names)}: {cycles}, the vertex stage's "
         f"{cycles - at + phong} with {passes} light pass{'es' if passes > 1 else ''} first"

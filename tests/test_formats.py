@@ -65,3 +65,15 @@ def test_power_config_widths():
     assert cfg.n_width == 8
     assert cfg.exp2.exp_min == -cfg.exp_clamp
     assert cfg.exp2.out_frac == DOT.frac_bits
+
+
+def test_modes_are_numbered_once():
+    """The RTL's Mode enum, the model's mode numbers and the passes per mode
+    come from one table (hshade.formats.MODE_NAMES, MODE_PASSES)."""
+    from hshade.formats import MODE_NAMES, MODE_PASSES
+    from hshade.hdl.layouts import PASSES, Mode
+    from hshade.model import vertex
+    assert {m.value: m.name.lower() for m in Mode} == MODE_NAMES
+    assert {m.value: n for m, n in PASSES.items()} == MODE_PASSES
+    assert [vertex.FLAT, vertex.GOURAUD, vertex.PHONG, vertex.HTEST] == [m.value for m in Mode]
+    assert list(vertex.passes_of(list(MODE_PASSES))) == list(MODE_PASSES.values())

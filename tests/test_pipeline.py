@@ -246,6 +246,18 @@ def test_scopes_count_from_their_input_and_name_their_registers():
     Fragment.get(m, None)
 
 
+def test_a_register_of_a_layout_knows_its_step():
+    """``stage.reg(..., shape=layout)`` is a View; its fields are at the
+    register's step, and reading one later is delayed like any value."""
+    m, advance, stage, x = _staged(8)
+    pair = StructLayout({"lo": 4, "hi": 4})
+    with stage.step("split"):
+        p = stage.reg(x, name="p", shape=pair)
+    assert stage.step_of(p.hi) == 1
+    assert stage.step_of(stage.at(p.lo, 3)) == 3
+    Fragment.get(m, None)
+
+
 def test_held_values_have_no_step_and_are_not_delayed():
     m, advance, stage, x = _staged()
     config = Signal(8, name="config")
