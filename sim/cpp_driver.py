@@ -9,7 +9,7 @@ stall generator's draws.
 """
 
 
-__all__ = ["CPP_PRELUDE", "cpp_name", "words_of", "cpp_setter"]
+__all__ = ["CPP_PRELUDE", "cpp_name", "words_of", "cpp_setter", "cpp_hex_writer"]
 
 
 #: The includes, the stall generator (xorshift64*, 16-bit draws; mirrored by
@@ -63,3 +63,14 @@ def cpp_setter(name, width):
     if width > 64:
         return "".join(f"    top->{name}[{k}] = w[{k}];\n" for k in range(words_of(width)))
     return f"    top->{name} = (uint64_t)w[0] | ((uint64_t)w[1] << 32);\n"
+
+
+def cpp_hex_writer(name, width, write):
+    """C++ that writes port ``name`` in hex, most significant word first:
+    ``write(expression, digits)`` is the statement for one part (a port
+    wider than 64 bits is Verilator's array of 32-bit words, 8 digits
+    each; a narrower one is one integer)."""
+    name = cpp_name(name)
+    if width > 64:
+        return "".join(write(f"top->{name}[{k}]", 8) for k in reversed(range(words_of(width))))
+    return write(f"top->{name}", (width + 3) // 4)

@@ -17,7 +17,7 @@ import re
 import subprocess
 import tempfile
 
-from .cpp_driver import CPP_PRELUDE, cpp_name, cpp_setter, words_of
+from .cpp_driver import CPP_PRELUDE, cpp_hex_writer, cpp_name, cpp_setter, words_of
 from .harness import StreamRun, pack, unpack
 from .verilog import verilator_command
 
@@ -45,11 +45,8 @@ def ports(verilog_text, top=None):
 
 def _getter(name, width):
     """C++ that prints port ``name`` in hex, most significant word first."""
-    name = cpp_name(name)
-    if width > 64:
-        return "".join(f'    std::printf("%08x", (unsigned)top->{name}[{k}]);\n'
-                       for k in reversed(range(words_of(width))))
-    return f'    std::printf("%016llx", (unsigned long long)top->{name});\n'
+    return cpp_hex_writer(name, width, lambda expr, digits:
+                          f'    std::printf("%0{digits}llx", (unsigned long long){expr});\n')
 
 
 def harness_source(port_map):

@@ -27,7 +27,7 @@ from ..formats import DepthConfig
 from ..hdl.depth import frame_layout
 from ..hdl.shader import COMMAND_LAYOUT, STATUS_LAYOUT, fragment_out_layout
 from .harness import CosimMismatch, pack, unpacker
-from .cpp_driver import CPP_PRELUDE, cpp_name, cpp_setter, words_of
+from .cpp_driver import CPP_PRELUDE, cpp_hex_writer, cpp_name, cpp_setter, words_of
 from .shader_sim import (ResetPoint, ShaderHang, ShaderRun, Xorshift, hang_message, hang_window,
                          threshold16, unreached_message)
 from .verilator import build_root, compile_cached, ports
@@ -79,11 +79,7 @@ static inline void step(Vtop* top) { Vtop___024root___eval(top->rootp); }
 
 def _writer(name, width):
     """C++ that appends port ``name`` in hex to the output buffer."""
-    name = cpp_name(name)
-    if width > 64:
-        return "".join(f"    ohex(top->{name}[{k}], 8);\n"
-                       for k in reversed(range(words_of(width))))
-    return f"    ohex(top->{name}, {(width + 3) // 4});\n"
+    return cpp_hex_writer(name, width, lambda expr, digits: f"    ohex({expr}, {digits});\n")
 
 
 def shader_harness(port_map):
