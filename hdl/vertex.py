@@ -19,6 +19,8 @@ while their passes are in the light unit; the collector pairs each result
 with the oldest waiting triangle.
 """
 
+from types import SimpleNamespace
+
 from amaranth.hdl import Module, Signal, Mux
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import ArrayLayout, StructLayout
@@ -103,8 +105,16 @@ class VertexStage(wiring.Component):
         m.submodules.fifo = fifo = SyncFIFOBuffered(width=TRIANGLE_LAYOUT.size,
                                                     depth=self.fifo_depth)
         m.d.comb += light.setup.eq(self.setup)
+        take = self._sequencer(m, light, fifo)
+        head = self._collector(m, light, fifo)
+        self._output(m, fifo, head)
+        self._busy(m, take)
+        return m
 
-        # -- sequencer: the current triangle's passes into the light unit
+    def _sequencer(self, m, light, fifo):
+        """The triangle taken into the FIFO and the sequencer's register,
+        whose passes' normals go one by one into the light unit (which
+        registers its multipliers' operands itself). Returns the take."""
         cur = Signal(TRIANGLE_LAYOUT, name="seq_tri", reset_less=True)
         left = Signal(range(4), name="seq_passes_left")
         index = Signal(range(3), name="seq_index")
@@ -118,8 +128,6 @@ class VertexStage(wiring.Component):
         with m.If(take):
             m.d.sync += [cur.eq(self.i.payload), left.eq(passes_of(self.i.payload.mode)),
                          index.eq(0)]
-        # the pass's normal straight into the light unit, which registers its
-        # multipliers' operands itself
         flat = cur.mode == Mode.FLAT
         to_light = light.i
         push = (left != 0) & to_light.ready
@@ -130,54 +138,60 @@ class VertexStage(wiring.Component):
             m.d.comb += to_light.payload.normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
         with m.If(push):
             m.d.sync += [left.eq(left - 1), index.eq(index + 1)]
+        return take
 
-        # -- collector: results of the oldest waiting triangle
-        head = Signal(TRIANGLE_LAYOUT, name="head_tri")
-        m.d.comb += head.as_value().eq(fifo.r_data)
-        need = passes_of(head.mode)
-        got = Signal(range(4), name="head_results")
-        rgb = Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3), name="head_rgb",
-                     reset_less=True)
-        highlight = Signal(name="head_highlight")
-        complete = fifo.r_rdy & (got == need)
-        m.d.comb += light.o.ready.eq(fifo.r_rdy & (got != need))
+    def _collector(self, m, light, fifo):
+        """The light unit's results for the oldest waiting triangle (the
+        FIFO's head): its colours and whether any pass saw a highlight."""
+        head = SimpleNamespace(tri=Signal(TRIANGLE_LAYOUT, name="head_tri"),
+                               got=Signal(range(4), name="head_results"),
+                               rgb=Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
+                                          name="head_rgb", reset_less=True),
+                               highlight=Signal(name="head_highlight"))
+        m.d.comb += head.tri.as_value().eq(fifo.r_data)
+        need = passes_of(head.tri.mode)
+        head.complete = fifo.r_rdy & (head.got == need)
+        m.d.comb += light.o.ready.eq(fifo.r_rdy & (head.got != need))
         with m.If(light.o.valid & light.o.ready):
-            m.d.sync += got.eq(got + 1)
+            m.d.sync += head.got.eq(head.got + 1)
             with m.If(light.o.payload.highlight):
-                m.d.sync += highlight.eq(1)
+                m.d.sync += head.highlight.eq(1)
             for k in range(3):
                 # (an If per index rather than a Switch, whose Verilog case
                 # without a default Verilator flags as incomplete)
-                with m.If(got == k):
-                    m.d.sync += rgb[k].eq(light.o.payload.rgb)
+                with m.If(head.got == k):
+                    m.d.sync += head.rgb[k].eq(light.o.payload.rgb)
+        return head
 
-        # -- output register
+    def _output(self, m, fifo, head):
+        """The complete head triangle into the output register, with its
+        colours (flat: the one pass's at every vertex) and its Phong bit."""
         out = payload_register(m, self.o.payload, name="out")
-        emit = complete & can_take(self.o)
+        emit = head.complete & can_take(self.o)
         m.d.comb += fifo.r_en.eq(emit)
         with m.If(self.o.valid & self.o.ready):
             m.d.sync += self.o.valid.eq(0)
         with m.If(emit):
-            phong = (head.mode == Mode.PHONG) | ((head.mode == Mode.HTEST) & highlight)
+            mode = head.tri.mode
+            phong = (mode == Mode.PHONG) | ((mode == Mode.HTEST) & head.highlight)
             m.d.sync += [
                 self.o.valid.eq(1),
-                out.tri.eq(head),
+                out.tri.eq(head.tri),
                 out.phong.eq(phong),
-                got.eq(0),
-                highlight.eq(0),
+                head.got.eq(0),
+                head.highlight.eq(0),
             ]
             for k in range(3):
-                # flat: the one pass's colour at every vertex
-                m.d.sync += out.rgb[k].eq(Mux(head.mode == Mode.FLAT, rgb[0], rgb[k]))
+                m.d.sync += out.rgb[k].eq(Mux(mode == Mode.FLAT, head.rgb[0], head.rgb[k]))
 
-        # triangles inside: taken and not yet handed on. The count takes a
-        # triangle in a cycle late, from a register (busy covers that cycle
-        # with it), so that `take`, which loads the sequencer's triangle
-        # and the FIFO, does not reach the counter's carry chain: that path
-        # from the command's decoding was the whole module's critical one.
+    def _busy(self, m, take):
+        """Triangles inside: taken and not yet handed on. The count takes a
+        triangle in a cycle late, from a register (busy covers that cycle
+        with it), so that ``take``, which loads the sequencer's triangle and
+        the FIFO, does not reach the counter's carry chain, a path from the
+        command's decoding that set the whole module's clock."""
         took = Signal(name="took")
         inside = Signal(range(self.fifo_depth + 2), name="inside")
         handed = self.o.valid & self.o.ready
         m.d.sync += [took.eq(take), inside.eq(inside + took - handed)]
         m.d.comb += self.busy.eq((inside != 0) | took)
-        return m

@@ -35,8 +35,10 @@ LINE_WIDTH = 96
 #: The units with a schedule: those whose pipelines the builder places; the
 #: set-up, whose two stages it places (:func:`setup_schedule`); and the
 #: whole module, whose units' latencies add up to its own
-#: (:func:`shader_schedule`). The span walker and the depth unit count
-#: their steps by hand, so far, so ``raster`` and ``depth`` have none.
+#: (:func:`shader_schedule`). The span walker and the depth unit are not
+#: global-stall pipelines (each step has its own valid bit and free), so
+#: ``raster`` and ``depth`` have none; their latencies are measured by
+#: ``tests/test_raster.py`` and ``tests/test_depth.py``.
 SCHEDULED_UNITS = ("log2", "exp2", "divider", "power", "light", "setup", "shader")
 
 
