@@ -1,0 +1,381 @@
+"""Vectorized twins of :mod:`.setup` and :mod:`.raster`: the set-up and the
+walker of N triangles at once, the same integers.
+
+Each block of the per-triangle model has a twin here, named after it with
+``_many``, that takes arrays with one entry per triangle (or per edge, row
+or pixel) in place of one triangle's integers. The per-triangle model stays
+the reference: ``tests/test_fast_model.py`` compares the two block by block
+and record by record.
+
+The arithmetic is int64 throughout. For triangles of the input formats
+(coordinates in :data:`~hshade.formats.SCREEN`, depths and attributes in
+their formats, which :func:`triangle_arrays` checks) every intermediate is
+below 2^50 in magnitude: twice a channel's start value, the widest, is
+(a_lo + a_hi) 2^attr_frac (< 2^34) plus two factors below 2^13 times
+gradients below 2^(interp.width + 1) = 2^35; a gradient's numerator times
+the reciprocal is below 2^29 * 2^18; the walker's ``(y - y_start) dy`` and
+``x dx`` are below 2^10 * 2^34. So no Python integers are needed.
+
+The divider, log2 and exp2 models (and so their tables) are the ones the
+per-triangle set-up calls: they already take arrays, and
+:func:`~.setup.approx_quotient` is used as it is.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..formats import ATTR, RASTER_ATTRS, RASTER_CHANNELS, SCREEN, SCREEN_DEPTH, RasterConfig
+from .arith import leading_one
+from .divider import divide
+from .raster import FRAGMENT_FIELDS
+from .setup import Channel, Edge, SetupRecord, approx_quotient
+
+
+__all__ = ["EDGE_FIELDS", "CHANNEL_FIELDS", "TriangleArrays", "triangle_arrays", "SetupArrays",
+           "sort_vertices_many", "exact_floor_many", "edge_start_many", "reciprocal_many",
+           "anchor_vertices_many", "gradients_many", "start_value_many", "setup_many", "records",
+           "advance_many", "SpanArrays", "spans_many", "raw_values_many", "walk_many",
+           "rasterize_many"]
+
+#: Columns of :attr:`SetupArrays.edges`, as :class:`~.setup.Edge`'s fields.
+EDGE_FIELDS = ("x", "err", "step", "inc", "den")
+#: Columns of :attr:`SetupArrays.channels`, as :class:`~.setup.Channel`'s.
+CHANNEL_FIELDS = ("start", "dx", "dy", "lo", "hi")
+
+
+@dataclass(frozen=True)
+class TriangleArrays:
+    """N triangles as arrays: ``xy`` (N, 3, 2) vertex positions, ``chan``
+    (N, 3, RASTER_CHANNELS) the vertices' channels (depth, then the
+    attributes, as :func:`~.setup.vertex_channels`), ``tag`` (N,)."""
+    xy: np.ndarray
+    chan: np.ndarray
+    tag: np.ndarray
+
+    def __len__(self):
+        return len(self.tag)
+
+
+def _check_range(name, values, lo, hi):
+    bad = (values < lo) | (values > hi)
+    if bad.any():
+        t = int(np.argwhere(bad)[0][0])
+        raise ValueError(f"triangle {t}: a {name} outside {lo}..{hi}: {values[t].tolist()}")
+
+
+def triangle_arrays(triangles):
+    """:class:`TriangleArrays` of triangle dicts (as :func:`~.setup.setup`
+    takes them), or of a :class:`TriangleArrays` (as int64). Raises ``ValueError``
+    for a value outside its format, where int64 could no longer hold the
+    set-up's intermediates."""
+    if isinstance(triangles, TriangleArrays):
+        tris = TriangleArrays(*(np.asarray(a, np.int64) for a in
+                                (triangles.xy, triangles.chan, triangles.tag)))
+    else:
+        # the fields of :func:`~.setup.vertex_channels`, read in one pass
+        rows = [[(v["x"], v["y"], v["z"], *v["attr"][:RASTER_ATTRS]) for v in t["v"][:3]]
+                for t in triangles]
+        flat = np.array(rows, np.int64).reshape(len(rows), 3, 2 + RASTER_CHANNELS)
+        tris = TriangleArrays(xy=flat[:, :, :2], chan=flat[:, :, 2:],
+                              tag=np.array([int(t["tag"]) for t in triangles], np.int64))
+    _check_range("coordinate", tris.xy, SCREEN.raw_min, SCREEN.raw_max)
+    _check_range("depth", tris.chan[:, :, 0], SCREEN_DEPTH.raw_min, SCREEN_DEPTH.raw_max)
+    _check_range("attribute", tris.chan[:, :, 1:], ATTR.raw_min, ATTR.raw_max)
+    return tris
+
+
+@dataclass(frozen=True)
+class SetupArrays:
+    """The set-up records of N triangles as arrays, one entry per triangle:
+    ``keep`` (N,) whether it has a record (the other entries of a triangle
+    without one are meaningless), ``y_start``, ``y_switch``, ``y_end``,
+    ``left_long``, ``tag`` (N,), ``edges`` (N, 3, 5) with columns
+    :data:`EDGE_FIELDS` (long, short top, short bottom), ``channels``
+    (N, RASTER_CHANNELS, 5) with columns :data:`CHANNEL_FIELDS`."""
+    keep: np.ndarray
+    y_start: np.ndarray
+    y_switch: np.ndarray
+    y_end: np.ndarray
+    left_long: np.ndarray
+    edges: np.ndarray
+    channels: np.ndarray
+    tag: np.ndarray
+
+    def __len__(self):
+        return len(self.keep)
+
+
+def sort_vertices_many(tris):
+    """Twin of :func:`~.setup.sort_vertices`: ``(xy, chan)`` with each
+    triangle's vertices ordered by y, ties by input position (a stable
+    sort)."""
+    order = np.argsort(tris.xy[:, :, 1], axis=1, kind="stable")
+    return (np.take_along_axis(tris.xy, order[:, :, None], axis=1),
+            np.take_along_axis(tris.chan, order[:, :, None], axis=1))
+
+
+def exact_floor_many(quotient, a, b):
+    """Twin of ``setup._exact_floor``: floor(a / b) and a mod b from the
+    approximate ``quotient``, corrected by one either way."""
+    rem = a - quotient * b
+    low, high = rem < 0, rem >= b
+    quotient = quotient - low + high
+    rem = rem + np.where(low, b, 0) - np.where(high, b, 0)
+    bad = (rem < 0) | (rem >= b)
+    if bad.any():
+        k = tuple(np.argwhere(bad)[0])
+        raise AssertionError(f"divider result {quotient[k]} for {a[k]} / {b[k]} is more than "
+                             f"one off")
+    return quotient, rem
+
+
+def edge_start_many(cfg, x_top, y_top, dx, dy, valid=True):
+    """Twin of :func:`~.setup.edge_start` over arrays of edges (any shape):
+    an array (..., 5) with columns :data:`EDGE_FIELDS`, zeros for an edge
+    with no visible row. Edges where ``valid`` is false are zeros too (the
+    triangle has no record; their numbers are not divided)."""
+    y_first = np.maximum(y_top, 0)
+    visible = (dy != 0) & (y_first < np.minimum(y_top + dy, cfg.height)) & valid
+    # an edge not divided gets 0 / 1, which the divider takes
+    dx, dy = np.where(visible, dx, 0), np.where(visible, dy, 1)
+    k = np.where(visible, y_first - y_top, 0)
+    step, rem = exact_floor_many(approx_quotient(cfg, dx, dy), dx, dy)
+    m = k * dx + ((dx - dy - 1) >> 1)
+    jump, s = exact_floor_many(approx_quotient(cfg, m, dy), m, dy)
+    even = ((dx - dy) & 1) == 0
+    out = np.stack([x_top + jump + 1, 2 * (dy - s) - 1 - even, step, 2 * rem, 2 * dy], axis=-1)
+    return np.where(visible[..., None], out, 0)
+
+
+def reciprocal_many(cfg, area2):
+    """Twin of :func:`~.setup.reciprocal`: ``(R, sA)`` arrays of nonzero
+    ``area2``, 1 / |area2| ~ R 2^-(37 + sA)."""
+    mag = np.abs(area2)
+    top = cfg.AREA_NORM_BITS - 1
+    msb = leading_one(mag, cfg.area_width)
+    shift = msb - top
+    area_n = np.where(shift >= 0, mag >> np.maximum(shift, 0), mag << np.maximum(-shift, 0))
+    raw, _ = divide(cfg.recip_dividend, area_n, cfg.divider)
+    if (raw >> (cfg.RECIP_WIDTH + 1)).any():
+        k = int(np.argmax(raw >> (cfg.RECIP_WIDTH + 1) != 0))
+        raise AssertionError(f"reciprocal {raw[k]} of {area_n[k]} out of range")
+    over = raw >> cfg.RECIP_WIDTH
+    return raw >> over, shift - over
+
+
+def anchor_vertices_many(values):
+    """Twin of :func:`~.setup.anchor_vertices` over the last axis of
+    ``values`` (..., 3): ``(lo, hi)`` index arrays, the same ties."""
+    a0, a1, a2 = values[..., 0], values[..., 1], values[..., 2]
+    lo = np.where((a0 < a1) & (a0 < a2), 0, np.where(a1 < a2, 1, 2))
+    hi = np.where((a0 >= a1) & (a0 >= a2), 0, np.where(a1 >= a2, 1, 2))
+    return lo, hi
+
+
+def _round_shift(value, shift):
+    """Twin of ``setup._round_shift`` with a shift per element (>= 1)."""
+    return (value + np.left_shift(1, shift - 1)) >> shift
+
+
+def gradients_many(cfg, xy, chan, area2):
+    """The loop body of :func:`~.setup.setup` up to the gradients, over N
+    triangles and every channel: ``(grad_x, grad_y)`` (N, RASTER_CHANNELS),
+    modulo 2^(interp.width + 1), of sorted vertices ``xy``, ``chan`` and
+    nonzero ``area2``."""
+    recip, area_shift = reciprocal_many(cfg, area2)
+    shift = (cfg.grad_shift_base + area_shift)[:, None]
+    if (shift < 1).any():
+        raise AssertionError(f"gradient shift {int(shift.min())} below 1")
+    mask1 = (1 << (cfg.interp.width + 1)) - 1
+    dx1, dy1 = (xy[:, 1] - xy[:, 0]).T
+    dx2, dy2 = (xy[:, 2] - xy[:, 0]).T
+    sign = np.where(area2 > 0, 1, -1)
+    da1, da2 = chan[:, 1] - chan[:, 0], chan[:, 2] - chan[:, 0]
+    num_x = (sign * dy2)[:, None] * da1 - (sign * dy1)[:, None] * da2
+    num_y = (sign * dx1)[:, None] * da2 - (sign * dx2)[:, None] * da1
+    recip = recip[:, None]
+    return (_round_shift(num_x * recip, shift) & mask1,
+            _round_shift(num_y * recip, shift) & mask1)
+
+
+def start_value_many(cfg, values, points, y_start, grad_x, grad_y):
+    """Twin of :func:`~.setup.start_value`: ``values`` (N, C, 3) the
+    channels of the sorted vertices, ``points`` (N, 3, 2) their (x, y),
+    ``y_start`` (N,), the gradients (N, C); the starts (N, C)."""
+    lo, hi = anchor_vertices_many(values)
+    vl = np.take_along_axis(values, lo[..., None], axis=-1)[..., 0]
+    vh = np.take_along_axis(values, hi[..., None], axis=-1)[..., 0]
+    xs, ys = points[:, None, :, 0], points[:, None, :, 1]          # (N, 1, 3)
+    xl, yl = (np.take_along_axis(np.broadcast_to(p, values.shape), lo[..., None], axis=-1)[..., 0]
+              for p in (xs, ys))
+    xh, yh = (np.take_along_axis(np.broadcast_to(p, values.shape), hi[..., None], axis=-1)[..., 0]
+              for p in (xs, ys))
+    twice = ((vl + vh) * (1 << cfg.attr_frac) + (1 - xl - xh) * grad_x
+             + (2 * y_start[:, None] + 1 - yl - yh) * grad_y)
+    return (twice & ((1 << (cfg.interp.width + 1)) - 1)) >> 1
+
+
+def setup_many(triangles, cfg=RasterConfig()):
+    """Twin of :func:`~.setup.setup` over N triangles (dicts, or a
+    :class:`TriangleArrays`): a :class:`SetupArrays`; :func:`records` turns
+    it into what ``[setup(t, cfg) for t in triangles]`` gives."""
+    tris = triangle_arrays(triangles)
+    xy, chan = sort_vertices_many(tris)
+    x, y = xy[:, :, 0], xy[:, :, 1]
+    dx1, dy1 = x[:, 1] - x[:, 0], y[:, 1] - y[:, 0]
+    dx2, dy2 = x[:, 2] - x[:, 0], y[:, 2] - y[:, 0]
+    area2 = dx1 * dy2 - dx2 * dy1
+    y_start, y_end = np.maximum(y[:, 0], 0), np.minimum(y[:, 2], cfg.height)
+    keep = ((area2 != 0) & (y_start < y_end) & (x.max(axis=1) > 0)
+            & (x.min(axis=1) < cfg.width))
+    # the edges long v0-v2, short v0-v1, short v1-v2 along axis 1
+    top = np.array([0, 0, 1])
+    bottom = np.array([2, 1, 2])
+    edges = edge_start_many(cfg, x[:, top], y[:, top], x[:, bottom] - x[:, top],
+                            y[:, bottom] - y[:, top], keep[:, None])
+
+    # a triangle without a record gets area 1, which the reciprocal takes
+    safe_area = np.where(keep, area2, 1)
+    grad_x, grad_y = gradients_many(cfg, xy, chan, safe_area)
+    values = chan.transpose(0, 2, 1)                                  # (N, C, 3)
+    start = start_value_many(cfg, values, xy, y_start, grad_x, grad_y)
+    mask = (1 << cfg.interp.width) - 1
+    channels = np.stack([start, grad_x & mask, grad_y & mask, values.min(axis=-1),
+                         values.max(axis=-1)], axis=-1)
+    return SetupArrays(keep=keep, y_start=y_start,
+                       y_switch=np.minimum(np.maximum(y[:, 1], y_start), y_end), y_end=y_end,
+                       left_long=area2 > 0, edges=edges, channels=channels, tag=tris.tag)
+
+
+def records(arrays):
+    """A :class:`SetupArrays` as a list of :class:`~.setup.SetupRecord`
+    (``None`` where a triangle has none), as :func:`~.setup.setup` gives
+    them one by one."""
+    out = []
+    edges, channels = arrays.edges.tolist(), arrays.channels.tolist()
+    for t, keep in enumerate(arrays.keep.tolist()):
+        if not keep:
+            out.append(None)
+            continue
+        out.append(SetupRecord(
+            y_start=int(arrays.y_start[t]), y_switch=int(arrays.y_switch[t]),
+            y_end=int(arrays.y_end[t]), left_long=bool(arrays.left_long[t]),
+            edges=tuple(Edge(*e) for e in edges[t]),
+            channels=tuple(Channel(*c) for c in channels[t]), tag=int(arrays.tag[t])))
+    return out
+
+
+# -- the walker ---------------------------------------------------------------
+
+def _wraps(err, inc, den, steps):
+    """How many times ``den`` is added back to an edge's error in ``steps``
+    rows: each row subtracts ``inc`` (< ``den``) and adds ``den`` when the
+    error falls below 0, so c = max(0, ceil((steps inc - err) / den))."""
+    return np.maximum(0, -((err - steps * inc) // np.maximum(den, 1)))
+
+
+def advance_many(edges, steps):
+    """Twin of :meth:`~.setup.Edge.advance` applied ``steps`` times (>= 0):
+    edges (..., 5) to their states that many rows down, in closed form: x
+    moves ``steps`` step + c and the error ``-steps`` inc + c den, c the
+    :func:`_wraps`. An edge with no visible row (all zeros) stays zeros."""
+    x, err, step, inc, den = (edges[..., i] for i in range(5))
+    wraps = _wraps(err, inc, den, steps)
+    return np.stack(np.broadcast_arrays(x + steps * step + wraps, err - steps * inc + wraps * den,
+                                        step, inc, den), axis=-1)
+
+
+def _x_after(edges, steps):
+    """The ``x`` column of :func:`advance_many`, alone."""
+    x, err, step, inc, den = (edges[..., i] for i in range(5))
+    return x + steps * step + _wraps(err, inc, den, steps)
+
+
+@dataclass(frozen=True)
+class SpanArrays:
+    """The walker's rows with at least one pixel, in its order: ``tri``
+    (the index of the triangle in the :class:`SetupArrays`), ``y``, the
+    pixels ``xs``..``xe - 1``."""
+    tri: np.ndarray
+    y: np.ndarray
+    xs: np.ndarray
+    xe: np.ndarray
+
+    def __len__(self):
+        return len(self.tri)
+
+
+def spans_many(arrays, cfg=RasterConfig()):
+    """Twin of :func:`~.raster.spans` over every record of a
+    :class:`SetupArrays`: a :class:`SpanArrays`, triangle by triangle, rows
+    top down."""
+    kept = np.flatnonzero(arrays.keep)
+    y_start, y_switch = arrays.y_start[kept], arrays.y_switch[kept]
+    counts = arrays.y_end[kept] - y_start
+    tri = np.repeat(kept, counts)
+    first = np.repeat(np.cumsum(counts) - counts, counts)
+    k = np.arange(len(tri), dtype=np.int64) - first                  # rows below y_start
+    y = np.repeat(y_start, counts) + k
+    edges = arrays.edges[tri]
+    long = _x_after(edges[:, 0], k)
+    switch = np.repeat(y_switch, counts)
+    short = np.where(y < switch, _x_after(edges[:, 1], k), _x_after(edges[:, 2], y - switch))
+    left_long = arrays.left_long[tri]
+    xs = np.maximum(np.where(left_long, long, short), 0)
+    xe = np.minimum(np.where(left_long, short, long), cfg.width)
+    rows = xs < xe
+    return SpanArrays(tri=tri[rows], y=y[rows], xs=xs[rows], xe=xe[rows])
+
+
+def raw_values_many(arrays, tri, x, y, cfg=RasterConfig()):
+    """Twin of :func:`~.raster.raw_values`: the interpolators' values at
+    pixels ``x``, ``y`` of the records ``tri`` of a :class:`SetupArrays`
+    before rounding and clamping, signed: (len(x), RASTER_CHANNELS)."""
+    width = cfg.interp.width
+    mask = (1 << width) - 1
+    chan = arrays.channels[tri]
+    row = (chan[:, :, 0] + (y - arrays.y_start[tri])[:, None] * chan[:, :, 2]) & mask
+    v = (row + x[:, None] * chan[:, :, 1]) & mask
+    return v - ((v >> (width - 1)) << width)
+
+
+def walk_many(arrays, cfg=RasterConfig()):
+    """Twin of :func:`~.raster.walk` over every record of a
+    :class:`SetupArrays`: ``(frags, tri)``, the fragment array (columns
+    :data:`~.raster.FRAGMENT_FIELDS`) and the index of each fragment's
+    triangle, triangle by triangle, rows top down, pixels left to right.
+
+    The channels are computed per row (the row's value at column 0, as the
+    walker's accumulator holds it) and then per pixel, with the row's
+    numbers repeated to its pixels."""
+    sp = spans_many(arrays, cfg)
+    width, frac = cfg.interp.width, cfg.attr_frac
+    mask = (1 << width) - 1
+    chan = arrays.channels[sp.tri].transpose(2, 1, 0)                 # (5, C, rows)
+    # per row, channel-major: the value at column 0, dx, lo, hi; each
+    # repeated to the row's pixels (contiguous rows of pixels per channel)
+    counts = sp.xe - sp.xs
+    start = (chan[0] + (sp.y - arrays.y_start[sp.tri]) * chan[2]) & mask
+    row, dx, lo, hi = (np.repeat(a, counts, axis=1) for a in (start, chan[1], chan[3], chan[4]))
+    x = np.arange(row.shape[1], dtype=np.int64) - np.repeat(np.cumsum(counts) - counts - sp.xs,
+                                                            counts)
+    v = (row + x * dx) & mask
+    v -= (v >> (width - 1)) << width
+    v += 1 << (frac - 1)
+    v >>= frac
+    np.maximum(v, lo, out=v)
+    np.minimum(v, hi, out=v)
+    out = np.empty((len(x), len(FRAGMENT_FIELDS)), np.int64)
+    out[:, 0], out[:, 1] = x, np.repeat(sp.y, counts)
+    out[:, -1] = np.repeat(arrays.tag[sp.tri], counts)
+    out[:, 2:2 + RASTER_CHANNELS] = v.T
+    return out, np.repeat(sp.tri, counts)
+
+
+def rasterize_many(triangles, cfg=RasterConfig()):
+    """Twin of :func:`~.raster.rasterize`: ``(frags, source)``, the same
+    arrays, from one :func:`setup_many` and one :func:`walk_many`."""
+    return walk_many(setup_many(triangles, cfg), cfg)
+
+
