@@ -41,6 +41,7 @@ the builder holds, not places on a step.
 """
 
 from functools import lru_cache
+import re
 from types import SimpleNamespace
 
 from amaranth.hdl import Module, Signal, Mux, Cat, Const, signed, unsigned
@@ -57,7 +58,7 @@ from .pipeline import Stage, can_take, field_registers, load_ahead, measure
 
 __all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
            "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_latency", "setup_stages",
-           "build_setup", "TriangleSetup"]
+           "build_setup", "TriangleSetup", "RECORD_PARTS", "record_part"]
 
 #: A vertex of the triangle stream.
 VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.shape,
@@ -119,6 +120,34 @@ def record_layout(cfg):
         "chan": ArrayLayout(channel_layout(cfg), RASTER_CHANNELS),
         "tag": unsigned(cfg.tag_width),
     })
+
+
+#: The part of the set-up that makes each field of a record (the step
+#: functions below), for a mismatch to name it (:func:`record_part`).
+RECORD_PARTS = {
+    "y_start": "_differences and _area (the rows: first visible, switch, past last)",
+    "y_switch": "_differences and _area (the rows: first visible, switch, past last)",
+    "y_end": "_differences and _area (the rows: first visible, switch, past last)",
+    "left_long": "_area (the sign of the area)",
+    "tag": "_sort (the triangle's tag, carried to the record)",
+    "edge.x": "_edge_result (the edge lanes' start column, lanes 4..6)",
+    "edge.err": "_edge_result (the edge lanes' start error term, lanes 4..6)",
+    "edge.step": "_edge_result (the divider's quotient floored, lanes 1..3)",
+    "edge.inc": "_edge_result (the division's remainder, lanes 1..3)",
+    "edge.den": "_edge_result (the edge's dy, lanes 1..3)",
+    "chan.dx": "_gradient (x lanes: the numerator times the area's reciprocal)",
+    "chan.dy": "_gradient (y lanes: the numerator times the area's reciprocal)",
+    "chan.start": "_start_value (the two lanes' shares of the value at column 0)",
+    "chan.lo": "_channel_ends (x lanes: the smallest vertex value)",
+    "chan.hi": "_channel_ends (y lanes: the largest vertex value)",
+}
+
+
+def record_part(path):
+    """The part of the set-up that makes record field ``path`` (as
+    :func:`hshade.sim.harness.field_differences` names it, e.g.
+    ``chan[1].dy``), or None."""
+    return RECORD_PARTS.get(re.sub(r"\[\d+\]", "", path))
 
 
 # -- the set-up's register bundles, in one place ---------------------------------

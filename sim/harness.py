@@ -30,7 +30,8 @@ from amaranth.sim import Simulator
 from ..hdl.pipeline import CheckInvariants
 
 
-__all__ = ["pack", "unpack", "unpacker", "StreamRun", "run_stream", "compare", "CosimMismatch",
+__all__ = ["pack", "unpack", "unpacker", "StreamRun", "run_stream", "compare",
+           "field_differences", "CosimMismatch",
            "records", "cosim", "send", "receive", "maybe_vcd", "REFUSAL_BITS",
            "refusal_cycles", "HANG_MARGIN", "stream_hang_window"]
 
@@ -370,9 +371,40 @@ async def receive(ctx, port, count, *, stall=0.0, seed=0, max_cycles=None, name=
         cycle += 1
 
 
-def compare(name, inputs, expected, run, *, describe=None):
+def field_differences(want, have, path=""):
+    """``(path, want, have)`` of each leaf field where two payloads (nested
+    dicts and lists, as :func:`unpack` returns them) differ, e.g.
+    ``("chan[1].dy", 5, 6)``; a field missing from ``have`` is None."""
+    if isinstance(want, dict):
+        for key, value in want.items():
+            yield from field_differences(value, have.get(key) if isinstance(have, dict) else None,
+                                         f"{path}.{key}" if path else key)
+    elif isinstance(want, list):
+        for k, value in enumerate(want):
+            yield from field_differences(
+                value, have[k] if isinstance(have, list) and k < len(have) else None,
+                f"{path}[{k}]")
+    elif want != have:
+        yield path, want, have
+
+
+def _differing_fields(want, have, part_of, most=4):
+    """The first ``most`` differing fields as text, each with the part that
+    makes it when ``part_of(path)`` names one."""
+    rows = []
+    for path, w, h in field_differences(want, have):
+        part = part_of(path) if part_of is not None else None
+        rows.append(f"{path or 'payload'}: RTL {h!r}, model {w!r}"
+                    + (f" (made by {part})" if part else ""))
+    more = f"; and {len(rows) - most} more" if len(rows) > most else ""
+    return "; ".join(rows[:most]) + more
+
+
+def compare(name, inputs, expected, run, *, describe=None, part_of=None):
     """Raise :class:`CosimMismatch` at the first output that differs from
-    ``expected``, naming its input and the cycle it left the unit.
+    ``expected``, naming its input, the cycle it left the unit and the
+    fields that differ (with ``part_of(path)``, the part of the unit that
+    makes each, e.g. :func:`hshade.hdl.setup.record_part`).
 
     For a unit with one output per input the input is ``inputs[k]``;
     otherwise pass ``describe(k)``, which names what output ``k`` came from.
@@ -387,8 +419,9 @@ def compare(name, inputs, expected, run, *, describe=None):
             else:
                 source = f"output {k}"
             raise CosimMismatch(
-                f"{name}: item {k} ({source}): RTL gave {have!r} at cycle "
-                f"{run.out_cycles[k]}, model gives {want!r}")
+                f"{name}: item {k} ({source}) at cycle {run.out_cycles[k]}: "
+                f"{_differing_fields(want, have, part_of)}; RTL gave {have!r}, model gives "
+                f"{want!r}")
     if len(got) != len(expected):
         raise CosimMismatch(f"{name}: RTL gave {len(got)} items, model {len(expected)}")
 
@@ -404,7 +437,7 @@ def cosim(dut, inputs, expected, *, name, gap=0.25, stall=0.25, seed=0, **kwargs
     """Run ``inputs`` through ``dut`` with random gaps and stalls and check the
     outputs against ``expected``, item by item. Returns the run. Other keyword
     arguments go to :func:`run_stream`."""
-    describe = kwargs.pop("describe", None)
+    describe, part_of = kwargs.pop("describe", None), kwargs.pop("part_of", None)
     run = run_stream(dut, inputs, gap=gap, stall=stall, seed=seed, name=name, **kwargs)
-    compare(name, inputs, expected, run, describe=describe)
+    compare(name, inputs, expected, run, describe=describe, part_of=part_of)
     return run

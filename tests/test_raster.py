@@ -32,15 +32,15 @@ from amaranth.sim import Simulator
 from hshade.formats import DepthConfig, RasterConfig
 from hshade.hdl.depth import DepthCommand, DepthUnit, frame_layout
 from hshade.hdl.pipeline import CheckInvariants, load_ahead
-from hshade.hdl.raster import Rasterizer, fragment_layout
-from hshade.hdl.setup import TriangleSetup, triangle_layout
+from hshade.hdl.raster import Rasterizer, SpanWalker, fragment_layout
+from hshade.hdl.setup import TriangleSetup, record_part, triangle_layout
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
 from hshade.model.raster import (coverage_exact, fragment_payloads, raster_accuracy, rasterize,
                                  spans_exact, walk)
 from hshade.model.setup import (anchor_vertices, approx_quotient, edge_start, record_payload,
                                 setup, start_value)
 from hshade.sim.cli import main
-from hshade.sim.harness import CosimMismatch, cosim, run_stream
+from hshade.sim.harness import CosimMismatch, cosim, field_differences, run_stream
 from hshade.sim.verilog import lint
 
 from raster_cases import (DEGENERATE, SENTINEL, check_frame, fan, jittered_grid, random_triangles,
@@ -118,14 +118,48 @@ def check_raster(tris, *, name, size=64, seed=0, gap=0.25, stall=0.25, buffers=T
 
 # -- set-up records --------------------------------------------------------
 
-def check_setup(tris, *, name, cfg=RasterConfig(), seed=0):
+def check_setup(tris, *, name, cfg=RasterConfig(), seed=0, corrupt=None):
+    """The set-up's records of ``tris`` against the model's; a mismatch names
+    the fields that differ and the part that makes each (``record_part``).
+    ``corrupt(expected)``, if given, alters the expectation (to test that)."""
     recs = [setup(t, cfg) for t in tris]
     expected = [record_payload(r) for r in recs if r is not None]
     kept = [k for k, r in enumerate(recs) if r is not None]
+    if corrupt is not None:
+        corrupt(expected)
     dut = TriangleSetup(cfg)
     cosim(dut, tris, expected, name=name, seed=seed, n_outputs=len(expected), extra_cycles=60,
-          describe=lambda k: f"triangle {kept[k]} {tris[kept[k]]}")
+          describe=lambda k: f"triangle {kept[k]} {tris[kept[k]]}", part_of=record_part)
     return expected
+
+
+def test_a_record_mismatch_names_its_field_and_part():
+    """A record that differs in one field is reported by that field and the
+    set-up's part that makes it, not as a diff of the whole record."""
+    def corrupt(expected):
+        expected[1]["chan"][1]["dy"] ^= 1
+    with pytest.raises(CosimMismatch, match=r"item 1 .*chan\[1\]\.dy: RTL \d+, model \d+ "
+                                            r"\(made by _gradient"):
+        check_setup(squares(3), name="setup_corrupt", corrupt=corrupt)
+
+
+@pytest.mark.parametrize("kind", ["small", "thin", "offscreen"])
+def test_walker_alone_walks_the_models_records(kind):
+    """The walker at its own boundary: the model's records in, with random
+    gaps and stalls, the model's fragments out (a mismatch here is the
+    walker's, not the set-up's)."""
+    cfg = RasterConfig()
+    tris = random_triangles(40, 11, kind) + squares(2)
+    recs = [record_payload(r) for r in (setup(t, cfg) for t in tris) if r is not None]
+    frags, _ = rasterize(tris, cfg)
+    cosim(SpanWalker(cfg), recs, fragment_payloads(frags), name=f"walker_{kind}", seed=3,
+          gap=0.3, stall=0.3, n_outputs=len(frags), extra_cycles=30)
+
+
+def test_every_record_field_has_a_part():
+    fields = {path for path, _, _ in field_differences(
+        record_payload(setup(squares(1)[0])), {})}
+    assert {record_part(f) is not None for f in fields} == {True}
 
 
 def test_setup_records_degenerate():
