@@ -17,10 +17,15 @@ def as_int(x):
 def leading_one(x, width):
     """Position of the most significant set bit of ``x`` (0 for ``x == 0``)."""
     x = as_int(x)
-    pos = np.zeros_like(x)
-    for i in range(1, width):
-        pos = np.where((x >> i) & 1, i, pos)
-    return pos
+    if width > 53:
+        pos = np.zeros_like(x)
+        for i in range(1, width):
+            pos = np.where((x >> i) & 1, i, pos)
+        return pos
+    # the bits the RTL sees, x mod 2^width, are below 2^53: exact in
+    # float64, whose exponent is then the position of the leading one
+    _, exp = np.frexp((x & ((1 << width) - 1)).astype(np.float64))
+    return np.asarray(np.maximum(exp.astype(np.int64) - 1, 0))
 
 
 def round_shift_right(value, bits):

@@ -33,6 +33,9 @@ class DepthBuffers:
         self.written = 0
 
 
+_RGB_ITEM = np.dtype((np.void, 3 * np.dtype(np.int64).itemsize))
+
+
 def _in_range(f, cfg):
     """Whether one fragment's fields are in their ranges (the input port's)."""
     x, y, z = int(f["x"]), int(f["y"]), int(f["z"])
@@ -71,8 +74,11 @@ def depth_test_arrays(x, y, z, rgb, buffers):
     offset = (run[-1] - run) * (SCREEN_DEPTH.raw_max - SCREEN_DEPTH.raw_min + 1)
     running = np.minimum.accumulate(zs - SCREEN_DEPTH.raw_min + offset) - offset \
         + SCREEN_DEPTH.raw_min           # min(z_1..z_k) within the run
-    ys, xs = y[frag], x[frag]
-    before = buffers.depth[ys, xs]       # the buffer as each fragment meets it
+    buffers.depth = np.ascontiguousarray(buffers.depth)
+    buffers.rgb = np.ascontiguousarray(buffers.rgb)
+    depth = buffers.depth.reshape(-1)    # views: a pixel by its number
+    colour = buffers.rgb.reshape(-1, 3)
+    before = depth[pixel]                # the buffer as each fragment meets it
     before[~first] = np.minimum(before[~first], running[np.flatnonzero(~first) - 1])
     ok = zs < before
     passed[frag] = ok
@@ -81,8 +87,11 @@ def depth_test_arrays(x, y, z, rgb, buffers):
         # a passing fragment is its run's minimum so far: the last one of a
         # run leaves both its depth and its colour
         win = win[np.r_[pixel[win][1:] != pixel[win][:-1], True]]
-        buffers.depth[ys[win], xs[win]] = zs[win]
-        buffers.rgb[ys[win], xs[win]] = rgb[frag[win]]
+        depth[pixel[win]] = zs[win]
+        # a colour moved as one 24-byte item: NumPy's row-wise fancy
+        # assignment is several times slower
+        colour.view(_RGB_ITEM)[pixel[win], 0] = np.ascontiguousarray(rgb).view(_RGB_ITEM)[
+            frag[win], 0]
         buffers.written = (buffers.written + int(ok.sum())) % (1 << cfg.count_width)
     return passed
 

@@ -7,15 +7,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import NORMAL, SCREEN, SCREEN_DEPTH, DepthConfig, LightConfig, RasterConfig
-from .depth import DepthBuffers, depth_test, frame_payloads
+from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
+from .fast import TriangleArrays, rasterize_many
 from .light import LightSetup, light
 from .raster import rasterize
 from .vertex import vertex_stage
 
 
 __all__ = ["OP_CONFIG", "OP_TRIANGLE", "OP_CLEAR", "OP_READ_OUT", "POLY_ID_WIDTH",
-           "ShaderParams", "ShadeRun", "shade", "check_triangle", "triangle_command",
-           "frame_commands"]
+           "ShaderParams", "ShadeRun", "FragmentArrays", "shade", "shade_geometry",
+           "check_triangle", "check_triangles", "triangle_command", "frame_commands"]
 
 OP_CONFIG, OP_TRIANGLE, OP_CLEAR, OP_READ_OUT = range(4)
 POLY_ID_WIDTH = 16
@@ -40,17 +41,83 @@ class ShaderParams:
     def pixel_light(self):
         return LightConfig(normalize=self.normalize)
 
+    @classmethod
+    def of(cls, params):
+        """``params`` as :class:`ShaderParams`: itself; the viewport of a
+        :class:`~hshade.model.scene.Scene` (anything with a ``size``, its
+        ``size`` x ``size`` pixels); the module's defaults for ``None``."""
+        if params is None:
+            return cls()
+        if isinstance(params, cls):
+            return params
+        size = getattr(params, "size", None)
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+            raise TypeError(f"params must be ShaderParams or a Scene, not {params!r}")
+        return cls(width=int(size), height=int(size))
+
+
+@dataclass(frozen=True)
+class FragmentArrays:
+    """The depth unit's output stream as arrays, one entry per fragment in
+    stream order: ``x``, ``y``, ``z``, ``passed``, ``phong``, ``poly`` (n,)
+    and ``rgb`` (n, 3), int64."""
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    rgb: np.ndarray
+    passed: np.ndarray
+    phong: np.ndarray
+    poly: np.ndarray
+
+    FIELDS = ("x", "y", "z", "rgb", "passed", "phong", "poly")
+
+    def __len__(self):
+        return len(self.x)
+
+    @classmethod
+    def concatenate(cls, parts):
+        if not parts:
+            empty = np.zeros(0, np.int64)
+            return cls(empty, empty, empty, np.zeros((0, 3), np.int64), empty, empty, empty)
+        return cls(*(np.concatenate([getattr(p, k) for p in parts]) for k in cls.FIELDS))
+
+    def dicts(self):
+        """The fragments as the ``frag`` stream's dicts."""
+        cols = [getattr(self, k).tolist() for k in self.FIELDS]
+        return [{"x": x, "y": y, "z": z, "rgb": c, "passed": p, "phong": ph, "poly": po}
+                for x, y, z, c, p, ph, po in zip(*cols)]
+
 
 @dataclass
 class ShadeRun:
-    """What the module produced: every fragment (dicts as the ``frag``
-    stream carries them), the read-out frames, the buffers at the end, and
-    per polygon its mode decision."""
-    fragments: list = field(default_factory=list)
+    """What the module produced: every fragment (:attr:`fragments`, dicts
+    as the ``frag`` stream carries them, or :attr:`fragment_arrays`), the
+    read-out frames, the buffers at the end, and per polygon its mode
+    decision."""
     frames: list = field(default_factory=list)
     buffers: DepthBuffers = None
     phong: list = field(default_factory=list)      # per polygon, in order
     polygons: int = 0
+    _parts: list = field(default_factory=list, repr=False)
+    _dicts: list = field(default=None, repr=False)
+
+    def _add(self, part):
+        self._parts.append(part)
+        self._dicts = None
+
+    @property
+    def fragment_arrays(self):
+        """Every fragment, as one :class:`FragmentArrays`."""
+        if len(self._parts) != 1:
+            self._parts[:] = [FragmentArrays.concatenate(self._parts)]
+        return self._parts[0]
+
+    @property
+    def fragments(self):
+        """Every fragment, as a list of dicts (made when first asked for)."""
+        if self._dicts is None:
+            self._dicts = self.fragment_arrays.dicts()
+        return self._dicts
 
     @property
     def phong_polygons(self):
@@ -69,9 +136,10 @@ def _setup_of(body):
                       threshold=c["threshold"])
 
 
-def _shade_triangles(tris, first_poly, setup, params, run):
-    """Vertex stage, rasterizer, pixel light unit and depth unit for a run of
-    triangle commands."""
+def _shade_reference(tris, first_poly, setup, params, run):
+    """The per-triangle reference of :func:`_shade_arrays` for a run of
+    triangle commands: dicts through :func:`~.raster.rasterize` (set-up and
+    walk one triangle at a time) and :func:`~.depth.depth_test`."""
     normals = np.array([[v["normal"] for v in t["v"]] for t in tris], np.int64)
     face = np.array([t["face"] for t in tris], np.int64)
     mode = np.array([t["mode"] for t in tris], np.int64)
@@ -93,16 +161,64 @@ def _shade_triangles(tris, first_poly, setup, params, run):
         colour[is_phong] = lit
     results = depth_test([{"x": f[0], "y": f[1], "z": f[2], "rgb": c}
                           for f, c in zip(frags, colour)], run.buffers)
-    for res, f in zip(results, frags):
-        res["phong"] = int(f[6] & 1)
-        res["poly"] = int(f[6] >> 1)
-    run.fragments.extend(results)
+    cols = {k: np.array([r[k] for r in results], np.int64) for k in ("x", "y", "z", "passed")}
+    run._add(FragmentArrays(**cols, rgb=np.array([r["rgb"] for r in results],
+                                                 np.int64).reshape(-1, 3),
+                            phong=frags[:, 6] & 1, poly=frags[:, 6] >> 1))
     run.phong.extend(bool(p) for p in phong)
 
 
-def shade(commands, params=ShaderParams()):
+def _shade_arrays(xy, z, normals, face, mode, first_poly, setup, params, run):
+    """Vertex stage, rasterizer, pixel light unit and depth unit for T
+    triangles at once: ``xy`` (T, 3, 2), ``z`` (T, 3), ``normals`` (T, 3, 3),
+    ``face`` (T, 3), ``mode`` (T,), raw integers in their formats.
+
+    The fragments leave the rasterizer inside the viewport with every
+    channel clamped to its vertices' range, and the light unit's colours are
+    intensities, so they are in the depth unit's field ranges and go to
+    :func:`~.depth.depth_test_arrays` without the per-fragment check of
+    :func:`~.depth.depth_test`."""
+    rgb, phong = vertex_stage(normals, face, mode, setup, LightConfig())
+    count = len(mode)
+    poly = (first_poly + np.arange(count, dtype=np.int64)) & ((1 << POLY_ID_WIDTH) - 1)
+    attrs = np.where(phong[:, None, None], normals, rgb)
+    tris = TriangleArrays(xy=xy, chan=np.concatenate([z[:, :, None], attrs], axis=2),
+                          tag=phong.astype(np.int64) | poly << 1)
+    frags, _ = rasterize_many(tris, params.raster)
+    tag = frags[:, 6]
+    is_phong = np.flatnonzero(tag & 1)
+    colour = frags[:, 3:6]
+    if len(is_phong):
+        lit, _ = light(colour[is_phong], setup, params.pixel_light)
+        colour[is_phong] = lit
+    x, y, z = frags[:, 0], frags[:, 1], frags[:, 2]
+    passed = depth_test_arrays(x, y, z, colour, run.buffers).astype(np.int64)
+    run._add(FragmentArrays(x=x, y=y, z=z, rgb=colour, passed=passed, phong=tag & 1,
+                            poly=tag >> 1))
+    run.phong.extend(phong.tolist())
+
+
+def _triangle_fields(tris):
+    """The fields of triangle commands as the arrays of :func:`_shade_arrays`."""
+    rows = np.array([[(v["x"], v["y"], v["z"], *v["normal"]) for v in t["v"]] for t in tris],
+                    np.int64).reshape(len(tris), 3, 6)
+    face = np.array([t["face"] for t in tris], np.int64).reshape(len(tris), 3)
+    mode = np.array([t["mode"] for t in tris], np.int64)
+    return rows[:, :, :2], rows[:, :, 2], rows[:, :, 3:], face, mode
+
+
+def shade(commands, params=None, *, reference=False):
     """Run ``commands`` (dicts ``{"op", "body"}`` as the ``cmd`` stream takes
-    them) through the model of the shading module."""
+    them) through the model of the shading module.
+
+    ``params``: the module's :class:`ShaderParams`, or a
+    :class:`~hshade.model.scene.Scene` to take its viewport from (the
+    commands do not carry one; without either, the module's default 64 x 64,
+    which scissors a larger scene). Each run of triangle commands is shaded
+    at once, as arrays (:mod:`.fast`); ``reference=True`` shades them one by
+    one with the per-triangle model instead, the same integers (the tests
+    compare the two)."""
+    params = ShaderParams.of(params)
     run = ShadeRun(buffers=DepthBuffers(params.depth))
     setup = None
     batch = []
@@ -112,7 +228,10 @@ def shade(commands, params=ShaderParams()):
         if batch:
             if setup is None:
                 raise ValueError("a triangle came before the first CONFIG command")
-            _shade_triangles(batch, run.polygons, setup, params, run)
+            if reference:
+                _shade_reference(batch, run.polygons, setup, params, run)
+            else:
+                _shade_arrays(*_triangle_fields(batch), run.polygons, setup, params, run)
             run.polygons += len(batch)
             batch = []
 
@@ -131,6 +250,32 @@ def shade(commands, params=ShaderParams()):
         else:
             raise ValueError(f"unknown command op {op!r}")
     flush()
+    return run
+
+
+def shade_geometry(quantized, mode, setup, params=None, *, clear=False, read_out=False):
+    """``shade(frame_commands(quantized, mode, setup, clear=clear,
+    read_out=read_out), params)`` from the host's arrays, without a command
+    per triangle: the same :class:`ShadeRun`. ``quantized`` is a
+    :class:`~hshade.model.host.QuantizedGeometry`, ``mode`` a mode number or
+    one per triangle; raises ``ValueError`` as :func:`frame_commands` does
+    for a value outside its format."""
+    params = ShaderParams.of(params)
+    xy, z, normals, face = (np.asarray(a, np.int64) for a in
+                            (quantized.xy, quantized.z, quantized.normals, quantized.face))
+    count = len(xy)
+    xy, z, normals, face = (xy.reshape(count, 3, 2), z.reshape(count, 3),
+                            normals.reshape(count, 3, 3), face.reshape(count, 3))
+    check_triangles(xy, z, normals, face)
+    modes = np.broadcast_to(np.asarray(mode, np.int64), (count,))
+    run = ShadeRun(buffers=DepthBuffers(params.depth))
+    if clear:
+        run.buffers.clear()
+    if count:
+        _shade_arrays(xy, z, normals, face, modes, 0, setup, params, run)
+        run.polygons = count
+    if read_out:
+        run.frames.append(frame_payloads(run.buffers))
     return run
 
 
@@ -157,6 +302,19 @@ def check_triangle(xy, z, normals, face, *, index=None):
             _check_range(where, f"normal {axis}", int(normals[k][c]), NORMAL, "normal")
     for c, axis in enumerate("xyz"):
         _check_range(triangle, f"face normal {axis}", int(face[c]), NORMAL, "normal")
+
+
+def check_triangles(xy, z, normals, face):
+    """:func:`check_triangle` of T triangles at once (arrays (T, 3, 2),
+    (T, 3), (T, 3, 3), (T, 3)): the same message, for the first triangle
+    with a value outside its format."""
+    fits = ((xy >= SCREEN.raw_min) & (xy <= SCREEN.raw_max)).all(axis=(1, 2))
+    fits &= ((z >= SCREEN_DEPTH.raw_min) & (z <= SCREEN_DEPTH.raw_max)).all(axis=1)
+    fits &= ((normals >= NORMAL.raw_min) & (normals <= NORMAL.raw_max)).all(axis=(1, 2))
+    fits &= ((face >= NORMAL.raw_min) & (face <= NORMAL.raw_max)).all(axis=1)
+    if not fits.all():
+        t = int(np.argmin(fits))
+        check_triangle(xy[t], z[t], normals[t], face[t], index=t)
 
 
 def triangle_command(xy, z, normals, face, mode, *, index=None):
