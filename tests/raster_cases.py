@@ -249,3 +249,14 @@ def check_frame(name, want, frame):
     bad = [(w, f) for w, f in zip(want, frame) if w != f]
     assert not bad, f"{name}: {len(bad)} pixels differ, first: model {bad[0][0]}, RTL {bad[0][1]}"
     assert len(frame) == len(want), f"{name}: {len(frame)} pixels read out, {len(want)} expected"
+
+
+def squares(n, size=10):
+    """``n`` 10 x 10 squares (``size`` x ``size``), each two triangles
+    sharing the diagonal, in rows of four."""
+    tris = []
+    for k in range(n):
+        x, y = 2 + (k % 4) * 15, 2 + (k // 4) * 15
+        a, b, c, d = (x, y), (x + size, y), (x + size, y + size), (x, y + size)
+        tris += [tri(a, b, c, tag=2 * k), tri(a, c, d, tag=2 * k + 1)]
+    return tris

@@ -18,7 +18,7 @@ from hshade.model.setup import (Edge, _exact_floor, anchor_vertices, edge_start,
                                 vertex_channels)
 
 from raster_cases import (DEGENERATE, SENTINEL, fan, jittered_grid, random_triangles,
-                          regular_grid, tri)
+                          regular_grid, squares, tri)
 
 
 #: The viewports and precisions compared: the default, a small viewport
@@ -32,17 +32,6 @@ CONFIGS = {
     "table128": RasterConfig(table_size=128),
     "1024": RasterConfig(width=1024, height=1024, tag_width=3),
 }
-
-
-def squares(n, size=10):
-    """``n`` 10 x 10 squares, each two triangles sharing the diagonal (the
-    rate tests' squares of test_raster.py)."""
-    tris = []
-    for k in range(n):
-        x, y = 2 + (k % 4) * 15, 2 + (k // 4) * 15
-        a, b, c, d = (x, y), (x + size, y), (x + size, y + size), (x, y + size)
-        tris += [tri(a, b, c, tag=2 * k), tri(a, c, d, tag=2 * k + 1)]
-    return tris
 
 
 def viewport_border(cfg):

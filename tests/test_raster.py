@@ -44,7 +44,7 @@ from hshade.sim.harness import CosimMismatch, cosim, field_differences, run_stre
 from hshade.sim.verilog import lint
 
 from raster_cases import (DEGENERATE, SENTINEL, check_frame, fan, jittered_grid, random_triangles,
-                          on_outline, read_out, regular_grid, strictly_inside, tri)
+                          on_outline, read_out, regular_grid, squares, strictly_inside, tri)
 
 
 class RasterDepth(wiring.Component):
@@ -457,16 +457,6 @@ def test_watertight_fan(seed):
 
 
 # -- cycles ------------------------------------------------------------------
-
-def squares(n, size=10):
-    """``n`` 10 x 10 squares, each two triangles sharing the diagonal."""
-    tris = []
-    for k in range(n):
-        x, y = 2 + (k % 4) * 15, 2 + (k // 4) * 15
-        a, b, c, d = (x, y), (x + size, y), (x + size, y + size), (x, y + size)
-        tris += [tri(a, b, c, tag=2 * k), tri(a, c, d, tag=2 * k + 1)]
-    return tris
-
 
 def idle_cycles(run):
     oc = run.out_cycles
