@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 # the suite on every core (pytest-xdist); the Verilator builds it shares
 # are cached by content and written by rename, so workers may race for one
 test: install
-	$(PYTEST) -n auto -m "not slow"
+	$(PYTEST) -n auto -m "not slow" --durations=15
 
 test-slow: install
 	$(PYTEST) -n auto -m slow
