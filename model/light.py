@@ -77,10 +77,13 @@ class LightSetup:
         """Quantize a float lighting: anything with unit vectors ``L`` and
         ``H``, per-channel ``ambient``, ``diffuse``, ``specular`` (the light
         colour already folded in), ``shininess`` and ``threshold`` (or the
-        ``threshold`` argument), like :class:`hshade.model.scene.Lighting`."""
+        ``threshold`` argument), like :class:`hshade.model.scene.Lighting`.
+        Without either, T is derived from the material
+        (:func:`hshade.model.scene.auto_threshold`), as the scenes do."""
         t = lighting.threshold if threshold is None else threshold
         if t is None:
-            raise ValueError("the H-test threshold T is not set")
+            from .scene import auto_threshold
+            t = auto_threshold(lighting)
         return cls(light=NORMAL.quantize(lighting.L), half=NORMAL.quantize(lighting.H),
                    ambient=COEF.quantize(lighting.ambient),
                    diffuse=COEF.quantize(lighting.diffuse),

@@ -2,7 +2,7 @@
 H-test's trade-off between Phong polygons and quality.
 
 Every figure is measured when asked: each scene is rendered by the model
-(:func:`hshade.model.shader.shade`) and by the ideal renderer
+(:func:`hshade.model.shader.shade_geometry`) and by the ideal renderer
 (:func:`hshade.model.ideal.render_ideal`) from the same geometry, and
 compared over the pixels either covers.
 
@@ -26,7 +26,7 @@ from .host import quantize
 from .ideal import psnr, render_ideal
 from .light import LightSetup
 from .scene import auto_threshold, builtin_scene
-from .shader import ShaderParams, frame_commands, shade
+from .shader import ShaderParams, shade_geometry
 from .vertex import HTEST, MODE_NAMES, vertex_stage
 
 
@@ -75,8 +75,8 @@ class SceneRenders:
         key = (mode, threshold if mode == "htest" else None, normalize)
         if key not in self._model:
             size = self.scene.size
-            self._model[key] = shade(
-                frame_commands(self.quantized, MODES[mode], self.setup(threshold)),
+            self._model[key] = shade_geometry(
+                self.quantized, MODES[mode], self.setup(threshold),
                 ShaderParams(width=size, height=size, normalize=normalize))
         return self._model[key]
 
@@ -117,9 +117,10 @@ def visible_polygons(run):
     visible = np.full(cfg.height * cfg.width, -1, np.int64)
     if run.polygons >= 1 << 16:
         raise ValueError("visible_polygons: more polygons than the 16-bit polygon tag counts")
-    written = [(f["y"] * cfg.width + f["x"], f["poly"]) for f in run.fragments if f["passed"]]
-    if written:
-        pixel, poly = np.array(written, np.int64).T
+    frags = run.fragment_arrays
+    passed = frags.passed.astype(bool)
+    if passed.any():
+        pixel, poly = (frags.y * cfg.width + frags.x)[passed], frags.poly[passed]
         order = np.argsort(pixel, kind="stable")
         pixel, poly = pixel[order], poly[order]
         last = np.r_[pixel[1:] != pixel[:-1], True]

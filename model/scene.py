@@ -20,7 +20,8 @@ from .host import Camera, Geometry, cull_back_faces, project
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "get_scene", "auto_threshold", "check_size", "MIN_SIZE", "MAX_VIEWPORT"]
+           "get_scene", "mesh_scene", "auto_threshold", "check_size", "MIN_SIZE",
+           "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
 
 #: The smallest viewport a scene is built for.
 MIN_SIZE = 16
@@ -133,6 +134,20 @@ def _mesh_scene(name, mesh, size, lighting, camera=Camera()):
     return Scene(name, size, geometry, lighting or Lighting())
 
 
+def mesh_scene(mesh, size=64, *, name="mesh", lighting=None, camera=None):
+    """A :class:`Scene` of a trimesh mesh: projected by ``camera`` (a
+    :class:`~.host.Camera`, default ``Camera()``) onto a ``size`` x ``size``
+    viewport, its back faces culled, lit by ``lighting`` (default
+    ``Lighting()``). Raises :class:`SceneError` for a size the hardware
+    cannot address or a mesh that cannot be projected."""
+    if not hasattr(mesh, "faces") or len(mesh.faces) == 0:
+        raise SceneError(f"mesh {name!r} has no triangles")
+    problem = _mesh_problem(mesh)
+    if problem:
+        raise SceneError(f"mesh {name!r} {problem}")
+    return _mesh_scene(name, mesh, check_size(size), lighting, camera or Camera())
+
+
 def scene_sphere(size=64, lighting=None):
     import trimesh
     return _mesh_scene("sphere", trimesh.creation.icosphere(subdivisions=2), size, lighting)
@@ -180,8 +195,12 @@ def builtin_scene(name, size=64, lighting=None):
 
 # -- scene files --------------------------------------------------------------
 
+#: The most ``subdivisions`` of a scene file's icosphere: 20 * 4^6 = 81,920
+#: triangles.
+MAX_SUBDIVISIONS = 6
+
 _PRIMITIVES = {
-    "sphere": lambda tm: tm.creation.icosphere(subdivisions=2),
+    "sphere": lambda tm, subdivisions=2: tm.creation.icosphere(subdivisions=subdivisions),
     "torus": lambda tm: tm.creation.torus(major_radius=1.0, minor_radius=0.4,
                                           major_sections=24, minor_sections=12),
     "cube": lambda tm: tm.creation.box(),
@@ -352,7 +371,11 @@ def _primitive(top):
     name = top.data["primitive"]
     if not isinstance(name, str) or name not in _PRIMITIVES:
         top.fail("primitive", f"must be one of {', '.join(_PRIMITIVES)}, not {_shown(name)}")
-    return _PRIMITIVES[name](trimesh)
+    if "subdivisions" not in top.data:
+        return _PRIMITIVES[name](trimesh)
+    if name != "sphere":
+        top.fail("subdivisions", f"goes with primitive = \"sphere\" (an icosphere), not {name}")
+    return _PRIMITIVES[name](trimesh, top.integer("subdivisions", 2, 0, MAX_SUBDIVISIONS))
 
 
 def _camera(path, data):
@@ -386,16 +409,19 @@ def load_scene(path, size=None):
     """Build a scene from a JSON or TOML file.
 
     Fields: ``mesh`` (a path to OBJ/PLY/STL, relative to the scene file) or
-    ``primitive`` (sphere, torus, cube, cylinder, capsule); ``size``;
+    ``primitive`` (sphere, torus, cube, cylinder, capsule) and for the
+    sphere ``subdivisions`` (0 to 6, default 2: 320 triangles); ``size``;
     ``[camera]`` azimuth, elevation, fill; ``[light]`` direction, color,
     ambient; ``[material]`` ambient, diffuse, specular (ka, kd, ks), shininess,
     threshold. ``size``, if given, replaces the file's (which is checked
     all the same, so that a file is good or bad whatever the caller asks).
     """
     top = _Fields(path, "", _read_file(path))
-    top.known(["mesh", "primitive", "size", "camera", "light", "material"])
+    top.known(["mesh", "primitive", "subdivisions", "size", "camera", "light", "material"])
     if ("mesh" in top.data) == ("primitive" in top.data):
         top.fail("mesh", "or primitive: give exactly one")
+    if "mesh" in top.data and "subdivisions" in top.data:
+        top.fail("subdivisions", "goes with primitive = \"sphere\", not with a mesh file")
     file_size = top.integer("size", 64, MIN_SIZE, MAX_VIEWPORT)
     size = check_size(file_size if size is None else size)
     camera = _camera(path, top.data.get("camera", {}))
@@ -406,7 +432,18 @@ def load_scene(path, size=None):
 
 
 def get_scene(spec, size=None):
-    """A built-in scene by name, or a scene file by path."""
+    """A built-in scene by name, a scene file by path (a string or an
+    ``os.PathLike``), or a :class:`Scene` itself. A Scene is built for its
+    viewport: a ``size`` other than its own raises ``ValueError``."""
+    if isinstance(spec, Scene):
+        if size is not None and size != spec.size:
+            raise ValueError(f"scene {spec.name!r} is built for {spec.size} x {spec.size}, "
+                             f"not size {size}; build it again for that viewport")
+        return spec
+    if isinstance(spec, os.PathLike):
+        return load_scene(os.fspath(spec), size)
+    if not isinstance(spec, str):
+        raise TypeError(f"a scene is a name, a path or a Scene, not {spec!r}")
     if spec.lower().endswith((".json", ".toml")) or os.sep in spec:
         return load_scene(spec, size)
     return builtin_scene(spec, 64 if size is None else size)

@@ -337,9 +337,19 @@ def frame_commands(quantized, mode, setup, *, clear=False, read_out=False):
     commands = [{"op": OP_CONFIG, "body": {"config": setup.port_value()}}]
     if clear:
         commands.append({"op": OP_CLEAR, "body": {}})
-    commands += [triangle_command(quantized.xy[t], quantized.z[t], quantized.normals[t],
-                                  quantized.face[t], modes[t], index=t)
-                 for t in range(len(quantized))]
+    count = len(quantized)
+    xy, z, normals, face = (np.asarray(a).astype(np.int64, copy=False) for a in
+                            (quantized.xy, quantized.z, quantized.normals, quantized.face))
+    xy, z, normals, face = (xy.reshape(count, 3, 2), z.reshape(count, 3),
+                            normals.reshape(count, 3, 3), face.reshape(count, 3))
+    check_triangles(xy, z, normals, face)
+    # triangle_command of each, from Python lists made at once
+    for pos, depth, norm, f, m in zip(xy.tolist(), z.tolist(), normals.tolist(), face.tolist(),
+                                      modes.astype(np.int64).tolist()):
+        commands.append({"op": OP_TRIANGLE, "body": {"triangle": {
+            "v": [{"x": pos[k][0], "y": pos[k][1], "z": depth[k], "normal": norm[k]}
+                  for k in range(3)],
+            "face": f, "mode": m}}})
     if read_out:
         commands.append({"op": OP_READ_OUT, "body": {}})
     return commands

@@ -13,7 +13,7 @@ import numpy as np
 from ..model.host import quantize
 from ..model.light import LightSetup
 from ..model.scene import auto_threshold, get_scene
-from ..model.shader import ShaderParams, frame_commands, shade
+from ..model.shader import ShaderParams, frame_commands, shade, shade_geometry
 from ..model.vertex import MODE_NAMES
 
 
@@ -45,13 +45,22 @@ class Frame:
 
 
 def prepare(scene_spec, mode, size=None):
-    """The scene, its configuration and the command stream of one frame."""
+    """The scene, its configuration and the command stream of one frame.
+    ``scene_spec``: a built-in scene's name, a scene file's path, or a
+    :class:`~hshade.model.scene.Scene` (built for its own size: a ``size``
+    other than it raises ``ValueError``)."""
+    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
+    return scene, setup, frame_commands(quantized, MODES[mode], setup)
+
+
+def _prepare_geometry(scene_spec, mode, size=None):
+    """:func:`prepare` up to the host's arrays: the scene, its
+    configuration and its :class:`~hshade.model.host.QuantizedGeometry`."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; choose from {', '.join(MODES)}")
     scene = get_scene(scene_spec, size)
     setup = LightSetup.from_lighting(scene.lighting, threshold=threshold_of(scene.lighting))
-    quantized = quantize(scene.geometry)
-    return scene, setup, frame_commands(quantized, MODES[mode], setup)
+    return scene, setup, quantize(scene.geometry)
 
 
 def threshold_of(lighting):
@@ -65,13 +74,17 @@ def _image_of(buffers):
 
 def run_frame(scene_spec, mode, engine, *, size=None, vcd=None, progress=False, stall=0.0,
               seed=0):
-    """Render one frame of ``scene_spec`` in ``mode`` with ``engine``."""
+    """Render one frame of ``scene_spec`` (as :func:`prepare` takes it) in
+    ``mode`` with ``engine``. The model shades the host's arrays at once
+    (:func:`~hshade.model.shader.shade_geometry`, the same frame as its
+    command stream gives)."""
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
-    scene, setup, commands = prepare(scene_spec, mode, size)
-    params = ShaderParams(width=scene.size, height=scene.size)
+    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
+    commands = frame_commands(quantized, MODES[mode], setup)
+    params = ShaderParams.of(scene)
     if engine == "model":
-        result = shade(commands, params)
+        result = shade_geometry(quantized, MODES[mode], setup, params)
         return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
                      fragments=result.fragments, phong=result.phong,
                      phong_polygons=result.phong_polygons, commands=commands)
