@@ -1,4 +1,6 @@
-"""``hshade bench sim``: how fast each engine simulates the same frame.
+"""``hshade bench sim``: how fast each engine simulates the same frame;
+``hshade bench model``: how fast the model makes a frame, beside the
+Verilator engine on the same frame.
 
 Measured here, each time, on one scene's frame (``scene``, ``mode``,
 ``size``; ``cycles`` long in both engines, which are checked to give the same
@@ -16,11 +18,16 @@ import os
 import platform
 import time
 
-from ..model.shader import ShaderParams, shade
-from .render import prepare
+from ..model.shader import ShaderParams, frame_commands, shade, shade_geometry
+from .render import MODES, _prepare_geometry, prepare
 
 
-__all__ = ["bench_sim"]
+__all__ = ["bench_sim", "bench_model", "VERILATOR_MIN_PIXELS"]
+
+#: ``bench model`` runs the Verilator engine over the frame as many times
+#: in one process as make at least this many pixels (and at most 100
+#: frames): a run long enough for the driver's clock.
+VERILATOR_MIN_PIXELS = 200_000
 
 
 def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
@@ -76,3 +83,59 @@ def _cpu_model():
     except OSError:
         pass
     return platform.processor() or "cpu"
+
+
+def bench_model(scene="sphere", mode="phong", size=None, runs=3, *, verilator=True):
+    """The model's pixels (fragments) and triangles per second on one frame
+    of ``scene`` (a name, a scene file or a Scene; ``size`` as
+    :func:`~hshade.sim.render.prepare` takes it), and the Verilator
+    engine's pixels per second on the same command stream, checked to give
+    the same fragments.
+
+    The model's time is the fastest of ``runs`` runs of
+    :func:`~hshade.model.shader.shade_geometry` on the host's integer
+    arrays: vertex stage, set-up, walker, pixel light unit and depth test
+    to the final buffers and the fragment arrays (not the scene's
+    projection and quantization, which are the host's, nor the fragment
+    dicts, made only when asked for). The Verilator figure is the C++
+    driver's clock over its cycle loop (as in :func:`bench_sim`), the frame
+    repeated in one process to :data:`VERILATOR_MIN_PIXELS`; the fastest of
+    ``runs``."""
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
+        raise ValueError(f"runs must be a positive integer, not {runs!r}")
+    sc, setup, quantized = _prepare_geometry(scene, mode, size)
+    params = ShaderParams.of(sc)
+    seconds = None
+    for _ in range(runs):
+        start = time.perf_counter()
+        model = shade_geometry(quantized, MODES[mode], setup, params)
+        took = time.perf_counter() - start
+        seconds = took if seconds is None else min(seconds, took)
+    pixels, triangles = len(model.fragment_arrays), len(quantized)
+    fig = {
+        "scene": sc.name, "mode": mode, "size": sc.size, "triangles": triangles,
+        "pixels": pixels, "seconds": seconds,
+        "pixels_per_s": pixels / seconds, "triangles_per_s": triangles / seconds,
+        "runs": runs,
+    }
+    if verilator:
+        from .verilator_shader import run_verilated_shader, verilog_of
+        commands = frame_commands(quantized, MODES[mode], setup)
+        text = verilog_of(sc.size, sc.size)
+        single = run_verilated_shader(commands, width=sc.size, height=sc.size,
+                                      verilog_text=text)
+        if single.fragments != model.fragments:
+            raise RuntimeError("the Verilator engine's fragments differ from the model's")
+        frames = max(1, min(100, -(-VERILATOR_MIN_PIXELS // max(pixels, 1))))
+        run = min((run_verilated_shader(commands * frames, width=sc.size, height=sc.size,
+                                        verilog_text=text) for _ in range(runs)),
+                  key=lambda r: r.seconds)
+        fig.update({
+            "verilator_pixels_per_s": pixels * frames / run.seconds,
+            "verilator_triangles_per_s": triangles * frames / run.seconds,
+            "verilator_seconds": run.seconds / frames,
+            "verilator_frames": frames,
+            "model_over_verilator": (pixels / seconds) / (pixels * frames / run.seconds),
+        })
+    fig["machine"] = f"{platform.machine()}, {_cpu_model()}, {os.cpu_count()} cores"
+    return fig

@@ -334,10 +334,16 @@ def _cmd_report(args):
 
 
 def _cmd_bench(args):
-    from .bench import bench_sim
     _check_size(args.size)
     _check_int("--runs", args.runs, 1, MAX_RUNS)
-    fig = bench_sim(args.scene, args.mode, args.size, runs=args.runs)
+    if args.what == "model":
+        return _bench_model(args)
+    if args.no_verilator:
+        raise UsageError("--no-verilator goes with bench model (bench sim measures the "
+                         "Verilator engine)")
+    from .bench import bench_sim
+    fig = bench_sim(args.scene, args.mode, 64 if args.size is None else args.size,
+                    runs=args.runs)
     if args.json:
         print(json.dumps(fig, indent=2))
         return
@@ -347,6 +353,25 @@ def _cmd_bench(args):
     print(f"Verilator engine    {fig['verilator_cycles_per_s']:12,.0f} cycles/s "
           f"({fig['speedup']:.0f}x)")
     print(f"NumPy model         {fig['model_pixels_per_s']:12,.0f} pixels/s")
+
+
+def _bench_model(args):
+    from ..model.scene import get_scene
+    from .bench import bench_model
+    get_scene(args.scene, args.size)          # a bad --scene or scene file, before the work
+    fig = bench_model(args.scene, args.mode, args.size, runs=args.runs,
+                      verilator=not args.no_verilator)
+    if args.json:
+        print(json.dumps(fig, indent=2))
+        return
+    print(f"{fig['scene']} {fig['size']}x{fig['size']} {fig['mode']}: {fig['triangles']:,} "
+          f"triangles, {fig['pixels']:,} pixels")
+    print(f"NumPy model       {fig['pixels_per_s']:12,.0f} pixels/s "
+          f"{fig['triangles_per_s']:10,.0f} triangles/s  ({fig['seconds'] * 1e3:.1f} ms)")
+    if "verilator_pixels_per_s" in fig:
+        print(f"Verilator engine  {fig['verilator_pixels_per_s']:12,.0f} pixels/s "
+              f"{fig['verilator_triangles_per_s']:10,.0f} triangles/s  "
+              f"(model {fig['model_over_verilator']:.1f}x)")
 
 
 def _cmd_quality(args):
@@ -447,13 +472,20 @@ def build_parser():
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=_cmd_report)
 
-    ben = sub.add_parser("bench", help="simulation speed of the engines")
-    ben.add_argument("what", choices=["sim"])
-    ben.add_argument("--scene", default="sphere")
+    ben = sub.add_parser("bench", help="speed of the engines (sim) or of the model (model)")
+    ben.add_argument("what", choices=["sim", "model"],
+                     help="sim: each engine's simulated cycles per second; model: the model's "
+                          "pixels and triangles per second beside the Verilator engine's")
+    ben.add_argument("--scene", default="sphere",
+                     help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
     ben.add_argument("--mode", default="phong", choices=modes)
-    ben.add_argument("--size", type=int, default=64, help="viewport N x N (default 64)")
+    ben.add_argument("--size", type=int,
+                     help="viewport N x N (default 64; for model, a scene file's own size)")
     ben.add_argument("--runs", type=int, default=3,
                      help=f"runs per engine, the fastest counted (default 3, at most {MAX_RUNS})")
+    ben.add_argument("--no-verilator", action="store_true",
+                     help="model: the model's figures alone, without building the Verilator "
+                          "engine")
     ben.add_argument("--json", action="store_true")
     ben.set_defaults(func=_cmd_bench)
 
