@@ -38,7 +38,7 @@ def round_shift_right(value, bits):
 def floor_at_min(value, width):
     """``max(value, -2**(width - 1))``, for ``value`` below ``2**(width - 1)``."""
     value = as_int(value)
-    if np.any(value >= 1 << (width - 1)):
+    if value.size and value.max() >= 1 << (width - 1):
         raise ValueError(f"floor_at_min: a value is {width} bits or wider above 0")
     return np.maximum(value, -(1 << (width - 1)))
 

@@ -27,10 +27,10 @@ def exp2(y, cfg=Exp2Config()):
     """Raw 2^y of raw log values ``y``: ``(value, overflow)``."""
     y = as_int(y)
     lo, hi = -(1 << (cfg.in_width - 1)), (1 << (cfg.in_width - 1)) - 1
-    if np.any((y < lo) | (y > hi)):
+    if y.size and (y.min() < lo or y.max() > hi):
         raise ValueError(f"exp2 input out of the {cfg.in_width}-bit signed range")
     mant, exp = exp2_mantissa(y, cfg)
-    if np.any(exp > cfg.exp_max):
+    if exp.size and exp.max() > cfg.exp_max:
         raise ValueError(f"exp2 input above the unit's exp_bound {cfg.exp_max}")
     return shift_round(mant, exp + (cfg.out_frac - cfg.mant_frac), out_width=cfg.out_width)
 

@@ -103,17 +103,20 @@ def _normals(normals):
     normals = as_int(normals)
     if normals.ndim != 2 or normals.shape[1] != 3:
         raise ValueError(f"normals must be an (M, 3) array, not of shape {normals.shape}")
-    if np.any((normals < NORMAL.raw_min) | (normals > NORMAL.raw_max)):
+    if len(normals) and (normals.min() < NORMAL.raw_min or normals.max() > NORMAL.raw_max):
         raise ValueError("normals out of the NORMAL range")
     return normals
 
 
 def dot_sums(normals, setup):
     """Stage 1: the exact L·N, N·H and N·N in :data:`DOT_SUM` (raw int64)."""
-    n = _normals(normals)
-    ln = n @ as_int(setup.light)
-    nh = n @ as_int(setup.half)
-    nn = (n * n).sum(axis=1)
+    # by component, each a contiguous column: exact integers, and several
+    # times faster than an int64 matrix product on a strided array
+    x, y, z = (np.ascontiguousarray(c) for c in _normals(normals).T)
+    (lx, ly, lz), (hx, hy, hz) = setup.light, setup.half
+    ln = x * lx + y * ly + z * lz
+    nh = x * hx + y * hy + z * hz
+    nn = x * x + y * y + z * z
     return ln, nh, nn
 
 

@@ -14,7 +14,7 @@ __all__ = ["log2", "log2_ideal"]
 def log2(x, cfg=Log2Config()):
     """Raw log2 values and the zero flag of raw inputs ``x``."""
     x = as_int(x)
-    if np.any((x < 0) | (x >> cfg.width != 0)):
+    if x.size and (x.min() < 0 or x.max() >> cfg.width != 0):
         raise ValueError(f"log2 input out of the {cfg.width}-bit unsigned range")
     table = cfg.table
     base_t, slope_t = np.array(table.base, np.int64), np.array(table.slope, np.int64)
