@@ -348,29 +348,37 @@ def walk_many(arrays, cfg=RasterConfig()):
 
     The channels are computed per row (the row's value at column 0, as the
     walker's accumulator holds it) and then per pixel, with the row's
-    numbers repeated to its pixels."""
+    numbers gathered to its pixels. Every per-pixel array is a contiguous
+    row of one channel (the fragment array is the transpose of a
+    field-major block, so each of its columns is contiguous too): NumPy's
+    loops over them are several times faster than over the columns of a
+    pixel-major array."""
     sp = spans_many(arrays, cfg)
     width, frac = cfg.interp.width, cfg.attr_frac
     mask = (1 << width) - 1
+    C = RASTER_CHANNELS
     chan = arrays.channels[sp.tri].transpose(2, 1, 0)                 # (5, C, rows)
-    # per row, channel-major: the value at column 0, dx, lo, hi; each
-    # repeated to the row's pixels (contiguous rows of pixels per channel)
     counts = sp.xe - sp.xs
-    start = (chan[0] + (sp.y - arrays.y_start[sp.tri]) * chan[2]) & mask
-    row, dx, lo, hi = (np.repeat(a, counts, axis=1) for a in (start, chan[1], chan[3], chan[4]))
-    x = np.arange(row.shape[1], dtype=np.int64) - np.repeat(np.cumsum(counts) - counts - sp.xs,
-                                                            counts)
-    v = (row + x * dx) & mask
+    # per row, field-major: the value at column 0, dx, lo, hi, y, tag
+    per_row = np.empty((4 * C + 2, len(counts)), np.int64)
+    per_row[0:C] = (chan[0] + (sp.y - arrays.y_start[sp.tri]) * chan[2]) & mask
+    per_row[C:2 * C], per_row[2 * C:3 * C], per_row[3 * C:4 * C] = chan[1], chan[3], chan[4]
+    per_row[4 * C], per_row[4 * C + 1] = sp.y, arrays.tag[sp.tri]
+    row = np.repeat(np.arange(len(counts)), counts)                    # each pixel's row
+    pix = np.take(per_row, row, axis=1)
+    x = np.arange(len(row), dtype=np.int64) - np.take(np.cumsum(counts) - counts - sp.xs, row)
+    out = np.empty((len(FRAGMENT_FIELDS), len(x)), np.int64)
+    v = out[2:2 + C]
+    np.multiply(x, pix[C:2 * C], out=v)
+    v += pix[0:C]
+    v &= mask
     v -= (v >> (width - 1)) << width
     v += 1 << (frac - 1)
     v >>= frac
-    np.maximum(v, lo, out=v)
-    np.minimum(v, hi, out=v)
-    out = np.empty((len(x), len(FRAGMENT_FIELDS)), np.int64)
-    out[:, 0], out[:, 1] = x, np.repeat(sp.y, counts)
-    out[:, -1] = np.repeat(arrays.tag[sp.tri], counts)
-    out[:, 2:2 + RASTER_CHANNELS] = v.T
-    return out, np.repeat(sp.tri, counts)
+    np.maximum(v, pix[2 * C:3 * C], out=v)
+    np.minimum(v, pix[3 * C:4 * C], out=v)
+    out[0], out[1], out[-1] = x, pix[4 * C], pix[4 * C + 1]
+    return out.T, np.take(sp.tri, row)
 
 
 def rasterize_many(triangles, cfg=RasterConfig()):
