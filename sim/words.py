@@ -235,3 +235,51 @@ def run_axis(dut, beats, *, gap=0.0, stall=0.0, frame_stall=0.0, seed=0, max_cyc
     run.fragments = items_of_words(frag_shape, [w for w, _, _ in run.frag_words], tw)
     run.frames = items_of_words(frame_shape, [w for w, _, _ in run.frame_words], tw)
     return run
+
+
+def measure(scene="square10", mode="gouraud", size=64, *, read_out=False,
+            tdata_widths=(32, 64, 128)):
+    """Cycles of one frame of ``scene`` through the native module
+    (:func:`~hshade.sim.shader_sim.run_shader`) and through the AXI4-Stream
+    top at each of ``tdata_widths`` (:func:`run_axis`), with no gap and no
+    stall, both checked against the model. Returns rows of dicts."""
+    from ..hdl.axis import AxiStreamShader
+    from ..hdl.shader import ShadingModule
+    from ..model.shader import OP_READ_OUT, ShaderParams, shade
+    from .render import prepare
+    from .shader_sim import run_shader
+    _, _, commands = prepare(scene, mode, size)
+    if read_out:
+        commands = commands + [{"op": OP_READ_OUT, "body": {}}]
+    model = shade(commands, ShaderParams(width=size, height=size))
+    frames = [p for frame in model.frames for p in frame]
+    native = run_shader(ShadingModule(width=size, height=size), commands)
+    if native.fragments != model.fragments or native.frames != frames:
+        raise CosimMismatch(f"measure: the native module differs from the model on {scene}")
+    rows = [{"top": "native", "cycles": native.cycles, "words": None}]
+    for tw in tdata_widths:
+        run = run_axis(AxiStreamShader(width=size, height=size, tdata_width=tw),
+                       to_beats(commands), name=f"measure_{tw}")
+        if run.fragments != model.fragments or run.frames != frames:
+            raise CosimMismatch(f"measure: the AXI4-Stream top ({tw}) differs from the model")
+        rows.append({"top": f"axi-stream, tdata {tw}", "cycles": run.cycles,
+                     "words": len(run.word_cycles)})
+    return {"scene": scene, "mode": mode, "size": size, "read_out": read_out,
+            "commands": len(commands), "fragments": len(model.fragments), "rows": rows}
+
+
+if __name__ == "__main__":
+    import sys
+    args = sys.argv[1:]
+    read_out = "--read-out" in args
+    args = [a for a in args if a != "--read-out"]
+    if len(args) > 3:
+        sys.exit("usage: python -m hshade.sim.words [SCENE [MODE [SIZE]]] [--read-out]")
+    scene, mode, size = (args + ["square10", "gouraud", "64"][len(args):])[:3]
+    result = measure(scene, mode, int(size), read_out=read_out)
+    print(f"{result['scene']} {result['mode']} {result['size']}x{result['size']}"
+          f"{' + READ_OUT' if read_out else ''}: {result['commands']} commands, "
+          f"{result['fragments']} fragments")
+    for row in result["rows"]:
+        words = "" if row["words"] is None else f", {row['words']} command words"
+        print(f"  {row['top']:<22} {row['cycles']:>6} cycles{words}")
