@@ -167,10 +167,15 @@ def light(normals, setup, cfg=LightConfig()):
     rgb an (M, 3) array of :data:`INTENSITY` raw values."""
     t = light_terms(normals, setup, cfg)
     amb, kd, ks = (as_int(getattr(setup, k)) for k in ("ambient", "diffuse", "specular"))
-    total = ((amb << (COLOR_SUM.frac_bits - COEF.frac_bits))
-             + t["diffuse_term"][:, None] * kd + t["specular_term"][:, None] * ks)
-    rgb = np.minimum(round_shift_right(total, cfg.out_round_bits), INTENSITY.raw_max)
-    return rgb, t["highlight"]
+    # ambient + diffuse + specular, rounded half up and saturated: in place,
+    # with the ambient and the rounding's half folded into one constant
+    bits = cfg.out_round_bits
+    total = t["diffuse_term"][:, None] * kd
+    total += t["specular_term"][:, None] * ks
+    total += (amb << (COLOR_SUM.frac_bits - COEF.frac_bits)) + ((1 << bits) >> 1)
+    total >>= bits
+    np.minimum(total, INTENSITY.raw_max, out=total)
+    return total, t["highlight"]
 
 
 def light_ideal(normals, setup, *, normalize):

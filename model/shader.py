@@ -188,7 +188,9 @@ def _shade_arrays(xy, z, normals, face, mode, first_poly, setup, params, run):
     tag = frags[:, 6]
     is_phong = np.flatnonzero(tag & 1)
     colour = frags[:, 3:6]
-    if len(is_phong):
+    if len(is_phong) == len(tag):        # every fragment Phong: no gather, no scatter
+        colour, _ = light(colour, setup, params.pixel_light)
+    elif len(is_phong):
         lit, _ = light(colour[is_phong], setup, params.pixel_light)
         colour[is_phong] = lit
     x, y, z = frags[:, 0], frags[:, 1], frags[:, 2]
