@@ -331,3 +331,86 @@ def test_top_verilog_lint(tmp_path, tdata_width):
     assert re.search(r"^\s*input \[31:0\] s_axis_cmd_tdata;", text, re.M)
     ok, messages = lint(path, top="hshade_axis")
     assert ok, messages
+
+
+# -- a SoC-side test: cocotb and cocotbext-axi under Verilator ---------------
+
+def _item_bytes(layout, item, tdata_width):
+    return b"".join(w.to_bytes(tdata_width // 8, "little")
+                    for w in item_words(layout, item, tdata_width))
+
+
+def cocotb_cases(tdata_width):
+    """Two modes (tlast on each command; one packet for the whole stream)
+    and a stream with a corrupted header compared with the frame it was
+    meant to draw, which must fail."""
+    from hshade.hdl.depth import frame_layout
+    from hshade.formats import DepthConfig
+    from hshade.hdl.shader import fragment_out_layout
+    frag_layout = fragment_out_layout(SIZE, SIZE)
+    pixel_layout = frame_layout(DepthConfig(width=SIZE, height=SIZE))
+
+    def case(name, commands, beats, *, errors=0, expect_mismatch=False):
+        model = shade(commands, ShaderParams(width=SIZE, height=SIZE))
+        packets, packet = [], b""
+        for word, last in beats:
+            packet += word.to_bytes(4, "little")
+            if last:
+                packets.append(packet.hex())
+                packet = b""
+        assert not packet
+        return {"name": name, "packets": packets, "errors": errors,
+                "expect_mismatch": expect_mismatch,
+                "fragments": [_item_bytes(frag_layout, f, tdata_width).hex()
+                              for f in model.fragments],
+                "frame": b"".join(_item_bytes(pixel_layout, p, tdata_width)
+                                  for p in model.frames[0]).hex()}
+
+    gouraud, phong = scene("gouraud"), scene("phong")
+    corrupted = to_beats(gouraud)
+    at = len(to_words(gouraud[:4]))
+    corrupted[at] = (corrupted[at][0] ^ (1 << 17), corrupted[at][1])
+    return [case("gouraud", gouraud, to_beats(gouraud)),
+            case("phong_one_packet", phong, to_beats(phong, tlast="stream")),
+            case("corrupted_header", gouraud, corrupted, errors=1, expect_mismatch=True)]
+
+
+def test_cocotb_axis(tmp_path, monkeypatch):
+    """The AXI4-Stream top's Verilog under Verilator, driven by
+    cocotbext-axi's AxiStreamSource and AxiStreamSink with random gaps and
+    tready pauses: two scenes' fragments and read-outs byte for byte as the
+    model's, and a corrupted word caught."""
+    runner_mod = pytest.importorskip("cocotb_tools.runner")
+    pytest.importorskip("cocotbext.axi")
+    import json
+    import os
+    import pathlib
+    from hshade.hdl.axis import axis_status_layout
+    from hshade.sim.verilog import verilator_command
+    tdata_width = 32
+    config = {"cases": cocotb_cases(tdata_width), "gap": 0.3, "stall": 0.3, "seed": 3,
+              "cmd_errors_offset": axis_status_layout()["cmd_errors"].offset}
+    (tmp_path / "case.json").write_text(json.dumps(config))
+    top = "hshade_axis"
+    source = tmp_path / f"{top}.v"
+    source.write_text(to_verilog(AxiStreamShader(width=SIZE, height=SIZE,
+                                                 tdata_width=tdata_width), name=top))
+    # cocotb looks for ``verilator`` on PATH: the PyPI package's (as tests/test_cocotb.py)
+    cmd, env = verilator_command()
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "verilator").symlink_to(cmd[0])
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    monkeypatch.setenv("VERILATOR_ROOT", env["VERILATOR_ROOT"])
+    monkeypatch.setenv("MAKEFLAGS", "CFG_CXXFLAGS_PCH_I=-include")
+    monkeypatch.setenv("HSHADE_COCOTB_CASE", str(tmp_path / "case.json"))
+    runner = runner_mod.get_runner("verilator")
+    runner.build(sources=[source], hdl_toplevel=top, build_dir=tmp_path / "build",
+                 build_args=["-Wno-fatal", "-Wno-lint", "-Wno-style", "-O1"])
+    results = runner.test(hdl_toplevel=top, test_module="axis_bench",
+                          test_dir=str(pathlib.Path(__file__).parent / "cocotb"),
+                          build_dir=tmp_path / "build",
+                          results_xml=str(tmp_path / "results.xml"))
+    from cocotb_tools.check_results import get_results
+    total, failed = get_results(results)
+    assert total == 1 and failed == 0
