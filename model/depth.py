@@ -60,12 +60,20 @@ def depth_test_arrays(x, y, z, rgb, buffers):
     x, y, z = (np.asarray(a, np.int64).reshape(-1) for a in (x, y, z))
     rgb = np.asarray(rgb, np.int64).reshape(-1, 3)
     passed = np.zeros(len(z), bool)
-    inside = np.flatnonzero((x < cfg.width) & (y < cfg.height))
-    if len(inside) == 0:
+    if len(z) == 0:
         return passed
-    pixel = y[inside] * cfg.width + x[inside]
-    order = np.argsort(pixel, kind="stable")
-    frag = inside[order]                 # fragment numbers, by pixel, in stream order
+    if x.max() < cfg.width and y.max() < cfg.height:
+        # all in the buffer (the rasterizer's fragments are): no selection
+        pixel = y * cfg.width + x
+        order = np.argsort(pixel, kind="stable")
+        frag = order                     # fragment numbers, by pixel, in stream order
+    else:
+        inside = np.flatnonzero((x < cfg.width) & (y < cfg.height))
+        if len(inside) == 0:
+            return passed
+        pixel = y[inside] * cfg.width + x[inside]
+        order = np.argsort(pixel, kind="stable")
+        frag = inside[order]
     pixel = pixel[order]
     zs = z[frag]
     first = np.ones(len(pixel), bool)    # the first fragment of a pixel's run
