@@ -25,7 +25,7 @@ from amaranth.lib import data
 from amaranth.sim import Simulator
 
 from ..hdl.axis import (BODY_LAYOUT, BODY_MEMBER, BODY_WORDS, HEADER_MAGIC, WORD_BITS,
-                        CommandHeader, check_tdata_width, words_of)
+                        CommandHeader, words_of)
 from ..hdl.pipeline import CheckInvariants
 from ..hdl.shader import Op
 from .harness import CosimMismatch, maybe_vcd, pack, unpack
@@ -33,7 +33,7 @@ from .shader_sim import hang_window
 
 
 __all__ = ["TLAST_MODES", "header_word", "command_words", "to_words", "to_beats",
-           "from_words", "item_words", "items_of_words", "AxisRun", "run_axis"]
+           "from_words", "item_words", "items_of_words", "AxisRun", "run_axis", "measure"]
 
 _HEADER = data.Layout.cast(CommandHeader)
 _MASK = (1 << WORD_BITS) - 1

@@ -19,10 +19,10 @@ from hshade.hdl.axis import (BODY_WORDS, HEADER_MAGIC, TDATA_WIDTHS, AxiStreamSh
                              CommandDeframer, DeframeError, WordSerializer, words_of)
 from hshade.hdl.shader import COMMAND_LAYOUT, Op
 from hshade.model.shader import OP_CLEAR, OP_READ_OUT, ShaderParams, shade, triangle_command
-from hshade.sim.harness import CosimMismatch, cosim, pack, unpack
+from hshade.sim.harness import CosimMismatch, cosim, pack, run_stream, unpack
 from hshade.sim.render import prepare
 from hshade.sim.verilog import lint, to_verilog
-from hshade.sim.words import (from_words, header_word, item_words, items_of_words, run_axis,
+from hshade.sim.words import (from_words, header_word, item_words, run_axis,
                               to_beats, to_words)
 
 
@@ -108,7 +108,6 @@ def deframe(beats, *, n_outputs, gap=0.3, stall=0.3, seed=0, name="deframer"):
 
     async def finish(ctx):
         return ctx.get(dut.errors), DeframeError(ctx.get(dut.error))
-    from hshade.sim.harness import run_stream
     return run_stream(dut, beats_in(beats), gap=gap, stall=stall, seed=seed, name=name,
                       n_outputs=n_outputs, extra_cycles=20, finish=finish)
 
