@@ -139,6 +139,7 @@ def depth_test(fragments, buffers):
 def frame_payloads(buffers):
     """The read-out stream of ``buffers``: every pixel in raster order."""
     cfg = buffers.cfg
-    return [{"x": x, "y": y, "z": int(buffers.depth[y, x]),
-             "rgb": [int(c) for c in buffers.rgb[y, x]]}
-            for y in range(cfg.height) for x in range(cfg.width)]
+    depth = np.asarray(buffers.depth, np.int64).reshape(-1).tolist()
+    rgb = np.asarray(buffers.rgb, np.int64).reshape(-1, 3).tolist()
+    coords = ((x, y) for y in range(cfg.height) for x in range(cfg.width))
+    return [{"x": x, "y": y, "z": z, "rgb": c} for (x, y), z, c in zip(coords, depth, rgb)]
