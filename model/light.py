@@ -168,14 +168,16 @@ def light(normals, setup, cfg=LightConfig()):
     t = light_terms(normals, setup, cfg)
     amb, kd, ks = (as_int(getattr(setup, k)) for k in ("ambient", "diffuse", "specular"))
     # ambient + diffuse + specular, rounded half up and saturated: in place,
-    # with the ambient and the rounding's half folded into one constant
+    # with the ambient and the rounding's half folded into one constant, and
+    # channel-major (3, M), so that NumPy's inner loops run over the normals,
+    # not over three channels
     bits = cfg.out_round_bits
-    total = t["diffuse_term"][:, None] * kd
-    total += t["specular_term"][:, None] * ks
-    total += (amb << (COLOR_SUM.frac_bits - COEF.frac_bits)) + ((1 << bits) >> 1)
+    total = kd[:, None] * t["diffuse_term"]
+    total += ks[:, None] * t["specular_term"]
+    total += ((amb << (COLOR_SUM.frac_bits - COEF.frac_bits)) + ((1 << bits) >> 1))[:, None]
     total >>= bits
     np.minimum(total, INTENSITY.raw_max, out=total)
-    return total, t["highlight"]
+    return total.T, t["highlight"]
 
 
 def light_ideal(normals, setup, *, normalize):
