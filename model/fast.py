@@ -317,10 +317,18 @@ def spans_many(arrays, cfg=RasterConfig()):
     first = np.repeat(np.cumsum(counts) - counts, counts)
     k = np.arange(len(tri), dtype=np.int64) - first                  # rows below y_start
     y = np.repeat(y_start, counts) + k
-    edges = arrays.edges[tri]
-    long = _x_after(edges[:, 0], k)
+    # each edge's fields as contiguous rows (3, 5, N), gathered to the rows
+    # one field at a time: NumPy's loops then run over rows, not over the
+    # five fields of an edge
+    fields = np.ascontiguousarray(arrays.edges.transpose(1, 2, 0))
+
+    def x_after(e, steps):                 # _x_after of edge e of each row's triangle
+        x, err, step, inc, den = (np.take(f, tri) for f in fields[e])
+        return x + steps * step + _wraps(err, inc, den, steps)
+
+    long = x_after(0, k)
     switch = np.repeat(y_switch, counts)
-    short = np.where(y < switch, _x_after(edges[:, 1], k), _x_after(edges[:, 2], y - switch))
+    short = np.where(y < switch, x_after(1, k), x_after(2, y - switch))
     left_long = arrays.left_long[tri]
     xs = np.maximum(np.where(left_long, long, short), 0)
     xe = np.minimum(np.where(left_long, short, long), cfg.width)
@@ -357,7 +365,8 @@ def walk_many(arrays, cfg=RasterConfig()):
     width, frac = cfg.interp.width, cfg.attr_frac
     mask = (1 << width) - 1
     C = RASTER_CHANNELS
-    chan = arrays.channels[sp.tri].transpose(2, 1, 0)                 # (5, C, rows)
+    # (5, C, rows), gathered from a field-major copy: contiguous rows
+    chan = np.take(np.ascontiguousarray(arrays.channels.transpose(2, 1, 0)), sp.tri, axis=2)
     counts = sp.xe - sp.xs
     # per row, field-major: the value at column 0, dx, lo, hi, y, tag
     per_row = np.empty((4 * C + 2, len(counts)), np.int64)
