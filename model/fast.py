@@ -36,7 +36,7 @@ __all__ = ["EDGE_FIELDS", "CHANNEL_FIELDS", "TriangleArrays", "triangle_arrays",
            "sort_vertices_many", "exact_floor_many", "edge_start_many", "reciprocal_many",
            "anchor_vertices_many", "gradients_many", "start_value_many", "setup_many", "records",
            "advance_many", "SpanArrays", "spans_many", "raw_values_many", "walk_many",
-           "rasterize_many"]
+           "rasterize_many", "keep_freed_memory"]
 
 #: Columns of :attr:`SetupArrays.edges`, as :class:`~.setup.Edge`'s fields.
 EDGE_FIELDS = ("x", "err", "step", "inc", "den")
@@ -264,6 +264,40 @@ def records(arrays):
             edges=tuple(Edge(*e) for e in edges[t]),
             channels=tuple(Channel(*c) for c in channels[t]), tag=int(arrays.tag[t])))
     return out
+
+
+# -- the allocator ------------------------------------------------------------
+
+#: glibc's ``mallopt`` parameters (malloc.h) and the values
+#: :func:`keep_freed_memory` sets: arrays up to 32 MiB from the heap, not
+#: each from a fresh ``mmap``; up to 256 MiB of freed heap kept.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD, _TRIM_THRESHOLD = 32 << 20, 256 << 20
+
+
+def keep_freed_memory():
+    """Have the C allocator keep the memory of freed arrays for the next
+    ones (glibc only; elsewhere a no-op). Returns whether it was set.
+
+    A frame's model makes and frees a few hundred temporary arrays of
+    megabytes each. By default glibc gives each one fresh pages from the
+    kernel (an ``mmap`` above its threshold, or a heap it trims back), and
+    touching them costs a page fault per page (docs/api.md, "Speed", has
+    the count). With the memory kept, the pages are reused. This is
+    process-wide (the process keeps up to 256 MiB it no
+    longer uses), so the library leaves it to the caller; ``hshade`` sets
+    it for its own process."""
+    import ctypes
+    import ctypes.util
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)
+                and mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
 
 
 # -- the walker ---------------------------------------------------------------

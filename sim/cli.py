@@ -523,6 +523,8 @@ def _one_line(exc):
 
 
 def main(argv=None):
+    from ..model.fast import keep_freed_memory
+    keep_freed_memory()          # the model's temporaries reuse pages (model/fast.py)
     try:
         args = build_parser().parse_args(argv)
         # the inputs are checked so that no floating-point fault can happen:
