@@ -19,7 +19,8 @@ def hshade(*args, cwd=None):
                           text=True, cwd=cwd)
 
 
-@pytest.mark.parametrize("mode", ["flat", "gouraud", "phong", "htest"])
+@pytest.mark.parametrize("mode", [pytest.param(mode, marks=pytest.mark.slow)
+                                  for mode in ("flat", "gouraud", "htest")] + ["phong"])
 def test_sphere_rtl_and_model_pngs_are_identical(mode, tmp_path):
     paths = {}
     for engine in ("model", "rtl"):

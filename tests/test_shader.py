@@ -77,8 +77,15 @@ def cosim_frame(commands, *, name, stall=0.2, frame_stall=0.0, seed=0, size=64):
     return model, run
 
 
-@pytest.mark.parametrize("mode", list(MODES))
-@pytest.mark.parametrize("scene", ["square10", "fill", "sphere", "cube"])
+#: The scene and mode pairs cosimulated in ``make test``: each scene once and
+#: each mode once; the other twelve run with ``make test-slow``.
+CI_SCENE_MODES = {("square10", "gouraud"), ("fill", "flat"), ("sphere", "htest"),
+                  ("cube", "phong")}
+
+
+@pytest.mark.parametrize("scene,mode", [
+    pytest.param(scene, mode, marks=() if (scene, mode) in CI_SCENE_MODES else pytest.mark.slow)
+    for scene in ("square10", "fill", "sphere", "cube") for mode in MODES])
 def test_scene(scene, mode):
     _, _, commands = prepare(scene, mode)
     model, _ = cosim_frame(commands, name=f"{scene}_{mode}", seed=hash((scene, mode)) % 1000)
