@@ -148,6 +148,15 @@ def test_empty_and_out_of_range():
     assert run.fragments == [] and run.polygons == 0 and len(run.fragment_arrays) == 0
     assert shade([{"op": OP_CONFIG, "body": {"config": setup.port_value()}},
                   {"op": OP_CLEAR, "body": {}}]).fragments == []
+    # triangles without a fragment, in every mode (Phong among them)
+    off = QuantizedGeometry(xy=np.array([[[-50, -50], [-10, -50], [-50, -10]]] * 2),
+                            z=np.ones((2, 3), int), normals=np.full((2, 3, 3), 100),
+                            face=np.full((2, 3), 100))
+    for mode in MODES.values():
+        run = shade_geometry(off, mode, setup)
+        assert_same_runs(run, shade(frame_commands(off, mode, setup), reference=True),
+                         f"off the viewport, mode {mode}")
+        assert run.fragments == [] and run.polygons == 2
     q = random_triangles(np.random.default_rng(9), 20, 64)
     q.xy[5, 1, 0] = SCREEN.raw_max + 1
     with pytest.raises(ValueError, match=r"^triangle 5 vertex 1: x = "):
