@@ -118,22 +118,60 @@ def _module_name(path, unit):
 
 
 def _cmd_generate(args):
-    from .units import build_unit, parse_params
-    from .verilog import to_verilog
+    from .units import parse_params
+    if args.output is None and args.header is None:
+        raise UsageError("generate writes -o FILE (Verilog), --header FILE (C header) or both")
     if args.name is not None and not _is_identifier(args.name):
         raise UsageError(f"--name {args.name!r} is not a Verilog identifier (letters, digits, "
                          f"_ and $, not starting with a digit or $, not a keyword)")
-    _check_output("-o", args.output)
-    unit = build_unit(args.unit, parse_params(args.param))
+    if args.bus == "axi-stream" and args.unit != "shader":
+        raise UsageError(f"--bus axi-stream puts the whole module (--unit shader) behind "
+                         f"AXI4-Stream ports, not --unit {args.unit}")
+    for flag, path in (("-o", args.output), ("--header", args.header)):
+        if path is not None:
+            _check_output(flag, path)
+    params = parse_params(args.param)
+    other = sorted(set(params) - {"width", "height"})
+    if args.output is None and other:
+        raise UsageError(f"--header alone takes --param width and height only, not {other[0]}")
+    if args.output is not None:
+        _generate_verilog(args, params)
+    if args.header is not None:
+        _generate_header(args, params)
+
+
+def _generate_verilog(args, params):
+    from .units import build_unit, construct
+    from .verilog import to_verilog
+    if args.bus == "axi-stream":
+        from ..hdl.axis import AxiStreamShader
+        unit = construct(AxiStreamShader, params, what="shader --bus axi-stream")
+    else:
+        unit = build_unit(args.unit, params)
     text = to_verilog(unit, name=args.name or _module_name(args.output, args.unit))
+    _write_text("-o", args.output, text)
+    latency = getattr(unit, "latency", None)
+    bus = ", AXI4-Stream ports" if args.bus == "axi-stream" else ""
+    print(f"wrote {args.output} ({args.unit}{bus}" + (f", latency {latency} cycles)"
+                                                        if latency is not None else ")"))
+
+
+def _generate_header(args, params):
+    from .header import c_header
+    from .units import construct
+    # the fragment and frame fields depend on the viewport; the command
+    # words do not
+    size = {k: params[k] for k in ("width", "height") if k in params}
+    _write_text("--header", args.header, construct(c_header, size, what="header"))
+    print(f"wrote {args.header} (C header of the command words)")
+
+
+def _write_text(flag, path, text):
     try:
-        with open(args.output, "w") as f:
+        with open(path, "w") as f:
             f.write(text)
     except OSError as exc:
-        raise UsageError(f"cannot write {args.output}: {exc.strerror}") from None
-    latency = getattr(unit, "latency", None)
-    print(f"wrote {args.output} ({args.unit}" + (f", latency {latency} cycles)" if latency
-                                                   is not None else ")"))
+        raise UsageError(f"cannot write {path} ({flag}): {exc.strerror}") from None
 
 
 def _format_accuracy(figures):
@@ -417,7 +455,13 @@ def build_parser():
     from .units import UNITS, DEFAULT_UNIT
     gen.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME",
                      help=f"one of: {', '.join(UNITS)} (default {DEFAULT_UNIT}, the whole module)")
-    gen.add_argument("-o", "--output", required=True, metavar="FILE")
+    gen.add_argument("-o", "--output", metavar="FILE", help="the Verilog")
+    gen.add_argument("--bus", choices=["native", "axi-stream"], default="native",
+                     help="the whole module's ports: its streams (native, the default) or "
+                          "AXI4-Stream (axi-stream, docs/axis.md)")
+    gen.add_argument("--header", metavar="FILE",
+                     help="write the C header of the command words and the fragment and "
+                          "frame fields (docs/axis.md)")
     gen.add_argument("--param", action="append", metavar="KEY=VALUE",
                      help="a constructor parameter of the unit (repeatable)")
     gen.add_argument("--name", help="Verilog module name (default: the output file's stem)")
