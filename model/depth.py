@@ -54,7 +54,10 @@ def depth_test_arrays(x, y, z, rgb, buffers):
     are sorted by pixel (stably, so each pixel's run stays in stream order)
     and one ``minimum.accumulate`` gives the running minimum of every run:
     each run is offset below all the runs before it, so it restarts there.
-    The colour left at a pixel is its last passing fragment's.
+    The colour left at a pixel is its last passing fragment's. Only the
+    fragments that share a pixel are sorted; one alone at its pixel (most,
+    in a closed mesh with its back faces culled) is tested against the
+    buffer as it is.
     """
     cfg = buffers.cfg
     x, y, z = (np.asarray(a, np.int64).reshape(-1) for a in (x, y, z))
@@ -64,44 +67,62 @@ def depth_test_arrays(x, y, z, rgb, buffers):
         return passed
     if x.max() < cfg.width and y.max() < cfg.height:
         # all in the buffer (the rasterizer's fragments are): no selection
-        pixel = y * cfg.width + x
-        order = np.argsort(pixel, kind="stable")
-        frag = order                     # fragment numbers, by pixel, in stream order
+        inside, pixel = None, y * cfg.width + x
     else:
         inside = np.flatnonzero((x < cfg.width) & (y < cfg.height))
         if len(inside) == 0:
             return passed
         pixel = y[inside] * cfg.width + x[inside]
-        order = np.argsort(pixel, kind="stable")
-        frag = inside[order]
-    pixel = pixel[order]
-    zs = z[frag]
+    buffers.depth = np.ascontiguousarray(buffers.depth)
+    buffers.rgb = np.ascontiguousarray(buffers.rgb)
+    frag = np.arange(len(z)) if inside is None else inside
+    # a fragment alone at its pixel meets the buffer as it is; the ones that
+    # share a pixel are tested in runs
+    ok = z[frag] < buffers.depth.reshape(-1)[pixel]
+    write = ok.copy()
+    shared = np.flatnonzero(np.bincount(pixel)[pixel] > 1)
+    if len(shared):
+        order = shared[np.argsort(pixel[shared], kind="stable")]
+        ok[order], write[order] = _runs_test(pixel[order], z[frag[order]], buffers)
+    passed[frag] = ok
+    _write_winners(buffers, pixel, frag, z, rgb, write)
+    buffers.written = (buffers.written + int(ok.sum())) % (1 << cfg.count_width)
+    return passed
+
+
+def _runs_test(pixel, zs, buffers):
+    """The test of fragments sorted by ``pixel`` (each pixel's run in stream
+    order) with depths ``zs``: whether each passes, and which pass last in
+    their run (the ones whose depth and colour stay in the buffer)."""
     first = np.ones(len(pixel), bool)    # the first fragment of a pixel's run
     first[1:] = pixel[1:] != pixel[:-1]
     run = np.cumsum(first) - 1
     offset = (run[-1] - run) * (SCREEN_DEPTH.raw_max - SCREEN_DEPTH.raw_min + 1)
     running = np.minimum.accumulate(zs - SCREEN_DEPTH.raw_min + offset) - offset \
         + SCREEN_DEPTH.raw_min           # min(z_1..z_k) within the run
-    buffers.depth = np.ascontiguousarray(buffers.depth)
-    buffers.rgb = np.ascontiguousarray(buffers.rgb)
-    depth = buffers.depth.reshape(-1)    # views: a pixel by its number
-    colour = buffers.rgb.reshape(-1, 3)
-    before = depth[pixel]                # the buffer as each fragment meets it
+    before = buffers.depth.reshape(-1)[pixel]    # the buffer as each fragment meets it
     before[~first] = np.minimum(before[~first], running[np.flatnonzero(~first) - 1])
     ok = zs < before
-    passed[frag] = ok
+    # a passing fragment is its run's minimum so far: the last one of a run
+    # leaves both its depth and its colour
     win = np.flatnonzero(ok)
+    last = np.zeros(len(ok), bool)
     if len(win):
-        # a passing fragment is its run's minimum so far: the last one of a
-        # run leaves both its depth and its colour
-        win = win[np.r_[pixel[win][1:] != pixel[win][:-1], True]]
-        depth[pixel[win]] = zs[win]
-        # a colour moved as one 24-byte item: NumPy's row-wise fancy
-        # assignment is several times slower
-        colour.view(_RGB_ITEM)[pixel[win], 0] = np.ascontiguousarray(rgb).view(_RGB_ITEM)[
-            frag[win], 0]
-        buffers.written = (buffers.written + int(ok.sum())) % (1 << cfg.count_width)
-    return passed
+        last[win[np.r_[pixel[win][1:] != pixel[win][:-1], True]]] = True
+    return ok, last
+
+
+def _write_winners(buffers, pixel, frag, z, rgb, write):
+    """Fragments ``frag`` (at ``pixel``) where ``write`` is set leave their
+    depth and colour in the buffers."""
+    win = np.flatnonzero(write)
+    if len(win) == 0:
+        return
+    buffers.depth.reshape(-1)[pixel[win]] = z[frag[win]]
+    # a colour moved as one 24-byte item: NumPy's row-wise fancy assignment
+    # is several times slower
+    buffers.rgb.reshape(-1, 3).view(_RGB_ITEM)[pixel[win], 0] = \
+        np.ascontiguousarray(rgb).view(_RGB_ITEM)[frag[win], 0]
 
 
 def depth_test(fragments, buffers):
