@@ -247,7 +247,8 @@ class _StalledOutput:
 
 def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments=None,
                max_cycles=None, name="shader", vcd=None, progress=None, reset=None):
-    """Run ``commands`` through ``dut`` (a ShadingModule).
+    """Run ``commands`` (payloads, or the words of
+    :func:`~hshade.sim.words.to_words`) through ``dut`` (a ShadingModule).
 
     ``stall`` and ``frame_stall`` are the probabilities that ``frag.ready``
     and ``frame.ready`` are low on a cycle (0..1, the draws of ``seed``'s
@@ -271,6 +272,8 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
     each part (the first, plus the jam). If ``commands`` are done before the
     reset point, that is a :class:`CosimMismatch`.
     """
+    from .words import commands_of
+    commands = commands_of(commands)
     stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")

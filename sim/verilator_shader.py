@@ -255,8 +255,9 @@ def verilog_of(width, height):
 
 def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, stall=0.0,
                          frame_stall=0.0, seed=0, max_cycles=None, reset=None, name="shader"):
-    """Run ``commands`` through the compiled module (built from
-    ``verilog_text``, or generated for ``width`` x ``height``).
+    """Run ``commands`` (payloads, or the words of
+    :func:`~hshade.sim.words.to_words`) through the compiled module (built
+    from ``verilog_text``, or generated for ``width`` x ``height``).
 
     ``stall``, ``frame_stall``, ``seed``, ``max_cycles`` and ``reset`` (a
     :class:`~hshade.sim.shader_sim.ResetPoint`) mean what they mean to
@@ -265,6 +266,8 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
     :func:`~hshade.sim.shader_sim.hang_window`, with the same message).
     The run has no Phong decisions (``phong`` is empty): the driver sees
     only the ports."""
+    from .words import commands_of
+    commands = commands_of(commands)
     stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")

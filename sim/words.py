@@ -17,6 +17,7 @@ offered, unchanged), and returns the fragments and frame pixels decoded
 from the words, with their ``tlast`` and cycles.
 """
 
+import numbers
 import random
 from dataclasses import dataclass, field
 
@@ -32,7 +33,7 @@ from .harness import CosimMismatch, maybe_vcd, pack, unpack
 from .shader_sim import hang_window
 
 
-__all__ = ["TLAST_MODES", "header_word", "command_words", "to_words", "to_beats",
+__all__ = ["TLAST_MODES", "header_word", "command_words", "to_words", "to_beats", "commands_of",
            "from_words", "item_words", "items_of_words", "AxisRun", "run_axis", "measure"]
 
 _HEADER = data.Layout.cast(CommandHeader)
@@ -105,6 +106,18 @@ def from_words(words):
                          {member: unpack(BODY_LAYOUT[op], raw & ((1 << BODY_LAYOUT[op].size) - 1))}})
         k += 1 + BODY_WORDS[op]
     return commands
+
+
+def commands_of(stream):
+    """``stream`` as command payloads: a list of them as it is, or a word
+    stream (integers, as :func:`to_words` makes it) decoded by
+    :func:`from_words`. Both engines of the whole module take either (the
+    model, which does not depend on the RTL's layouts, takes
+    ``from_words(words)``)."""
+    stream = list(stream)
+    if stream and all(isinstance(w, numbers.Integral) for w in stream):
+        return from_words([int(w) for w in stream])
+    return stream
 
 
 def item_words(shape, item, tdata_width=32):

@@ -70,6 +70,24 @@ def test_from_words_inverts_to_words():
         from_words(words[:15])
 
 
+def test_every_engine_takes_the_words():
+    """The words of a frame are what the model (through ``from_words``) and
+    both engines of the whole module take: the same runs as from the
+    command payloads."""
+    from hshade.hdl.shader import ShadingModule
+    from hshade.sim.shader_sim import run_shader
+    from hshade.sim.verilator_shader import run_verilated_shader
+    commands = scene("gouraud", triangles=4)
+    words = to_words(commands)
+    assert shade(from_words(words), ShaderParams(width=SIZE, height=SIZE)).fragments == \
+        shade(commands, ShaderParams(width=SIZE, height=SIZE)).fragments
+    rtl = run_shader(ShadingModule(width=SIZE, height=SIZE), words, stall=0.2, seed=3)
+    assert rtl.fragments == run_shader(ShadingModule(width=SIZE, height=SIZE), commands,
+                                       stall=0.2, seed=3).fragments
+    vl = run_verilated_shader(words, width=SIZE, height=SIZE, stall=0.2, seed=3)
+    assert vl.fragments == rtl.fragments and vl.frames == rtl.frames
+
+
 def test_to_beats_tlast():
     commands = scene("flat", 2)
     per_command = to_beats(commands)
