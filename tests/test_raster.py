@@ -339,7 +339,7 @@ def test_coverage_matches_ideal_renderer():
     py, px = np.mgrid[0:cfg.height, 0:cfg.width]
     for t in random_triangles(300, 5, "large") + random_triangles(300, 6, "thin"):
         xy = np.array([(v["x"], v["y"]) for v in t["v"]])
-        inside, _ = _covers(xy, 2 * px + 1, 2 * py + 1)
+        inside = _covers(xy[None], np.zeros(px.shape, int), 2 * px + 1, 2 * py + 1)[0]
         x, y = coverage_exact(t, cfg)
         assert set(zip(px[inside].tolist(), py[inside].tolist())) == set(zip(x.tolist(), y.tolist()))
 

@@ -17,11 +17,17 @@ import json
 import logging
 import os
 import random
+import warnings
 
 import cocotb
 from cocotb.clock import Clock
 from cocotb.triggers import ClockCycles, RisingEdge, with_timeout
 from cocotbext.axi import AxiStreamBus, AxiStreamFrame, AxiStreamSink, AxiStreamSource
+
+# cocotbext-axi (0.1.28) uses cocotb APIs that cocotb 2.1 deprecates
+# (setimmediatevalue, value_change triggers); the suite runs with warnings
+# as errors, so the ones raised from cocotbext's own code are let through
+warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"cocotbext\.")
 
 
 def _pauses(rng, probability):
