@@ -73,7 +73,7 @@ from .dsp import product_register
 
 __all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
            "StreamPipeline", "measure", "latency_of", "built_latency", "schedule_of",
-           "field_registers", "CheckInvariants", "checks_invariants", "load_ahead",
+           "layout_leaves", "field_registers", "CheckInvariants", "checks_invariants", "load_ahead",
            "payload_register", "can_take"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
@@ -131,14 +131,18 @@ def load_ahead(m, reg, ahead, now, *, platform=None):
     return reg
 
 
-def _leaves(layout, offset=0, path=()):
-    """``(offset, width, path)`` of each field of ``layout`` that is not a
-    struct or an array (a union is one leaf: its members overlap)."""
+def layout_leaves(layout, offset=0, path=()):
+    """``(offset, shape, path)`` of each field of ``layout`` (a layout or a
+    ``data.Struct`` class) that is not a struct or an array, in layout
+    order; ``path`` holds the field names and array indices (ints) from
+    the top. A union is one leaf: its members overlap."""
+    if isinstance(layout, type) and issubclass(layout, data.Struct):
+        layout = data.Layout.cast(layout)
     if isinstance(layout, (data.StructLayout, data.ArrayLayout)):
         for key, field in layout:
-            yield from _leaves(field.shape, offset + field.offset, path + (str(key),))
+            yield from layout_leaves(field.shape, offset + field.offset, path + (key,))
     else:
-        yield offset, Shape.cast(layout).width, path
+        yield offset, Shape.cast(layout), path
 
 
 def field_registers(m, payload, *, name):
@@ -149,11 +153,12 @@ def field_registers(m, payload, *, name):
     :class:`~amaranth.lib.data.View` of the registers; assign its fields."""
     layout = payload.shape()
     parts, at = [], 0
-    for offset, width, path in sorted(_leaves(layout)):
+    for offset, shape, path in sorted(layout_leaves(layout), key=lambda leaf: leaf[0]):
         if offset > at:                    # padding: bits no field owns
             parts.append(Signal(offset - at, name=f"{name}_pad{at}", reset_less=True))
-        parts.append(Signal(width, name="_".join((name,) + path), reset_less=True))
-        at = offset + width
+        parts.append(Signal(shape.width, name="_".join(map(str, (name,) + path)),
+                            reset_less=True))
+        at = offset + shape.width
     if layout.size > at:
         parts.append(Signal(layout.size - at, name=f"{name}_pad{at}", reset_less=True))
     view = data.View(layout, Cat(*parts))

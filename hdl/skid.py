@@ -45,10 +45,8 @@ class SkidBuffer(wiring.Component):
             "busy": Out(1),
         })
 
-    @property
-    def latency(self):
-        """Cycles from an item taken to it offered, with no stall."""
-        return 1
+    #: Cycles from an item taken to it offered, with no stall.
+    latency = 1
 
     def elaborate(self, platform):
         m = Module()

@@ -21,12 +21,12 @@ import re
 import sys
 
 from amaranth.hdl import Shape
-from amaranth.lib import data
 
 from ..formats import DepthConfig
 from ..hdl.axis import (BODY_LAYOUT, BODY_WORDS, HEADER_MAGIC, TDATA_WIDTHS, WORD_BITS,
                         CommandHeader, DeframeError, axis_status_layout, words_of)
 from ..hdl.depth import frame_layout
+from ..hdl.pipeline import layout_leaves
 from ..hdl.shader import Op, fragment_out_layout
 
 
@@ -62,16 +62,11 @@ class Leaf:
         return text
 
 
-def leaves(layout, parts=(), offset=0):
-    """Every scalar field of ``layout``, in offset order."""
-    if isinstance(layout, type) and issubclass(layout, data.Struct):
-        layout = data.Layout.cast(layout)
-    if isinstance(layout, data.Layout):
-        found = []
-        for name, fld in layout:
-            found += leaves(fld.shape, (*parts, name), offset + fld.offset)
-        return sorted(found, key=lambda leaf: leaf.offset)
-    return [Leaf(list(parts), offset, layout)]
+def leaves(layout):
+    """Every scalar field of ``layout``, in offset order
+    (:func:`~hshade.hdl.pipeline.layout_leaves`)."""
+    return sorted((Leaf(list(path), offset, shape) for offset, shape, path
+                   in layout_leaves(layout)), key=lambda leaf: leaf.offset)
 
 
 #: Items whose fields the header describes, for a viewport.

@@ -122,17 +122,6 @@ def setup_schedule(unit):
 
 # -- the whole module: its units, one after the other ----------------------------
 
-def _skid_latency(shape):
-    """The latency of a :class:`~hshade.hdl.skid.SkidBuffer` of ``shape``,
-    as the module's register slices are built (in its elaboration); the
-    one asked is elaborated, so that it does not warn as never used."""
-    from amaranth.hdl import Fragment
-    from ..hdl.skid import SkidBuffer
-    skid = SkidBuffer(shape=shape)
-    Fragment.get(skid, None)
-    return skid.latency
-
-
 def shader_schedule(unit):
     """The schedule of a :class:`~hshade.hdl.shader.ShadingModule`: a row
     for each unit on the way from ``cmd`` to ``frag``, at the cycle its
@@ -144,6 +133,7 @@ def shader_schedule(unit):
     that latency for each mode; flat, Gouraud and H-test triangles take the
     vertex stage's light passes first."""
     from ..hdl.layouts import Mode, PASSES
+    from ..hdl.skid import SkidBuffer
     from ..hdl.vertex import FIFO_LATENCY
     from ..model.vertex import MODE_NAMES
     vertex, raster, light, depth = unit.vertex, unit.raster, unit.pixel_light, unit.depth
@@ -159,21 +149,20 @@ def shader_schedule(unit):
     row("vertex", phong, f"Phong: no light pass; the FIFO ({FIFO_LATENCY}), the "
         f"output register (1)")
 
-    def skid(name, shape):
-        cycles = _skid_latency(shape)
-        row(name, cycles, f"latency {cycles}")
+    def skid(name):
+        row(name, SkidBuffer.latency, f"latency {SkidBuffer.latency}")
 
-    skid("tri_skid", vertex.o.payload.shape())
+    skid("tri_skid")
     row("raster.setup", raster.setup_latency,
         f"the record (latency {raster.setup_latency}: hshade schedule --unit setup)")
     walker = raster.latency - raster.setup_latency
     row("raster.walker", walker, f"the first fragment (latency {walker}), the first row "
         f"having a pixel")
-    skid("raster_skid", raster.o.payload.shape())
+    skid("raster_skid")
     row("pixel_light", light.latency,
         f"lit (latency {light.latency}{', normalize' if light.cfg.normalize else ''}; "
         f"takes a normal every {light.initiation_interval} cycles)")
-    skid("lit_skid", light.o.payload.shape())
+    skid("lit_skid")
     row("depth", depth.latency, f"depth-tested (latency {depth.latency}), on frag (with its "
         f"polygon id from the FIFO beside the depth unit)")
     by_mode = {name: at - phong + vertex.latency_of(mode)

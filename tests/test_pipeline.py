@@ -13,7 +13,7 @@ from amaranth.lib import stream
 from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.sim import Simulator
 
-from hshade.hdl.pipeline import (MEMORY_DELAY_MIN, MEMORY_DELAY_WIDTH, Stage, _leaves,
+from hshade.hdl.pipeline import (MEMORY_DELAY_MIN, MEMORY_DELAY_WIDTH, Stage, layout_leaves,
                                   field_registers)
 from hshade.sim.harness import pack, unpack
 
@@ -26,10 +26,10 @@ LAYOUT = StructLayout({
 
 
 def test_leaves_cover_the_layout_in_order():
-    leaves = sorted(_leaves(LAYOUT))
-    assert [(o, w) for o, w, _ in leaves] == [(0, 3), (3, 5), (8, 2), (10, 5), (15, 2),
-                                              (17, 6), (23, 1)]
-    assert [p for _, _, p in leaves][1] == ("pair", "0", "lo")
+    leaves = list(layout_leaves(LAYOUT))
+    assert [(o, s.width) for o, s, _ in leaves] == [(0, 3), (3, 5), (8, 2), (10, 5), (15, 2),
+                                                    (17, 6), (23, 1)]
+    assert [p for _, _, p in leaves][1] == ("pair", 0, "lo")
 
 
 def test_fields_written_apart_read_as_one_payload():
