@@ -4,14 +4,12 @@ from amaranth.hdl import Mux, unsigned
 from amaranth.lib import enum
 from amaranth.lib.data import ArrayLayout, StructLayout
 
-from ..formats import MODE_PASSES, NORMAL, SCREEN, SCREEN_DEPTH
+from ..formats import MODE_PASSES, NORMAL, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH
 
 
 __all__ = ["Mode", "VERTEX_LAYOUT", "TRIANGLE_CMD_LAYOUT", "TRIANGLE_LAYOUT", "POLY_ID_WIDTH",
            "PASSES", "passes_of"]
 
-#: Polygon ids wrap at this many bits.
-POLY_ID_WIDTH = 16
 
 
 class Mode(enum.Enum, shape=2):

@@ -45,7 +45,7 @@ PIXEL_INTERVAL = 2
 
 
 class Op(enum.Enum, shape=2):
-    """What a command does."""
+    """What a command does (numbered as :data:`hshade.formats.OP_CODES`)."""
     CONFIG = 0      # load the light, the halfway vector and the material
     TRIANGLE = 1    # shade a triangle
     CLEAR = 2       # clear the depth and colour buffers

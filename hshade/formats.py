@@ -824,3 +824,16 @@ MODE_NAMES = {0: "flat", 1: "gouraud", 2: "phong", 3: "htest"}
 MODE_PASSES = {0: 1, 1: 3, 2: 0, 3: 3}
 
 __all__ += ["MODE_NAMES", "MODE_PASSES"]
+
+
+# -- commands -------------------------------------------------------------------
+
+#: Command op codes by name (a command's ``op`` field):
+#: :class:`hshade.hdl.shader.Op` and :mod:`hshade.model.shader` are
+#: numbered from it.
+OP_CODES = {"config": 0, "triangle": 1, "clear": 2, "read_out": 3}
+
+#: Polygon ids (a fragment's ``poly``) wrap at this many bits.
+POLY_ID_WIDTH = 16
+
+__all__ += ["OP_CODES", "POLY_ID_WIDTH"]

@@ -6,7 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..formats import NORMAL, SCREEN, SCREEN_DEPTH, DepthConfig, LightConfig, RasterConfig
+from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, DepthConfig,
+                       LightConfig, RasterConfig)
 from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
 from .fast import TriangleArrays, rasterize_many
 from .light import LightSetup, light
@@ -18,8 +19,8 @@ __all__ = ["OP_CONFIG", "OP_TRIANGLE", "OP_CLEAR", "OP_READ_OUT", "POLY_ID_WIDTH
            "ShaderParams", "ShadeRun", "FragmentArrays", "shade", "shade_geometry",
            "check_triangle", "check_triangles", "triangle_command", "frame_commands"]
 
-OP_CONFIG, OP_TRIANGLE, OP_CLEAR, OP_READ_OUT = range(4)
-POLY_ID_WIDTH = 16
+OP_CONFIG, OP_TRIANGLE, OP_CLEAR, OP_READ_OUT = (
+    OP_CODES[name] for name in ("config", "triangle", "clear", "read_out"))
 
 
 @dataclass(frozen=True)

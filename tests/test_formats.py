@@ -77,3 +77,14 @@ def test_modes_are_numbered_once():
     assert {m.value: n for m, n in PASSES.items()} == MODE_PASSES
     assert [vertex.FLAT, vertex.GOURAUD, vertex.PHONG, vertex.HTEST] == [m.value for m in Mode]
     assert list(vertex.passes_of(list(MODE_PASSES))) == list(MODE_PASSES.values())
+
+
+def test_ops_are_numbered_once():
+    """The RTL's Op enum and the model's op codes come from one table
+    (hshade.formats.OP_CODES)."""
+    from hshade.formats import OP_CODES
+    from hshade.hdl.shader import Op
+    from hshade.model import shader
+    assert {op.name.lower(): op.value for op in Op} == OP_CODES
+    assert [shader.OP_CONFIG, shader.OP_TRIANGLE, shader.OP_CLEAR, shader.OP_READ_OUT] == \
+        [Op.CONFIG.value, Op.TRIANGLE.value, Op.CLEAR.value, Op.READ_OUT.value]
