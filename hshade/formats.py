@@ -585,17 +585,27 @@ class LightConfig:
 # the log-space divider; they are accumulated modulo 2^interp.width (see
 # RasterConfig.interp). docs/raster.md has the derivations and ranges.
 
-__all__ += ["SCREEN", "ATTR", "EDGE_X", "EDGE_TERM", "EDGE_STEP", "RASTER_ATTRS",
-            "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig", "DepthConfig", "MAX_VIEWPORT"]
+__all__ += ["SCREEN", "FRAME_XY", "TILE_XY", "ATTR", "EDGE_X", "EDGE_TERM", "EDGE_STEP",
+            "RASTER_ATTRS", "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig", "DepthConfig",
+            "MAX_VIEWPORT"]
 
 #: A vertex coordinate in whole pixels, -2048..2047 (x grows right, y down).
 SCREEN = Fixed("screen", signed=True, int_bits=11, frac_bits=0)
+#: A pixel of the frame, 0..2047: the tile origin (the CLEAR command's) and
+#: the coordinates of the module's fragments and read-out.
+FRAME_XY = Fixed("frame_xy", signed=False, int_bits=11, frac_bits=0)
+#: A vertex coordinate in the set-up: SCREEN less the tile's origin
+#: (FRAME_XY), -4095..2047. Exact edge functions and the plane equations
+#: do not change under an integer translation, so a pixel's coverage and
+#: values are those of the whole frame whichever tile it is drawn in.
+TILE_XY = Fixed("tile_xy", signed=True, int_bits=12, frac_bits=0)
 #: A generic vertex attribute, an integer: an RGB intensity 0..255
 #: (Gouraud), a NORMAL component (Phong) or 0 (flat). Depth is SCREEN_DEPTH.
 ATTR = Fixed("attr", signed=True, int_bits=15, frac_bits=0)
 #: An edge's pixel column: the first covered pixel of a left edge, the first
-#: uncovered one of a right edge, before clipping to the viewport. Its range is
-#: -2048..2047 on the edge's rows; the extra bits hold one step beyond them.
+#: uncovered one of a right edge, before clipping to the viewport, in the
+#: set-up's coordinates (TILE_XY). Its range is -4095..2047 on the edge's
+#: rows; the extra bits hold one step (up to 4095) beyond them.
 EDGE_X = Fixed("edge_x", signed=True, int_bits=13, frac_bits=0)
 #: An edge's error term, its increment per row (2 (dx mod dy)) and its
 #: denominator (2 dy): 0..8190, in units of 1 / (2 dy) pixel.
@@ -617,8 +627,9 @@ _SCREEN_SPAN = SCREEN.raw_max - SCREEN.raw_min
 _AREA_MAX = 2 * _SCREEN_SPAN * _SCREEN_SPAN
 
 
-#: The largest viewport side, in pixels.
-MAX_VIEWPORT = 1024
+#: The largest viewport side, in pixels: a tile's buffers, or a whole frame
+#: (whose pixels FRAME_XY numbers).
+MAX_VIEWPORT = FRAME_XY.raw_max + 1
 
 
 class _Viewport:

@@ -157,10 +157,13 @@ def depth_test(fragments, buffers):
                                           passed.tolist())]
 
 
-def frame_payloads(buffers):
-    """The read-out stream of ``buffers``: every pixel in raster order."""
+def frame_payloads(buffers, origin=(0, 0)):
+    """The read-out stream of ``buffers``: every pixel in raster order, at
+    its frame coordinates (its place in the buffers plus the tile's
+    ``origin``)."""
     cfg = buffers.cfg
+    ox, oy = origin
     depth = np.asarray(buffers.depth, np.int64).reshape(-1).tolist()
     rgb = np.asarray(buffers.rgb, np.int64).reshape(-1, 3).tolist()
-    coords = ((x, y) for y in range(cfg.height) for x in range(cfg.width))
+    coords = ((ox + x, oy + y) for y in range(cfg.height) for x in range(cfg.width))
     return [{"x": x, "y": y, "z": z, "rgb": c} for (x, y), z, c in zip(coords, depth, rgb)]

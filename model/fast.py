@@ -216,12 +216,14 @@ def start_value_many(cfg, values, points, y_start, grad_x, grad_y):
     return (twice & ((1 << (cfg.interp.width + 1)) - 1)) >> 1
 
 
-def setup_many(triangles, cfg=RasterConfig()):
+def setup_many(triangles, cfg=RasterConfig(), origin=(0, 0)):
     """Twin of :func:`~.setup.setup` over N triangles (dicts, or a
-    :class:`TriangleArrays`): a :class:`SetupArrays`; :func:`records` turns
-    it into what ``[setup(t, cfg) for t in triangles]`` gives."""
+    :class:`TriangleArrays`) in the tile at ``origin``: a
+    :class:`SetupArrays`; :func:`records` turns it into what
+    ``[setup(t, cfg, origin) for t in triangles]`` gives."""
     tris = triangle_arrays(triangles)
     xy, chan = sort_vertices_many(tris)
+    xy = xy - np.asarray(origin, np.int64)
     x, y = xy[:, :, 0], xy[:, :, 1]
     dx1, dy1 = x[:, 1] - x[:, 0], y[:, 1] - y[:, 0]
     dx2, dy2 = x[:, 2] - x[:, 0], y[:, 2] - y[:, 0]
@@ -424,9 +426,9 @@ def walk_many(arrays, cfg=RasterConfig()):
     return out.T, np.take(sp.tri, row)
 
 
-def rasterize_many(triangles, cfg=RasterConfig()):
+def rasterize_many(triangles, cfg=RasterConfig(), origin=(0, 0)):
     """Twin of :func:`~.raster.rasterize`: ``(frags, source)``, the same
     arrays, from one :func:`setup_many` and one :func:`walk_many`."""
-    return walk_many(setup_many(triangles, cfg), cfg)
+    return walk_many(setup_many(triangles, cfg, origin), cfg)
 
 

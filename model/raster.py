@@ -82,12 +82,13 @@ def raw_values(rec, x, y, cfg=RasterConfig()):
     return out
 
 
-def rasterize(triangles, cfg=RasterConfig()):
+def rasterize(triangles, cfg=RasterConfig(), origin=(0, 0)):
     """Fragments of ``triangles`` in order: ``(frags, source)`` with
-    ``source[k]`` the index of the triangle fragment k came from."""
+    ``source[k]`` the index of the triangle fragment k came from; in the
+    coordinates of the tile at ``origin`` (:func:`~.setup.setup`)."""
     frags, source = [], []
     for t, tri in enumerate(triangles):
-        rec = setup(tri, cfg)
+        rec = setup(tri, cfg, origin)
         if rec is None:
             continue
         f = walk(rec, cfg)

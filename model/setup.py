@@ -192,12 +192,17 @@ def start_value(cfg, values, points, y_start, grad_x, grad_y):
     return (twice & ((1 << (cfg.interp.width + 1)) - 1)) >> 1
 
 
-def setup(tri, cfg=RasterConfig()):
+def setup(tri, cfg=RasterConfig(), origin=(0, 0)):
     """The :class:`SetupRecord` of triangle ``tri`` (a dict as the stream takes
-    it: ``{"v": [{"x", "y", "z", "attr": [3]}] * 3, "tag"}``), or ``None``
-    when it has none."""
+    it: ``{"v": [{"x", "y", "z", "attr": [3]}] * 3, "tag"}``) drawn into the
+    ``cfg.width`` x ``cfg.height`` tile whose top-left pixel is ``origin``
+    (x, y) of the frame, or ``None`` when it has none there. The record is
+    in the tile's coordinates (:data:`~hshade.formats.TILE_XY`): the
+    vertices less the origin, the order of their rows unchanged."""
     v0, v1, v2 = sort_vertices(tri)
-    x0, y0, x1, y1, x2, y2 = (int(v[c]) for v in (v0, v1, v2) for c in ("x", "y"))
+    ox, oy = origin
+    x0, x1, x2 = (int(v["x"]) - ox for v in (v0, v1, v2))
+    y0, y1, y2 = (int(v["y"]) - oy for v in (v0, v1, v2))
     dx1, dy1, dx2, dy2 = x1 - x0, y1 - y0, x2 - x0, y2 - y0
     area2 = dx1 * dy2 - dx2 * dy1
     y_start, y_end = max(y0, 0), min(y2, cfg.height)

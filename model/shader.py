@@ -45,16 +45,19 @@ class ShaderParams:
     @classmethod
     def of(cls, params):
         """``params`` as :class:`ShaderParams`: itself; the viewport of a
-        :class:`~hshade.model.scene.Scene` (anything with a ``size``, its
-        ``size`` x ``size`` pixels); the module's defaults for ``None``."""
+        :class:`~hshade.model.scene.Scene` (its ``width`` x ``height``, or
+        ``size`` x ``size``: the whole frame in one viewport); the module's
+        defaults for ``None``."""
         if params is None:
             return cls()
         if isinstance(params, cls):
             return params
         size = getattr(params, "size", None)
-        if isinstance(size, bool) or not isinstance(size, (int, np.integer)):
+        width, height = (getattr(params, "width", size), getattr(params, "height", size))
+        if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
+                   for v in (width, height)):
             raise TypeError(f"params must be ShaderParams or a Scene, not {params!r}")
-        return cls(width=int(size), height=int(size))
+        return cls(width=int(width), height=int(height))
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,7 @@ class ShadeRun:
     buffers: DepthBuffers = None
     phong: list = field(default_factory=list)      # per polygon, in order
     polygons: int = 0
+    origin: tuple = (0, 0)                         # the tile's, from the last CLEAR
     _parts: list = field(default_factory=list, repr=False)
     _dicts: list = field(default=None, repr=False)
 
@@ -137,6 +141,12 @@ def _setup_of(body):
                       threshold=c["threshold"])
 
 
+def _clear_origin(body):
+    """A CLEAR command's tile origin (x, y); (0, 0) if it carries none."""
+    origin = (body or {}).get("clear") or {}
+    return int(origin.get("x", 0)), int(origin.get("y", 0))
+
+
 def _shade_reference(tris, first_poly, setup, params, run):
     """The per-triangle reference of :func:`_shade_arrays` for a run of
     triangle commands: dicts through :func:`~.raster.rasterize` (set-up and
@@ -154,7 +164,7 @@ def _shade_reference(tris, first_poly, setup, params, run):
             "v": [{"x": v["x"], "y": v["y"], "z": v["z"], "attr": [int(a) for a in attrs[j]]}
                   for j, v in enumerate(t["v"])],
             "tag": int(phong[k]) | poly << 1})
-    frags, _ = rasterize(raster_tris, params.raster)
+    frags, _ = rasterize(raster_tris, params.raster, run.origin)
     is_phong = (frags[:, 6] & 1).astype(bool)
     colour = frags[:, 3:6].copy()
     if is_phong.any():
@@ -163,6 +173,8 @@ def _shade_reference(tris, first_poly, setup, params, run):
     results = depth_test([{"x": f[0], "y": f[1], "z": f[2], "rgb": c}
                           for f, c in zip(frags, colour)], run.buffers)
     cols = {k: np.array([r[k] for r in results], np.int64) for k in ("x", "y", "z", "passed")}
+    cols["x"] += run.origin[0]
+    cols["y"] += run.origin[1]
     run._add(FragmentArrays(**cols, rgb=np.array([r["rgb"] for r in results],
                                                  np.int64).reshape(-1, 3),
                             phong=frags[:, 6] & 1, poly=frags[:, 6] >> 1))
@@ -185,7 +197,7 @@ def _shade_arrays(xy, z, normals, face, mode, first_poly, setup, params, run):
     attrs = np.where(phong[:, None, None], normals, rgb)
     tris = TriangleArrays(xy=xy, chan=np.concatenate([z[:, :, None], attrs], axis=2),
                           tag=phong.astype(np.int64) | poly << 1)
-    frags, _ = rasterize_many(tris, params.raster)
+    frags, _ = rasterize_many(tris, params.raster, run.origin)
     tag = frags[:, 6]
     is_phong = np.flatnonzero(tag & 1)
     colour = frags[:, 3:6]
@@ -196,8 +208,8 @@ def _shade_arrays(xy, z, normals, face, mode, first_poly, setup, params, run):
         colour[is_phong] = lit
     x, y, z = frags[:, 0], frags[:, 1], frags[:, 2]
     passed = depth_test_arrays(x, y, z, colour, run.buffers).astype(np.int64)
-    run._add(FragmentArrays(x=x, y=y, z=z, rgb=colour, passed=passed, phong=tag & 1,
-                            poly=tag >> 1))
+    run._add(FragmentArrays(x=x + run.origin[0], y=y + run.origin[1], z=z, rgb=colour,
+                            passed=passed, phong=tag & 1, poly=tag >> 1))
     run.phong.extend(phong.tolist())
 
 
@@ -248,8 +260,9 @@ def shade(commands, params=None, *, reference=False):
             setup = _setup_of(cmd["body"])
         elif op == OP_CLEAR:
             run.buffers.clear()
+            run.origin = _clear_origin(cmd.get("body"))
         elif op == OP_READ_OUT:
-            run.frames.append(frame_payloads(run.buffers))
+            run.frames.append(frame_payloads(run.buffers, run.origin))
         else:
             raise ValueError(f"unknown command op {op!r}")
     flush()

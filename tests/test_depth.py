@@ -132,8 +132,8 @@ def test_latency_and_full_rate():
 def test_config_errors():
     # (on the configuration: a unit whose constructor raises would be
     # reported as an unused elaboratable)
-    with pytest.raises(ValueError, match="width must be from 1 to 1024, not 2000"):
-        DepthConfig(width=2000)
+    with pytest.raises(ValueError, match="width must be from 1 to 2048, not 2049"):
+        DepthConfig(width=2049)
     with pytest.raises(ValueError, match="clear_rgb must be from 0 to 16777215"):
         DepthConfig(clear_rgb=1 << 24)
     with pytest.raises(TypeError, match="height must be an integer, not 4.0"):

@@ -577,8 +577,8 @@ def test_busy_falls():
 # -- configuration, Verilog ---------------------------------------------------
 
 def test_config_errors():
-    with pytest.raises(ValueError, match="width must be from 1 to 1024, not 2048"):
-        RasterConfig(width=2048)
+    with pytest.raises(ValueError, match="width must be from 1 to 2048, not 2049"):
+        RasterConfig(width=2049)
     with pytest.raises(ValueError, match="attr_frac must be from 8 to 16, not 17"):
         RasterConfig(attr_frac=17)
     with pytest.raises(TypeError, match="tag_width must be an integer"):
