@@ -31,8 +31,8 @@ class Camera:
     """An orthographic camera orbiting the mesh's centre.
 
     ``azimuth`` turns about the vertical axis and ``elevation`` tilts
-    towards the viewer, in degrees; ``fill`` is the fraction of the viewport
-    the mesh's bounding sphere spans.
+    towards the viewer, in degrees; ``fill`` is the fraction of the frame's
+    shorter side the mesh's bounding sphere spans.
     """
     azimuth: float = 30.0
     elevation: float = 20.0
@@ -83,15 +83,22 @@ def face_and_vertex_normals(vertices, faces):
 
 
 def project(mesh, camera, size):
-    """A trimesh mesh seen by ``camera`` on a ``size`` x ``size`` viewport."""
+    """A trimesh mesh seen by ``camera`` on a frame of ``size``: N for
+    N x N pixels, or ``(width, height)``.
+
+    The camera's ``fill`` is a fraction of the frame's shorter side and the
+    mesh is centred in the frame, so that it fits a frame of any shape the
+    way it fits a square one (a square frame's arithmetic is the same
+    either way: its geometry does not depend on how its size is given)."""
+    width, height = size if isinstance(size, (tuple, list)) else (size, size)
     rot = orbit_rotation(camera)
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     centre = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
     radius = np.linalg.norm(vertices - centre, axis=1).max()
     view = (vertices - centre) @ rot.T / radius      # inside the unit sphere
-    scale = camera.fill * size / 2
-    x = size / 2 + view[:, 0] * scale
-    y = size / 2 - view[:, 1] * scale
+    scale = camera.fill * min(width, height) / 2
+    x = width / 2 + view[:, 0] * scale
+    y = height / 2 - view[:, 1] * scale
     z = (1.0 - view[:, 2]) / 2                                       # 0 nearest
     faces = np.asarray(mesh.faces)
     face, normals = face_and_vertex_normals(vertices @ rot.T, faces)

@@ -74,10 +74,10 @@ class SceneRenders:
         """The model's :class:`~hshade.model.shader.ShadeRun`."""
         key = (mode, threshold if mode == "htest" else None, normalize)
         if key not in self._model:
-            size = self.scene.size
             self._model[key] = shade_geometry(
                 self.quantized, MODES[mode], self.setup(threshold),
-                ShaderParams(width=size, height=size, normalize=normalize))
+                ShaderParams(width=self.scene.width, height=self.scene.height,
+                             normalize=normalize))
         return self._model[key]
 
     def ideal(self, mode, threshold):

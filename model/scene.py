@@ -11,7 +11,7 @@ import json
 import math
 import os
 import reprlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,11 +20,15 @@ from .host import Camera, Geometry, cull_back_faces, project
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "get_scene", "mesh_scene", "auto_threshold", "check_size", "MIN_SIZE",
-           "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
+           "get_scene", "mesh_scene", "auto_threshold", "check_size", "check_frame",
+           "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
 
-#: The smallest viewport a scene is built for.
-MIN_SIZE = 16
+#: The smallest side of a frame a scene is built for.
+MIN_SIZE = 1
+#: The largest side of a frame: its pixels are numbered as a viewport's
+#: (the tile origin and the module's coordinates are frame pixels), and the
+#: whole frame in one viewport is the model's reference for a tiled one.
+MAX_FRAME = MAX_VIEWPORT
 
 
 class SceneError(ValueError):
@@ -57,12 +61,50 @@ class Lighting:
         return _unit(_unit(self.light) + _unit(self.viewer))
 
 
-@dataclass
+def frame_shape(size):
+    """``(width, height)`` of a frame given as ``N`` (N x N) or a pair
+    ``(width, height)``; not range-checked (:func:`check_frame` is)."""
+    if isinstance(size, (tuple, list)) and len(size) == 2:
+        return tuple(size)
+    return size, size
+
+
+def _shown_shape(size):
+    width, height = frame_shape(size)
+    return f"{width} x {height}"
+
+
+@dataclass(init=False)
 class Scene:
+    """Screen-space geometry and a lighting, built for a frame of
+    ``width`` x ``height`` pixels.
+
+    ``Scene(name, size, geometry, lighting=None)``: ``size`` is ``N`` for
+    N x N or ``(width, height)``; ``width=`` and ``height=`` may be given
+    instead (as :func:`dataclasses.replace` does). :attr:`size` is the side
+    of a square scene."""
     name: str
-    size: int
+    width: int
+    height: int
     geometry: Geometry
-    lighting: Lighting = field(default_factory=Lighting)
+    lighting: Lighting
+
+    def __init__(self, name, size=None, geometry=None, lighting=None, *, width=None,
+                 height=None):
+        if (size is None) == (width is None and height is None):
+            raise TypeError("a Scene takes its size or its width and height, not both or neither")
+        self.name = name
+        self.width, self.height = frame_shape(size) if size is not None else (width, height)
+        self.geometry = geometry
+        self.lighting = lighting if lighting is not None else Lighting()
+
+    @property
+    def size(self):
+        """The side of a square scene (a non-square one has no single size)."""
+        if self.width != self.height:
+            raise AttributeError(f"scene {self.name!r} is {self.width} x {self.height}, not "
+                                 f"square: use its width and height")
+        return self.width
 
 
 def auto_threshold(lighting):
@@ -99,16 +141,19 @@ def _square_triangles(x0, y0, side):
 
 
 def scene_square10(size=64, lighting=None):
-    """16 non-overlapping 10x10-pixel squares, two triangles each (the
-    paper's 10x10 polygons). The squares' vertex normals lean away from H by
-    a different angle each, so some carry a highlight and some do not."""
+    """16 10x10-pixel squares, two triangles each (the paper's 10x10
+    polygons), each centred in its cell of a 4 x 4 grid over the frame
+    (``size``: N or (width, height); the squares do not overlap from 40
+    pixels a side). The squares' vertex normals lean away from H by a
+    different angle each, so some carry a highlight and some do not."""
     lighting = lighting or Lighting()
-    pitch = size / 4
+    width, height = frame_shape(size)
+    pitch_x, pitch_y = width / 4, height / 4
     xy, depth, normals, face = [], [], [], []
     for k in range(16):
         row, col = divmod(k, 4)
-        x0 = math.floor(col * pitch + (pitch - 10) / 2)
-        y0 = math.floor(row * pitch + (pitch - 10) / 2)
+        x0 = math.floor(col * pitch_x + (pitch_x - 10) / 2)
+        y0 = math.floor(row * pitch_y + (pitch_y - 10) / 2)
         corners, tris = _square_triangles(x0, y0, 10)
         corner_normals = _tilted_normals(lighting.H, np.radians(2 + 5 * k), 4)
         for tri in tris:
@@ -121,9 +166,11 @@ def scene_square10(size=64, lighting=None):
 
 
 def scene_fill(size=64, lighting=None):
-    """One triangle covering half of the viewport, with a highlight."""
+    """One triangle covering half of the frame (``size``: N or (width,
+    height)), its right angle at the top-left corner, with a highlight."""
     lighting = lighting or Lighting()
-    xy = np.array([[[0.0, 0.0], [size, 0.0], [0.0, size]]])
+    width, height = frame_shape(size)
+    xy = np.array([[[0.0, 0.0], [width, 0.0], [0.0, height]]], dtype=np.float64)
     n = _tilted_normals(lighting.H, np.radians(25), 3)
     return Scene("fill", size, Geometry(xy, np.array([[0.1, 0.5, 0.9]]), n[None],
                                         _unit(n.sum(axis=0))[None]), lighting)
@@ -136,16 +183,17 @@ def _mesh_scene(name, mesh, size, lighting, camera=Camera()):
 
 def mesh_scene(mesh, size=64, *, name="mesh", lighting=None, camera=None):
     """A :class:`Scene` of a trimesh mesh: projected by ``camera`` (a
-    :class:`~.host.Camera`, default ``Camera()``) onto a ``size`` x ``size``
-    viewport, its back faces culled, lit by ``lighting`` (default
-    ``Lighting()``). Raises :class:`SceneError` for a size the hardware
-    cannot address or a mesh that cannot be projected."""
+    :class:`~.host.Camera`, default ``Camera()``) onto a frame of ``size``
+    (N for N x N, or (width, height); :func:`~.host.project`), its back
+    faces culled, lit by ``lighting`` (default ``Lighting()``). Raises
+    :class:`SceneError` for a size the host cannot render or a mesh that
+    cannot be projected."""
     if not hasattr(mesh, "faces") or len(mesh.faces) == 0:
         raise SceneError(f"mesh {name!r} has no triangles")
     problem = _mesh_problem(mesh)
     if problem:
         raise SceneError(f"mesh {name!r} {problem}")
-    return _mesh_scene(name, mesh, check_size(size), lighting, camera or Camera())
+    return _mesh_scene(name, mesh, check_frame(size), lighting, camera or Camera())
 
 
 def scene_sphere(size=64, lighting=None):
@@ -177,20 +225,41 @@ BUILTIN_SCENES = {
 }
 
 
+def _is_int(value):
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer))
+
+
 def check_size(size):
-    if isinstance(size, bool) or not isinstance(size, int):
+    """``size``, a square frame's side, if the host can render it."""
+    if not _is_int(size):
         raise SceneError(f"size must be an integer, not {size!r}")
-    if not MIN_SIZE <= size <= MAX_VIEWPORT:
-        raise SceneError(f"size {size} is outside {MIN_SIZE}..{MAX_VIEWPORT}, the viewport the "
-                         f"hardware can address")
-    return size
+    if not MIN_SIZE <= size <= MAX_FRAME:
+        raise SceneError(f"size {size} is outside {MIN_SIZE}..{MAX_FRAME}, the frame sides the "
+                         f"host can render")
+    return int(size)
+
+
+def check_frame(size):
+    """``(width, height)`` of ``size`` (N for N x N, or a pair), if the
+    host can render that frame: each side MIN_SIZE..MAX_FRAME."""
+    if _is_int(size):
+        side = check_size(size)
+        return side, side
+    if not (isinstance(size, (tuple, list)) and len(size) == 2 and all(map(_is_int, size))):
+        raise SceneError(f"size must be an integer or a pair of integers (width, height), "
+                         f"not {size!r}")
+    width, height = (int(v) for v in size)
+    if not (MIN_SIZE <= width <= MAX_FRAME and MIN_SIZE <= height <= MAX_FRAME):
+        raise SceneError(f"size {width} x {height} is outside {MIN_SIZE}..{MAX_FRAME} a side, "
+                         f"the frames the host can render")
+    return width, height
 
 
 def builtin_scene(name, size=64, lighting=None):
     if name not in BUILTIN_SCENES:
         raise SceneError(f"unknown scene {name!r}; built-in scenes: {', '.join(BUILTIN_SCENES)}, "
                          f"or a .json/.toml scene file")
-    return BUILTIN_SCENES[name](check_size(size), lighting)
+    return BUILTIN_SCENES[name](check_frame(size), lighting)
 
 
 # -- scene files --------------------------------------------------------------
@@ -264,6 +333,17 @@ class _Fields:
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
             self.fail(key, f"must be an integer from {lo} to {hi}, not {_shown(value)}")
         return value
+
+    def frame(self, key, default, lo, hi):
+        """A frame's size: an integer N (N x N) or a pair [width, height]."""
+        value = self.data.get(key, default)
+        if isinstance(value, list) and len(value) == 2:
+            if all(_is_int(v) and lo <= v <= hi for v in value):
+                return tuple(value)
+        elif _is_int(value) and lo <= value <= hi:
+            return value
+        self.fail(key, f"must be an integer from {lo} to {hi} or a pair [width, height] of "
+                       f"them, not {_shown(value)}")
 
     def vector(self, key, default, lo, hi):
         value = self.data.get(key, default)
@@ -410,7 +490,8 @@ def load_scene(path, size=None):
 
     Fields: ``mesh`` (a path to OBJ/PLY/STL, relative to the scene file) or
     ``primitive`` (sphere, torus, cube, cylinder, capsule) and for the
-    sphere ``subdivisions`` (0 to 6, default 2: 320 triangles); ``size``;
+    sphere ``subdivisions`` (0 to 6, default 2: 320 triangles); ``size`` (N
+    for N x N, or [width, height]);
     ``[camera]`` azimuth, elevation, fill; ``[light]`` direction, color,
     ambient; ``[material]`` ambient, diffuse, specular (ka, kd, ks), shininess,
     threshold. ``size``, if given, replaces the file's (which is checked
@@ -422,8 +503,8 @@ def load_scene(path, size=None):
         top.fail("mesh", "or primitive: give exactly one")
     if "mesh" in top.data and "subdivisions" in top.data:
         top.fail("subdivisions", "goes with primitive = \"sphere\", not with a mesh file")
-    file_size = top.integer("size", 64, MIN_SIZE, MAX_VIEWPORT)
-    size = check_size(file_size if size is None else size)
+    file_size = top.frame("size", 64, MIN_SIZE, MAX_FRAME)
+    size = check_frame(file_size if size is None else size)
     camera = _camera(path, top.data.get("camera", {}))
     lighting = _lighting(path, top.data.get("light", {}), top.data.get("material", {}))
     mesh = _mesh_file(top, path) if "mesh" in top.data else _primitive(top)
@@ -433,12 +514,14 @@ def load_scene(path, size=None):
 
 def get_scene(spec, size=None):
     """A built-in scene by name, a scene file by path (a string or an
-    ``os.PathLike``), or a :class:`Scene` itself. A Scene is built for its
-    viewport: a ``size`` other than its own raises ``ValueError``."""
+    ``os.PathLike``), or a :class:`Scene` itself. ``size`` is N for N x N
+    or (width, height). A Scene is built for its frame: a ``size`` other
+    than its own raises ``ValueError``."""
     if isinstance(spec, Scene):
-        if size is not None and size != spec.size:
-            raise ValueError(f"scene {spec.name!r} is built for {spec.size} x {spec.size}, "
-                             f"not size {size}; build it again for that viewport")
+        if size is not None and frame_shape(size) != (spec.width, spec.height):
+            shown = size if _is_int(size) else _shown_shape(size)
+            raise ValueError(f"scene {spec.name!r} is built for {spec.width} x {spec.height}, "
+                             f"not size {shown}; build it again for that frame")
         return spec
     if isinstance(spec, os.PathLike):
         return load_scene(os.fspath(spec), size)

@@ -30,6 +30,12 @@ __all__ = ["bench_sim", "bench_model", "VERILATOR_MIN_PIXELS"]
 VERILATOR_MIN_PIXELS = 200_000
 
 
+def _size_of(scene):
+    """The frame's size as the figures give it: N for N x N, else [width,
+    height]."""
+    return scene.width if scene.width == scene.height else [scene.width, scene.height]
+
+
 def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
     """Each engine's figure is its fastest of ``runs`` runs (the shared
     machine's other work only ever slows a run down)."""
@@ -39,29 +45,29 @@ def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
     from .shader_sim import run_shader
     from .verilator_shader import run_verilated_shader, verilog_of
     sc, _, commands = prepare(scene, mode, size)
-    params = ShaderParams(width=sc.size, height=sc.size)
+    params = ShaderParams(width=sc.width, height=sc.height)
 
     start = time.perf_counter()
     model = shade(commands, params)
     model_s = time.perf_counter() - start
 
-    pysims = [run_shader(ShadingModule(width=sc.size, height=sc.size), commands)
+    pysims = [run_shader(ShadingModule(width=sc.width, height=sc.height), commands)
               for _ in range(runs)]
     pysim = min(pysims, key=lambda r: r.seconds)
 
-    text = verilog_of(sc.size, sc.size)
-    single = run_verilated_shader(commands, width=sc.size, height=sc.size, verilog_text=text)
+    text = verilog_of(sc.width, sc.height)
+    single = run_verilated_shader(commands, width=sc.width, height=sc.height, verilog_text=text)
     if (single.cycles, single.frag_cycles, single.fragments) != (
             pysim.cycles, pysim.frag_cycles, pysim.fragments):
         raise RuntimeError("the engines disagree on the frame or its cycles")
     # the same frame ``repeat`` times in one process, a run long enough
     # for the driver's clock
-    run = min((run_verilated_shader(commands * repeat, width=sc.size, height=sc.size,
+    run = min((run_verilated_shader(commands * repeat, width=sc.width, height=sc.height,
                                     verilog_text=text) for _ in range(runs)),
               key=lambda r: r.seconds)
     cycles, seconds = run.cycles, run.seconds
     return {
-        "scene": sc.name, "mode": mode, "size": sc.size, "cycles": pysim.cycles,
+        "scene": sc.name, "mode": mode, "size": _size_of(sc), "cycles": pysim.cycles,
         "fragments": len(model.fragments),
         "pysim_cycles_per_s": pysim.cycles / pysim.seconds,
         "verilator_cycles_per_s": cycles / seconds,
@@ -113,7 +119,7 @@ def bench_model(scene="sphere", mode="phong", size=None, runs=3, *, verilator=Tr
         seconds = took if seconds is None else min(seconds, took)
     pixels, triangles = len(model.fragment_arrays), len(quantized)
     fig = {
-        "scene": sc.name, "mode": mode, "size": sc.size, "triangles": triangles,
+        "scene": sc.name, "mode": mode, "size": _size_of(sc), "triangles": triangles,
         "pixels": pixels, "seconds": seconds,
         "pixels_per_s": pixels / seconds, "triangles_per_s": triangles / seconds,
         "runs": runs,
@@ -121,13 +127,13 @@ def bench_model(scene="sphere", mode="phong", size=None, runs=3, *, verilator=Tr
     if verilator:
         from .verilator_shader import run_verilated_shader, verilog_of
         commands = frame_commands(quantized, MODES[mode], setup)
-        text = verilog_of(sc.size, sc.size)
-        single = run_verilated_shader(commands, width=sc.size, height=sc.size,
+        text = verilog_of(sc.width, sc.height)
+        single = run_verilated_shader(commands, width=sc.width, height=sc.height,
                                       verilog_text=text)
         if single.fragments != model.fragments:
             raise RuntimeError("the Verilator engine's fragments differ from the model's")
         frames = max(1, min(100, -(-VERILATOR_MIN_PIXELS // max(pixels, 1))))
-        run = min((run_verilated_shader(commands * frames, width=sc.size, height=sc.size,
+        run = min((run_verilated_shader(commands * frames, width=sc.width, height=sc.height,
                                         verilog_text=text) for _ in range(runs)),
                   key=lambda r: r.seconds)
         fig.update({

@@ -15,7 +15,8 @@ import sys
 
 import numpy as np
 
-from ..model.scene import MAX_VIEWPORT, MIN_SIZE, SceneError
+from ..model.scene import MAX_FRAME, MIN_SIZE, SceneError
+from .render import DEFAULT_TILE
 from .units import ParameterError
 
 
@@ -42,6 +43,10 @@ MAX_RUNS = 100
 MAX_ACCURACY_COUNT = 100_000
 #: nextpnr reads its ``--seed`` as a C ``int``.
 MAX_SEED = 2 ** 31 - 1
+#: The largest ``--tile`` side: a 1024 x 1024 tile's depth and colour
+#: buffers are 5 MB, beyond the block RAM of the FPGAs the module is placed
+#: on.
+MAX_TILE = 1024
 
 #: The reserved words of Verilog-2005 (IEEE 1364-2005, Annex B).
 VERILOG_KEYWORDS = frozenset("""
@@ -68,11 +73,42 @@ def _is_identifier(name):
 
 # -- checks, each made before the command does any work ----------------------
 
-def _check_size(size):
-    """``--size``, when given: a viewport the hardware can address."""
-    if size is not None and not MIN_SIZE <= size <= MAX_VIEWPORT:
-        raise UsageError(f"--size {size} is outside {MIN_SIZE}..{MAX_VIEWPORT}, the viewport "
-                         f"the hardware can address")
+def _sides(flag, text, lo, hi, what, forms="N or WxH (e.g. 640x480)"):
+    """``N`` (N x N) or ``WxH`` as ``(W, H)``, each side lo..hi."""
+    match = re.fullmatch(r"\s*(-?\d+)\s*(?:[xX]\s*(-?\d+)\s*)?", text)
+    if not match:
+        raise UsageError(f"{flag} must be {forms}, not {text!r}")
+    width = int(match[1])
+    height = width if match[2] is None else int(match[2])
+    if not (lo <= width <= hi and lo <= height <= hi):
+        raise UsageError(f"{flag} {text} is outside {lo}..{hi} a side, {what}")
+    return width, height
+
+
+def _frame_size(text):
+    """``--size``, when given: ``N`` for N x N or ``WxH``, a frame the host
+    can render; as :func:`~hshade.model.scene.get_scene` takes it."""
+    if text is None:
+        return None
+    width, height = _sides("--size", text, MIN_SIZE, MAX_FRAME, "the frames the host can render")
+    return width if width == height and "x" not in text.lower() else (width, height)
+
+
+def _check_size(text):
+    """``--size``, checked before any work."""
+    _frame_size(text)
+
+
+def _tile(text, engine):
+    """``--tile``: ``TWxTH`` (or ``N``) for the module's buffers, or ``none``
+    for the whole frame in one viewport, the model engine's reference."""
+    if text.strip().lower() == "none":
+        if engine != "model":
+            raise UsageError(f"--tile none (the whole frame in one viewport) goes with "
+                             f"--engine model, not {engine}")
+        return None
+    return _sides("--tile", text, 1, MAX_TILE, "the tiles the module's buffers hold",
+                  forms="TWxTH, N or none (e.g. 32x48)")
 
 
 def _check_int(flag, value, lo, hi):
@@ -297,6 +333,7 @@ def _save(path, write):
 
 def _check_render(args):
     _check_size(args.size)
+    _tile(args.tile, args.engine)
     _check_int("--scale", args.scale, 1, MAX_SCALE)
     if args.vcd is not None and args.engine != "rtl":
         raise UsageError(f"--vcd needs --engine rtl (the Amaranth simulator writes it), "
@@ -309,12 +346,14 @@ def _cmd_render(args):
     from .images import save_png
     from .render import run_frame
     _check_render(args)
-    frame = run_frame(args.scene, args.mode, args.engine, size=args.size, vcd=args.vcd,
-                      progress=True)
+    frame = run_frame(args.scene, args.mode, args.engine, size=_frame_size(args.size),
+                      tile=_tile(args.tile, args.engine), vcd=args.vcd, progress=True)
     _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
+    height, width = frame.rgb.shape[:2]
+    tiles = "one viewport" if frame.tiles is None else f"{len(frame.tiles)} tiles"
     print(f"wrote {args.output}: {args.scene}, {args.mode}, {args.engine}; "
-          f"{len(frame.fragments)} fragments, {frame.phong_polygons} of {frame.polygons} "
-          f"polygons Phong")
+          f"{len(frame.fragments)} fragments, {frame.phong_polygons} of {frame.polygons_sent} "
+          f"polygons Phong; {width}x{height} in {tiles}")
 
 
 def _cmd_figure(args):
@@ -324,10 +363,11 @@ def _cmd_figure(args):
     _check_output("-o", args.output)
     panels = []
     for letter, mode in zip("abcd", ("flat", "gouraud", "phong", "htest")):
-        frame = run_frame(args.scene, mode, args.engine, size=args.size, progress=True)
+        frame = run_frame(args.scene, mode, args.engine, size=_frame_size(args.size),
+                          progress=True)
         label = f"({letter}) {'H-test' if mode == 'htest' else mode.capitalize()}"
         if mode == "htest":
-            label += f": {frame.phong_polygons}/{frame.polygons} Phong"
+            label += f": {frame.phong_polygons}/{frame.polygons_sent} Phong"
         panels.append((label, frame.rgb))
     title = f"Figure 1: {args.scene}, {args.engine} engine"
     _save(args.output, lambda p: figure(panels, p, title=title))
@@ -343,9 +383,12 @@ def _format_report(rep):
     cpp = rep["cycles_per_pixel"]
     lines += [
         "",
-        f"scene {rep['scene']} ({rep['size']}x{rep['size']}), mode {rep['mode']}, "
+        f"scene {rep['scene']} ({rep['width']}x{rep['height']}), mode {rep['mode']}, "
         f"engine {rep['engine']}",
+        f"tiles             {rep['tiles']} of {rep['tile'][0]}x{rep['tile'][1]}",
+        f"triangles         {rep['triangles']} ({rep['triangles_sent']} sent to the tiles)",
         f"total cycles      {rep['total_cycles']}",
+        f"frame cycles      {rep['frame_cycles']} (read-out {rep['readout_cycles']})",
         f"pixels            {rep['pixels']}",
         f"cycles per pixel  {cpp:.3f}" if cpp else "cycles per pixel  -",
         f"Phong polygons    {rep['phong_polygons']} of {len(rep['polygons'])}",
@@ -355,16 +398,18 @@ def _format_report(rep):
                      f"(paper: ~310 Gouraud, ~400 Phong)")
     if rep["polygons_per_s"]:
         lines.append(f"at {rep['clock_mhz']} MHz: {rep['polygons_per_s'] / 1e3:.1f} K polygons/s, "
-                     f"{rep['pixels_per_s'] / 1e6:.2f} M pixels/s")
+                     f"{rep['pixels_per_s'] / 1e6:.2f} M pixels/s, "
+                     f"{rep['frames_per_s']:.1f} frames/s")
     return "\n".join(lines)
 
 
 def _cmd_report(args):
     from .render import report
-    _check_size(args.size)
+    size = _frame_size(args.size)
+    tile = _tile(args.tile, args.engine)
     _check_mhz("--clock", args.clock)
-    rep = report(args.scene, args.mode, args.engine, size=args.size, clock_mhz=args.clock,
-                 progress=not args.json)
+    rep = report(args.scene, args.mode, args.engine, size=size, tile=tile,
+                 clock_mhz=args.clock, progress=not args.json)
     if args.json:
         print(json.dumps(rep, indent=2, allow_nan=False))
     else:
@@ -380,12 +425,12 @@ def _cmd_bench(args):
         raise UsageError("--no-verilator goes with bench model (bench sim measures the "
                          "Verilator engine)")
     from .bench import bench_sim
-    fig = bench_sim(args.scene, args.mode, 64 if args.size is None else args.size,
-                    runs=args.runs)
+    size = _frame_size(args.size)
+    fig = bench_sim(args.scene, args.mode, 64 if size is None else size, runs=args.runs)
     if args.json:
         print(json.dumps(fig, indent=2))
         return
-    print(f"{fig['scene']} {fig['size']}x{fig['size']} {fig['mode']}: {fig['cycles']} cycles, "
+    print(f"{fig['scene']} {_shown_size(fig['size'])} {fig['mode']}: {fig['cycles']} cycles, "
           f"{fig['fragments']} fragments")
     print(f"Amaranth simulator  {fig['pysim_cycles_per_s']:12,.0f} cycles/s")
     print(f"Verilator engine    {fig['verilator_cycles_per_s']:12,.0f} cycles/s "
@@ -396,13 +441,14 @@ def _cmd_bench(args):
 def _bench_model(args):
     from ..model.scene import get_scene
     from .bench import bench_model
-    get_scene(args.scene, args.size)          # a bad --scene or scene file, before the work
-    fig = bench_model(args.scene, args.mode, args.size, runs=args.runs,
+    size = _frame_size(args.size)
+    get_scene(args.scene, size)               # a bad --scene or scene file, before the work
+    fig = bench_model(args.scene, args.mode, size, runs=args.runs,
                       verilator=not args.no_verilator)
     if args.json:
         print(json.dumps(fig, indent=2))
         return
-    print(f"{fig['scene']} {fig['size']}x{fig['size']} {fig['mode']}: {fig['triangles']:,} "
+    print(f"{fig['scene']} {_shown_size(fig['size'])} {fig['mode']}: {fig['triangles']:,} "
           f"triangles, {fig['pixels']:,} pixels")
     print(f"NumPy model       {fig['pixels_per_s']:12,.0f} pixels/s "
           f"{fig['triangles_per_s']:10,.0f} triangles/s  ({fig['seconds'] * 1e3:.1f} ms)")
@@ -412,11 +458,20 @@ def _bench_model(args):
               f"(model {fig['model_over_verilator']:.1f}x)")
 
 
+def _shown_size(size):
+    """A figure's ``size`` (N, or [width, height]) as ``WxH``."""
+    width, height = size if isinstance(size, list) else (size, size)
+    return f"{width}x{height}"
+
+
 def _cmd_quality(args):
     from ..model.quality import quality_report, plot_sweeps
-    _check_size(args.size)
+    size = _frame_size(args.size)
+    if not isinstance(size, int):
+        # the float64 ideal renderer it compares with draws square frames
+        raise UsageError(f"--size {args.size}: quality compares square frames, give --size N")
     _check_output("--plot", args.plot)
-    rep = quality_report(size=args.size)
+    rep = quality_report(size=size)
     if args.plot:
         _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p))
     if args.json:
@@ -441,9 +496,14 @@ def _cmd_quality(args):
 def _scene_args(p, engines):
     p.add_argument("--scene", required=True,
                    help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
-    p.add_argument("--size", type=int, help=f"viewport N x N ({MIN_SIZE} to {MAX_VIEWPORT}; "
-                                            f"default: the scene file's, or 64)")
+    p.add_argument("--size", metavar="WxH",
+                   help=f"the frame, W x H pixels, or N for N x N ({MIN_SIZE} to {MAX_FRAME} a "
+                        f"side; default: the scene file's, or 64)")
     p.add_argument("--engine", default=engines[0], choices=engines)
+    p.add_argument("--tile", default=f"{DEFAULT_TILE[0]}x{DEFAULT_TILE[1]}", metavar="TWxTH",
+                   help=f"draw the frame in tiles of the module's buffers, TW x TH (1 to "
+                        f"{MAX_TILE} a side; default {DEFAULT_TILE[0]}x{DEFAULT_TILE[1]}, the "
+                        f"module's), or none: the whole frame in one viewport (--engine model)")
 
 
 def build_parser():
@@ -502,7 +562,7 @@ def build_parser():
 
     fig = sub.add_parser("figure", help="the paper's Figure 1: flat, Gouraud, Phong, H-test")
     fig.add_argument("--scene", default="sphere")
-    fig.add_argument("--size", type=int, help="viewport N x N")
+    fig.add_argument("--size", metavar="WxH", help="the frame, W x H pixels, or N for N x N")
     fig.add_argument("--engine", default="model", choices=["model", "rtl", "verilator"])
     fig.add_argument("-o", "--output", required=True, metavar="FILE")
     fig.set_defaults(func=_cmd_figure)
@@ -523,8 +583,9 @@ def build_parser():
     ben.add_argument("--scene", default="sphere",
                      help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
     ben.add_argument("--mode", default="phong", choices=modes)
-    ben.add_argument("--size", type=int,
-                     help="viewport N x N (default 64; for model, a scene file's own size)")
+    ben.add_argument("--size", metavar="WxH",
+                     help="the frame, W x H pixels in one viewport, or N for N x N (default 64; "
+                          "for model, a scene file's own size)")
     ben.add_argument("--runs", type=int, default=3,
                      help=f"runs per engine, the fastest counted (default 3, at most {MAX_RUNS})")
     ben.add_argument("--no-verilator", action="store_true",
@@ -534,7 +595,7 @@ def build_parser():
     ben.set_defaults(func=_cmd_bench)
 
     qua = sub.add_parser("quality", help="image quality against the float64 ideal; H-test sweep")
-    qua.add_argument("--size", type=int, default=64, help="viewport N x N (default 64)")
+    qua.add_argument("--size", default="64", metavar="N", help="the frame N x N (default 64)")
     qua.add_argument("--json", action="store_true")
     qua.add_argument("--plot", metavar="FILE", help="write the threshold sweep plot (PNG)")
     qua.set_defaults(func=_cmd_quality)

@@ -13,24 +13,36 @@ import numpy as np
 from ..model.host import quantize
 from ..model.light import LightSetup
 from ..model.scene import auto_threshold, get_scene
-from ..model.shader import ShaderParams, frame_commands, shade, shade_geometry
+from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, ShaderParams, frame_commands, shade,
+                            shade_geometry)
+from ..model.tiles import TileGrid, assemble, bin_triangles, sent_triangles, tiled_commands
 from ..model.vertex import MODE_NAMES
 
 
-__all__ = ["MODES", "ENGINES", "Frame", "prepare", "run_frame", "report"]
+__all__ = ["MODES", "ENGINES", "DEFAULT_TILE", "Frame", "prepare", "prepare_tiles", "tile_grid",
+           "run_frame", "report"]
 
 MODES = {name: number for number, name in MODE_NAMES.items()}
 ENGINES = ("model", "rtl", "verilator")
 PAPER_CLOCK_MHZ = 68.9
 
 
+#: The module's tile, its buffers' default viewport (``ShadingModule()``).
+DEFAULT_TILE = (ShaderParams().width, ShaderParams().height)
+
+
 @dataclass
 class Frame:
     """One rendered frame: the image (height, width, 3) uint8, the depth
-    buffer, every fragment, and per polygon whether it was shaded Phong
-    (``None`` where an engine cannot see it: a polygon without fragments in
-    the Verilator engine). ``phong_polygons`` is the module's own count
-    (its status counter), so it covers those polygons too."""
+    buffer, every fragment (at frame coordinates), and per triangle of the
+    scene whether it was shaded Phong (``None`` where an engine cannot see
+    it: a triangle sent to no tile, or without fragments in the Verilator
+    engine). ``phong_polygons`` is the module's own count of the polygons
+    it shaded Phong (its status counter, so it covers polygons without
+    fragments too); a triangle sent to several tiles is a polygon in each,
+    ``polygons_sent`` of them in all. ``tiles`` is the
+    :class:`~hshade.model.tiles.TileGrid` (``None`` for the whole frame in
+    one viewport) and ``sent`` the scene's triangle of each polygon sent."""
     rgb: np.ndarray
     depth: np.ndarray
     fragments: list
@@ -38,19 +50,49 @@ class Frame:
     phong_polygons: int
     run: object = None          # the RTL run (cycle stamps), if any
     commands: list = None
+    tiles: TileGrid = None
+    sent: np.ndarray = None
 
     @property
     def polygons(self):
         return len(self.phong)
 
+    @property
+    def polygons_sent(self):
+        return len(self.phong) if self.sent is None else len(self.sent)
+
 
 def prepare(scene_spec, mode, size=None):
-    """The scene, its configuration and the command stream of one frame.
-    ``scene_spec``: a built-in scene's name, a scene file's path, or a
-    :class:`~hshade.model.scene.Scene` (built for its own size: a ``size``
-    other than it raises ``ValueError``)."""
+    """The scene, its configuration and the command stream of one frame
+    drawn in one viewport. ``scene_spec``: a built-in scene's name, a scene
+    file's path, or a :class:`~hshade.model.scene.Scene` (built for its own
+    size: a ``size`` other than it raises ``ValueError``); ``size`` is N
+    for N x N or (width, height). :func:`prepare_tiles` gives a tiled
+    frame's stream."""
     scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
     return scene, setup, frame_commands(quantized, MODES[mode], setup)
+
+
+def prepare_tiles(scene_spec, mode, *, size=None, tile=DEFAULT_TILE):
+    """The scene, its configuration, its :class:`~hshade.model.tiles.TileGrid`
+    of ``tile`` (tile_width, tile_height), the scene's triangle of each
+    polygon sent and the tiled command stream
+    (:func:`~hshade.model.tiles.tiled_commands`)."""
+    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
+    grid = tile_grid(scene, tile)
+    bins = bin_triangles(quantized.xy, grid)
+    commands = tiled_commands(quantized, MODES[mode], setup, grid, bins=bins)
+    return scene, setup, grid, sent_triangles(bins), commands
+
+
+def tile_grid(scene, tile):
+    """The :class:`~hshade.model.tiles.TileGrid` of ``scene``'s frame in
+    tiles of ``tile``: (tile_width, tile_height), or N for N x N."""
+    if isinstance(tile, (int, np.integer)) and not isinstance(tile, bool):
+        tile = (tile, tile)
+    if not (isinstance(tile, (tuple, list)) and len(tile) == 2):
+        raise TypeError(f"tile must be (tile_width, tile_height), N or None, not {tile!r}")
+    return TileGrid(scene.width, scene.height, *tile)
 
 
 def _prepare_geometry(scene_spec, mode, size=None):
@@ -72,32 +114,67 @@ def _image_of(buffers):
     return np.asarray(buffers, dtype=np.uint8)
 
 
-def run_frame(scene_spec, mode, engine, *, size=None, vcd=None, progress=False, stall=0.0,
-              seed=0):
-    """Render one frame of ``scene_spec`` (as :func:`prepare` takes it) in
-    ``mode`` with ``engine``. The model shades the host's arrays at once
-    (:func:`~hshade.model.shader.shade_geometry`, the same frame as its
-    command stream gives)."""
+def _check_engine(engine, tile):
     if engine not in ENGINES:
         raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    if tile is None and engine != "model":
+        raise ValueError(f"tile=None (the whole frame in one viewport) is the model engine's "
+                         f"reference; the {engine} engine renders a frame in tiles of the "
+                         f"module's buffers")
+
+
+def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=None,
+              progress=False, stall=0.0, seed=0):
+    """Render one frame of ``scene_spec`` (as :func:`prepare` takes it, at
+    ``size``: N or (width, height)) in ``mode`` with ``engine``.
+
+    The frame is drawn in tiles of ``tile`` (tile_width, tile_height; the
+    module's 64 x 64 by default), each a CLEAR at its origin, its
+    triangles and a READ_OUT (:mod:`hshade.model.tiles`), and assembled from
+    the read-outs. ``tile=None`` (the model engine only) draws the whole
+    frame in one viewport of its size, shading the host's arrays at once
+    (:func:`~hshade.model.shader.shade_geometry`): the reference the tiled
+    frame equals pixel for pixel."""
+    _check_engine(engine, tile)
+    if tile is None:
+        return _whole_frame(scene_spec, mode, size)
+    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile)
+    params = ShaderParams(width=grid.tile_width, height=grid.tile_height)
+    if engine == "model":
+        run = shade(commands, params)
+        sent_phong, phong_polygons = run.phong, run.phong_polygons
+    else:
+        run = _run_engine(engine, commands, scene, params, stall=stall, seed=seed, vcd=vcd,
+                          progress=progress, name=f"{scene.name}_{mode}")
+        sent_phong, phong_polygons = _decisions(run, commands), run.status["phong_polygons"]
+    rgb, depth = assemble(run.frames, grid)
+    return Frame(rgb=rgb, depth=depth, fragments=run.fragments,
+                 phong=_per_triangle(sent_phong, sent, len(scene.geometry)),
+                 phong_polygons=phong_polygons, run=None if engine == "model" else run,
+                 commands=commands, tiles=grid, sent=sent)
+
+
+def _whole_frame(scene_spec, mode, size):
+    """The model's frame in one viewport of the frame's size."""
     scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
     commands = frame_commands(quantized, MODES[mode], setup)
-    params = ShaderParams.of(scene)
-    if engine == "model":
-        result = shade_geometry(quantized, MODES[mode], setup, params)
-        return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
-                     fragments=result.fragments, phong=result.phong,
-                     phong_polygons=result.phong_polygons, commands=commands)
-    commands = commands + [{"op": 3, "body": {}}]        # READ_OUT
-    run = _run_engine(engine, commands, scene, params, stall=stall, seed=seed, vcd=vcd,
-                      progress=progress, name=f"{scene.name}_{mode}")
-    rgb = np.zeros((params.height, params.width, 3), np.uint8)
-    depth = np.zeros((params.height, params.width), np.int64)
-    for word in run.frames:
-        rgb[word["y"], word["x"]] = word["rgb"]
-        depth[word["y"], word["x"]] = word["z"]
-    return Frame(rgb=rgb, depth=depth, fragments=run.fragments, phong=_decisions(run, commands),
-                 phong_polygons=run.status["phong_polygons"], run=run, commands=commands)
+    params = ShaderParams(width=scene.width, height=scene.height)
+    result = shade_geometry(quantized, MODES[mode], setup, params)
+    return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
+                 fragments=result.fragments, phong=result.phong,
+                 phong_polygons=result.phong_polygons, commands=commands)
+
+
+def _per_triangle(sent_phong, sent, count):
+    """Per triangle of the scene, its mode decision from those of the
+    polygons it was sent as (one per tile, all the same decision: the
+    vertex stage sees only the triangle and the configuration), ``None``
+    where none is known."""
+    phong = [None] * count
+    for triangle, decision in zip(sent.tolist(), sent_phong):
+        if phong[triangle] is None:
+            phong[triangle] = decision
+    return phong
 
 
 def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
@@ -122,59 +199,99 @@ def _decisions(run, commands):
     its fragments (None for a polygon without fragments)."""
     if run.phong:
         return run.phong
-    count = sum(1 for c in commands if c["op"] == 1)
-    seen = {}
-    for frag in run.fragments:
-        seen.setdefault(frag["poly"], bool(frag["phong"]))
-    return [seen.get(p & 0xFFFF) for p in range(count)]
+    count = sum(1 for c in commands if c["op"] == OP_TRIANGLE)
+    seen = [None] * count
+    polygons = _polygon_numbers([frag["poly"] for frag in run.fragments])
+    for number, frag in zip(polygons.tolist(), run.fragments):
+        if number < count and seen[number] is None:
+            seen[number] = bool(frag["phong"])
+    return seen
+
+
+def _polygon_numbers(poly_ids):
+    """The polygon ids of fragments in stream order, counted on past their
+    wrap at 2^POLY_ID_WIDTH: polygons come out in order, so an id smaller
+    than the one before has wrapped (a tiled frame can send more polygons
+    than the ids number)."""
+    ids = np.asarray(poly_ids, np.int64)
+    wraps = np.cumsum(np.r_[0, np.diff(ids) < 0]) if len(ids) else ids
+    return ids + (wraps << POLY_ID_WIDTH)
 
 
 def _pixels_estimate(scene):
     """For the progress bar only."""
-    return int(scene.size * scene.size * 0.6)
+    return int(scene.width * scene.height * 0.6)
 
 
-def report(scene_spec, mode, engine="rtl", *, size=None, clock_mhz=PAPER_CLOCK_MHZ,
-           progress=False):
-    """The per-polygon cycle table and the summary of ``hshade report``."""
+def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
+           clock_mhz=PAPER_CLOCK_MHZ, progress=False):
+    """The per-polygon cycle table and the summary of ``hshade report``: the
+    frame of :func:`run_frame` (in tiles of ``tile``) through a
+    cycle-accurate engine, its fragments and read-out checked against the
+    model's run of the same command stream."""
     if engine == "model":
         raise ValueError("report needs a cycle-accurate engine: --engine rtl")
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    _check_engine(engine, tile)
     if (isinstance(clock_mhz, bool) or not isinstance(clock_mhz, (int, float))
             or not (math.isfinite(clock_mhz) and clock_mhz > 0)):
         # the rates scale with it: a NaN would reach the JSON, which has none
         raise ValueError(f"clock_mhz must be a positive finite number, not {clock_mhz!r}")
     from ..hdl.shader import PIXEL_INTERVAL
     from .shader_sim import polygon_report
-    scene, setup, commands = prepare(scene_spec, mode, size)
-    params = ShaderParams(width=scene.size, height=scene.size)
+    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile)
+    params = ShaderParams(width=grid.tile_width, height=grid.tile_height)
     model = shade(commands, params)
     run = _run_engine(engine, commands, scene, params, progress=progress,
                       name=f"{scene.name}_{mode}")
     if run.fragments != model.fragments:
         raise RuntimeError("the RTL's fragments differ from the model's; run the cosim tests")
+    if run.frames != [word for frame in model.frames for word in frame]:
+        raise RuntimeError("the RTL's read-out differs from the model's; run the cosim tests")
     decisions = _decisions(run, commands)
     modes = [None if p is None else "phong" if p else "flat" if mode == "flat" else "gouraud"
              for p in decisions]
     rows = polygon_report(commands, run, modes, interval=PIXEL_INTERVAL)
+    for row, triangle in zip(rows, sent.tolist()):
+        row["triangle"] = triangle
     start = run.cmd_cycles[0]
     end = run.frag_cycles[-1] + 1 if run.frag_cycles else start
     total = end - start
+    frame_total = run.frame_cycles[-1] + 1 - start if run.frame_cycles else total
     pixels = len(run.fragments)
     hz = clock_mhz * 1e6
     summary = {
-        "scene": scene.name, "mode": mode, "engine": engine, "size": scene.size,
+        "scene": scene.name, "mode": mode, "engine": engine,
+        "size": scene.width if scene.width == scene.height else [scene.width, scene.height],
+        "width": scene.width, "height": scene.height,
+        "tile": [grid.tile_width, grid.tile_height],
+        "tiles": len(grid),
+        "triangles": len(scene.geometry),
+        "triangles_sent": len(sent),
         "polygons": rows,
         "total_cycles": total,
+        "frame_cycles": frame_total,
+        "readout_cycles": _readout_cycles(run.frame_cycles, grid),
         "pixels": pixels,
         "cycles_per_pixel": total / pixels if pixels else None,
         "phong_polygons": run.status["phong_polygons"],
         "clock_mhz": clock_mhz,
         "polygons_per_s": len(rows) * hz / total if total else None,
         "pixels_per_s": pixels * hz / total if total else None,
+        "frames_per_s": hz / frame_total if frame_total else None,
         "status": run.status,
     }
     if scene.name == "square10":
         summary["cycles_per_square"] = total / 16
     return summary
+
+
+def _readout_cycles(frame_cycles, grid):
+    """The cycles the frame port streams: per READ_OUT (a tile's words, one
+    per pixel of the tile), its last word's cycle less its first's, plus
+    one."""
+    per_tile = grid.tile_width * grid.tile_height
+    if len(frame_cycles) != per_tile * len(grid):
+        raise RuntimeError(f"the read-out has {len(frame_cycles)} words, not {per_tile} for "
+                           f"each of {len(grid)} tiles")
+    cycles = np.asarray(frame_cycles, np.int64).reshape(len(grid), per_tile)
+    return int((cycles[:, -1] - cycles[:, 0] + 1).sum())

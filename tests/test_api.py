@@ -80,8 +80,10 @@ def test_mesh_scene():
     mesh = trimesh.creation.icosphere(subdivisions=1)
     scene = mesh_scene(mesh, 40, name="ball")
     assert (scene.name, scene.size) == ("ball", 40) and 0 < len(scene.geometry) < 80
-    with pytest.raises(SceneError, match="size 8 is outside"):
-        mesh_scene(mesh, 8)
+    with pytest.raises(SceneError, match="size 0 is outside"):
+        mesh_scene(mesh, 0)
+    with pytest.raises(SceneError, match="size 640 x 4096 is outside"):
+        mesh_scene(mesh, (640, 4096))
     flat = trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=[[0, 1, 2]], process=False)
     with pytest.raises(SceneError, match="all its vertices at one point"):
         mesh_scene(flat, 40)
@@ -126,7 +128,8 @@ def test_bench_model_beside_verilator():
 
 @pytest.mark.parametrize("args,words", [
     (["bench", "model", "--size", "0"], ["--size 0"]),
-    (["bench", "model", "--size", "2048"], ["--size 2048"]),
+    (["bench", "model", "--size", "4096"], ["--size 4096"]),
+    (["bench", "model", "--size", "0x16"], ["--size 0x16"]),
     (["bench", "model", "--runs", "0"], ["--runs", "not 0"]),
     (["bench", "model", "--runs", "101"], ["--runs", "not 101"]),
     (["bench", "model", "--mode", "gloss"], ["--mode", "gloss"]),

@@ -98,7 +98,9 @@ def test_accuracy_table():
 
 @pytest.mark.parametrize("args,words", [
     (["bench", "sim", "--size", "0"], ["--size 0"]),
-    (["bench", "sim", "--size", "2048"], ["--size 2048"]),
+    (["bench", "sim", "--size", "4096"], ["--size 4096", "1..2048"]),
+    (["bench", "sim", "--size", "64x4096"], ["--size 64x4096"]),
+    (["bench", "sim", "--size", "64by64"], ["--size must be N or WxH", "'64by64'"]),
     (["bench", "sim", "--runs", "0"], ["--runs", "not 0"]),
 ])
 def test_bench_refuses_before_work(args, words, monkeypatch):
@@ -109,6 +111,7 @@ def test_bench_refuses_before_work(args, words, monkeypatch):
 @pytest.mark.parametrize("args,words", [
     (["--size", "0"], ["--size 0"]),
     (["--size", "-64"], ["--size -64"]),
+    (["--size", "64x48"], ["--size 64x48", "give --size N"]),
     (["--plot", "/nonexistent/plot.png"], ["cannot write /nonexistent/plot.png", "--plot"]),
 ])
 def test_quality_refuses_before_work(args, words, monkeypatch):

@@ -50,7 +50,13 @@ def test_report_json_square10():
                         "phong_polygons", "cycles_per_square"}
     assert len(rep["polygons"]) == 32 and rep["pixels"] == 1600
     assert sum(row["pixels"] for row in rep["polygons"]) == 1600
-    assert set(rep["polygons"][0]) == {"id", "mode", "pixels", "setup_cycles", "cycles"}
+    assert set(rep["polygons"][0]) == {"id", "triangle", "mode", "pixels", "setup_cycles",
+                                       "cycles"}
+    # one 64 x 64 tile: every triangle sent once, the read-out a word a cycle or slower
+    assert (rep["tiles"], rep["triangles"], rep["triangles_sent"]) == (1, 32, 32)
+    assert rep["readout_cycles"] >= 64 * 64
+    assert rep["frame_cycles"] >= rep["total_cycles"] + 64 * 64 - 1
+    assert rep["frames_per_s"] == pytest.approx(rep["clock_mhz"] * 1e6 / rep["frame_cycles"])
 
 
 TOML = """
@@ -90,7 +96,8 @@ def test_mesh_file_scene(tmp_path):
     ('{"primitive": "sphere", "mesh": "x.obj"}', "give exactly one"),
     ('{"primitive": "sphere", "light": {"direction": [0, 0, 0]}}', "must not be the zero vector"),
     ('{"primitive": "sphere", "colour": 1}', "colour is not a known field"),
-    ('{"primitive": "sphere", "size": 4096}', "size must be an integer from 16 to 1024"),
+    ('{"primitive": "sphere", "size": 4096}', "size must be an integer from 1 to 2048"),
+    ('{"primitive": "sphere", "size": [640, 0]}', "or a pair [width, height] of them, not [640, 0]"),
     ('{"mesh": "junk.obj"}', "has no triangles"),
 ])
 def test_bad_scene_files(content, message, tmp_path):
@@ -106,13 +113,17 @@ def test_bad_scene_files(content, message, tmp_path):
 @pytest.mark.parametrize("args,message", [
     (["render", "--scene", "sphere", "--mode", "shiny", "-o", "x.png"], "invalid choice: 'shiny'"),
     (["render", "--scene", "nope", "--mode", "flat", "-o", "x.png"], "unknown scene 'nope'"),
-    (["render", "--scene", "sphere", "--mode", "flat", "-o", "x.png", "--size", "2048"],
-     "size 2048 is outside 16..1024"),
+    (["render", "--scene", "sphere", "--mode", "flat", "-o", "x.png", "--size", "4096"],
+     "--size 4096 is outside 1..2048"),
+    (["render", "--scene", "sphere", "--mode", "flat", "-o", "x.png", "--size", "640x2049"],
+     "--size 640x2049 is outside 1..2048"),
+    (["render", "--scene", "sphere", "--mode", "flat", "-o", "x.png", "--tile", "2048"],
+     "--tile 2048 is outside 1..1024"),
     (["render", "--scene", "missing.toml", "--mode", "flat", "-o", "x.png"],
      "cannot read scene file missing.toml"),
     (["render", "--scene", "sphere", "--mode", "flat", "-o", "/nonexistent/x.png"],
      "cannot write /nonexistent/x.png"),
-    (["generate", "-o", "x.v", "--param", "width=2048"], "width must be from 1 to 1024, not 2048"),
+    (["generate", "-o", "x.v", "--param", "width=4096"], "width must be from 1 to 2048, not 4096"),
 ])
 def test_bad_arguments(args, message, tmp_path):
     proc = hshade(*args, cwd=tmp_path)
@@ -181,7 +192,7 @@ def test_the_file_size_is_checked_even_with_size_given(tmp_path):
     path = tmp_path / "scene.json"
     path.write_text('{"primitive": "cube", "size": 0}')
     assert_refused(run_cli("render", "--scene", path, "--mode", "flat", "--size", "16",
-                           "-o", tmp_path / "x.png"), "size must be an integer from 16")
+                           "-o", tmp_path / "x.png"), "size must be an integer from 1")
 
 
 @pytest.mark.parametrize("args,words", [
@@ -189,6 +200,11 @@ def test_the_file_size_is_checked_even_with_size_given(tmp_path):
     (["--scale", "-3"], ["--scale", "not -3"]),
     (["--scale", "9"], ["--scale", "not 9"]),
     (["--size", "0"], ["--size 0"]),
+    (["--size", "640x"], ["--size must be N or WxH", "'640x'"]),
+    (["--tile", "0x64"], ["--tile 0x64", "1..1024"]),
+    (["--tile", "big"], ["--tile must be TWxTH, N or none", "'big'"]),
+    (["--tile", "none", "--engine", "rtl"], ["--tile none", "--engine model, not rtl"]),
+    (["--tile", "none", "--engine", "verilator"], ["--tile none", "not verilator"]),
     (["--vcd", "x.vcd"], ["--vcd needs --engine rtl", "not model"]),
     (["--vcd", "x.vcd", "--engine", "verilator"], ["--vcd needs --engine rtl", "not verilator"]),
     (["--vcd", "/nonexistent/x.vcd", "--engine", "rtl"],
@@ -210,7 +226,10 @@ def test_render_refuses_before_work(args, words, tmp_path, monkeypatch):
     (["--clock", "-1"], ["--clock", "not -1"]),
     (["--clock", "0"], ["--clock", "not 0"]),
     (["--clock", "inf"], ["--clock", "not inf"]),
-    (["--size", "8"], ["--size 8"]),
+    (["--size", "8x0"], ["--size 8x0"]),
+    (["--size", "3000"], ["--size 3000"]),
+    (["--tile", "none"], ["--tile none", "not rtl"]),
+    (["--tile", "64x1025"], ["--tile 64x1025"]),
 ])
 def test_report_refuses_before_work(args, words, monkeypatch):
     forbid(monkeypatch, "hshade.sim.render.report")
