@@ -33,6 +33,24 @@ def test_sphere_rtl_and_model_pngs_are_identical(mode, tmp_path):
     assert image.shape == (64, 64, 3) and image.max() > 200
 
 
+@pytest.mark.parametrize("size,tile", [("90x50", "32x48"), ("50x90", "64"), ("40", "16x24")])
+def test_a_tiled_render_is_the_whole_frame(size, tile, tmp_path, monkeypatch):
+    """``--size WxH`` draws a W x H PNG, and its tiles (``--tile``) the
+    same pixels as one viewport (``--tile none``)."""
+    monkeypatch.chdir(tmp_path)
+    outs = []
+    for t in (tile, "none"):
+        code, out, err = run_cli("render", "--scene", "torus", "--mode", "htest", "--size", size,
+                                 "--tile", t, "-o", f"{t}.png")
+        assert (code, err) == (0, ""), err
+        outs.append(out)
+        with Image.open(f"{t}.png") as png:
+            width, height = png.size
+        assert f"{width}x{height}" == (size if "x" in size else f"{size}x{size}")
+    assert (tmp_path / f"{tile}.png").read_bytes() == (tmp_path / "none.png").read_bytes()
+    assert "tiles" in outs[0] and "one viewport" in outs[1]
+
+
 def test_figure(tmp_path):
     out = tmp_path / "fig1.png"
     assert main(["figure", "-o", str(out)]) == 0
