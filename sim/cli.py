@@ -91,7 +91,7 @@ def _frame_size(text):
     if text is None:
         return None
     width, height = _sides("--size", text, MIN_SIZE, MAX_FRAME, "the frames the host can render")
-    return width if width == height and "x" not in text.lower() else (width, height)
+    return width if width == height else (width, height)
 
 
 def _check_size(text):

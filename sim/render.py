@@ -1,8 +1,12 @@
 """Frames and cycle reports of a scene, from the model or the RTL.
 
 An *engine* runs a frame's command stream: ``model`` (NumPy,
-:func:`hshade.model.shader.shade`) or ``rtl`` (the Amaranth simulator,
-:func:`hshade.sim.shader_sim.run_shader`). Both return a :class:`Frame`.
+:func:`hshade.model.shader.shade`), ``rtl`` (the Amaranth simulator,
+:func:`hshade.sim.shader_sim.run_shader`) or ``verilator``
+(:func:`hshade.sim.verilator_shader.run_verilated_shader`). A frame of any
+size is drawn in tiles of the module's buffers (:mod:`hshade.model.tiles`)
+and assembled from their read-outs into a :class:`Frame`; the model alone
+can also draw it in one viewport of its size, the reference.
 """
 
 import math
