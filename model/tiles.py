@@ -203,11 +203,10 @@ def assemble(frame_words, grid):
     Words beyond the frame (an edge tile's) are dropped; raises
     ``ValueError`` if a pixel of the frame has none."""
     words = _flat_words(frame_words)
-    count = len(words)
-    x = np.fromiter((w["x"] for w in words), np.int64, count)
-    y = np.fromiter((w["y"] for w in words), np.int64, count)
-    z = np.fromiter((w["z"] for w in words), np.int64, count)
-    colour = np.array([w["rgb"] for w in words], np.int64).reshape(count, 3)
+    # one pass over the dicts (a 1920 x 1080 frame reads out 2 M of them)
+    fields = np.fromiter((v for w in words for v in (w["x"], w["y"], w["z"], *w["rgb"])),
+                         np.int64, 6 * len(words)).reshape(len(words), 6)
+    x, y, z, colour = fields[:, 0], fields[:, 1], fields[:, 2], fields[:, 3:]
     inside = (x >= 0) & (x < grid.width) & (y >= 0) & (y < grid.height)
     x, y, z, colour = x[inside], y[inside], z[inside], colour[inside]
     rgb = np.zeros((grid.height, grid.width, 3), np.uint8)
