@@ -41,9 +41,8 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.data import StructLayout
 from amaranth.lib.wiring import In, Out
 
-from .depth import frame_layout
 from .pipeline import can_take, payload_register
-from .shader import COMMAND_LAYOUT, STATUS_LAYOUT, Op, ShadingModule
+from .shader import COMMAND_LAYOUT, FRAME_OUT_LAYOUT, STATUS_LAYOUT, Op, ShadingModule
 
 
 __all__ = ["WORD_BITS", "TDATA_WIDTHS", "HEADER_MAGIC", "CommandHeader", "DeframeError",
@@ -88,7 +87,8 @@ class DeframeError(enum.Enum, shape=2):
 
 
 #: The ``COMMAND_LAYOUT.body`` member each op carries (None: no body).
-BODY_MEMBER = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: None, Op.READ_OUT: None}
+BODY_MEMBER = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear",
+               Op.READ_OUT: None}
 
 #: The layout of the body of each op (None: no body).
 BODY_LAYOUT = {op: (None if member is None else COMMAND_LAYOUT["body"].shape[member].shape)
@@ -349,7 +349,7 @@ class AxiStreamShader(wiring.Component):
         self.deframer = CommandDeframer()
         self.frag_words = WordSerializer(shape=self.shader.frag.payload.shape(),
                                          tdata_width=tdata_width)
-        self.frame_words = WordSerializer(shape=frame_layout(self.shader.depth_cfg),
+        self.frame_words = WordSerializer(shape=FRAME_OUT_LAYOUT,
                                           tdata_width=tdata_width)
         super().__init__({
             "s_axis_cmd_tdata": In(WORD_BITS),

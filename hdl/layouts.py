@@ -4,10 +4,10 @@ from amaranth.hdl import Mux, unsigned
 from amaranth.lib import enum
 from amaranth.lib.data import ArrayLayout, StructLayout
 
-from ..formats import MODE_PASSES, NORMAL, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH
+from ..formats import FRAME_XY, MODE_PASSES, NORMAL, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH
 
 
-__all__ = ["Mode", "VERTEX_LAYOUT", "TRIANGLE_CMD_LAYOUT", "TRIANGLE_LAYOUT", "POLY_ID_WIDTH",
+__all__ = ["Mode", "TILE_ORIGIN", "VERTEX_LAYOUT", "TRIANGLE_CMD_LAYOUT", "TRIANGLE_LAYOUT", "POLY_ID_WIDTH",
            "PASSES", "passes_of"]
 
 
@@ -20,6 +20,10 @@ class Mode(enum.Enum, shape=2):
     PHONG = 2
     HTEST = 3
 
+
+#: The frame pixel at a tile's top-left corner, as a CLEAR command carries
+#: it (docs/shader.md, "Tiles").
+TILE_ORIGIN = StructLayout({"x": FRAME_XY.shape, "y": FRAME_XY.shape})
 
 #: One vertex of a command: screen position, depth, vertex normal.
 VERTEX_LAYOUT = StructLayout({

@@ -41,6 +41,7 @@ from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHA
 from .pipeline import load_ahead, payload_register
 from .arith import groups, mul_terms, sum_mod
 from .setup import EDGE, SETUP_LATENCY, TriangleSetup, record_layout, triangle_layout
+from .layouts import TILE_ORIGIN
 
 
 __all__ = ["fragment_layout", "span_layout", "WALKER_LATENCY", "SpanWalker", "Rasterizer"]
@@ -376,7 +377,7 @@ class Rasterizer(wiring.Component):
 
     Parameters (keyword-only; see :class:`hshade.formats.RasterConfig`)
     ----------
-    width, height : the viewport, 1..1024 (default 64 x 64)
+    width, height : the viewport (the tile), 1..2048 (default 64 x 64)
     tag_width : bits of the tag copied from a triangle to its fragments
     attr_frac : fractional bits of the interpolators (16)
     table_size, log_frac, mant_frac : the set-up dividers' precision
@@ -387,7 +388,11 @@ class Rasterizer(wiring.Component):
         ``v[3]`` of ``x``, ``y`` (SCREEN, -2048..2047), ``z`` (SCREEN_DEPTH),
         ``attr[3]`` (ATTR); ``tag``.
     o : Out(stream.Signature(fragment_layout(cfg)))
-        ``x`` (0..width-1), ``y`` (0..height-1), ``z``, ``attr[3]``, ``tag``.
+        ``x`` (0..width-1), ``y`` (0..height-1), ``z``, ``attr[3]``, ``tag``,
+        in the tile's coordinates.
+    origin : In(TILE_ORIGIN)
+        The frame pixel at the viewport's top-left corner (0, 0 by
+        default), taken with each triangle (:class:`TriangleSetup`).
     busy : Out(1)
         A triangle is in the set-up or being walked, or a fragment is on its
         way out.
@@ -397,6 +402,7 @@ class Rasterizer(wiring.Component):
         super().__init__({
             "i": In(stream.Signature(triangle_layout(cfg))),
             "o": Out(stream.Signature(fragment_layout(cfg))),
+            "origin": In(TILE_ORIGIN),
             "busy": Out(1),
         })
 
@@ -417,6 +423,6 @@ class Rasterizer(wiring.Component):
         wiring.connect(m, wiring.flipped(self.i), setup.i)
         wiring.connect(m, setup.o, walker.i)
         wiring.connect(m, walker.o, wiring.flipped(self.o))
-        m.d.comb += [setup.o_ready_next.eq(walker.i_ready_next),
+        m.d.comb += [setup.o_ready_next.eq(walker.i_ready_next), setup.origin.eq(self.origin),
                      self.busy.eq(setup.busy | walker.busy)]
         return m

@@ -49,20 +49,25 @@ from amaranth.lib import data, wiring, stream
 from amaranth.lib.data import StructLayout, ArrayLayout, UnionLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (RasterConfig, SCREEN, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
+from ..formats import (RasterConfig, SCREEN, TILE_XY, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
                        RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
 from .arith import groups, leading_one, mul_terms, sum_mod
 from .divider import divider_datapath
+from .layouts import TILE_ORIGIN
 from .pipeline import Stage, can_take, field_registers, load_ahead, measure
 
 
-__all__ = ["VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
+__all__ = ["VERTEX", "TILE_VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
            "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_latency", "setup_stages",
            "build_setup", "TriangleSetup", "RECORD_PARTS", "record_part"]
 
 #: A vertex of the triangle stream.
 VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.shape,
                        "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS)})
+#: A vertex in the set-up, in the tile's coordinates (the vertex less the
+#: tile origin).
+TILE_VERTEX = StructLayout({"x": TILE_XY.shape, "y": TILE_XY.shape, "z": SCREEN_DEPTH.shape,
+                            "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS)})
 #: An edge's DDA state (see :class:`hshade.model.setup.Edge`).
 EDGE = StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape, "step": EDGE_STEP.shape,
                      "inc": EDGE_TERM.shape, "den": EDGE_TERM.shape})
@@ -169,7 +174,7 @@ class EdgeSide(data.Struct):
     the edge's top x, its visibility and dx - dy's parity."""
     num: signed(26)
     dy: unsigned(SCREEN.width)
-    xt: SCREEN.shape
+    xt: TILE_XY.shape
     vis: 1
     even: 1
 
@@ -205,25 +210,25 @@ def _layouts(cfg):
     chan_s = signed(cfg.channel_width)
     row = unsigned(cfg.row_width)
     screen_u = unsigned(SCREEN.width)
-    anchor = dict(zip(ANCHOR_FIELDS, (signed(SCREEN.width + 1), delta, delta)))
+    anchor = dict(zip(ANCHOR_FIELDS, (signed(TILE_XY.width + 1), delta, delta)))
     tri0 = StructLayout({"ashift": signed(6), "left_long": 1, "tag": unsigned(cfg.tag_width)})
     tri7 = StructLayout({"y_start": row, "y_switch": row, "y_end": row})
     return SimpleNamespace(
         # triangle step 2: the sorted vertices' geometry, and channel values
         geo=StructLayout({
-            **{k: SCREEN.shape for k in ("x0", "y0", "x1", "y1", "y2")},
+            **{k: TILE_XY.shape for k in ("x0", "y0", "x1", "y1", "y2")},
             **{k: delta for k in ("dx1", "dy1", "dx2", "dy2", "dx12", "dy12")},
-            "y_start": signed(SCREEN.width), "y_end": signed(SCREEN.width), "off_x": 1}),
+            "y_start": TILE_XY.shape, "y_end": TILE_XY.shape, "off_x": 1}),
         vals=ArrayLayout(ArrayLayout(chan_s, 3), RASTER_CHANNELS),
         # lane step 0: the edge's operands; lanes 0 and 7's triangle fields; the channel
-        op=StructLayout({"xt": SCREEN.shape, "dx": delta, "dy": screen_u, "vis": 1,
+        op=StructLayout({"xt": TILE_XY.shape, "dx": delta, "dy": screen_u, "vis": 1,
                          "skip": screen_u, "jump": 1, "area_n": unsigned(cfg.AREA_NORM_BITS)}),
         tri0=tri0, tri7=tri7,
         chan=StructLayout({"a": ArrayLayout(chan_s, 3), "u": delta, "v": delta, "axis": 1,
                            "flip": 1, **anchor}),
         # lane step 1
         op1=StructLayout({"half": signed(SCREEN.width + 2), "dx": delta, "dy": screen_u,
-                          "xt": SCREEN.shape, "vis": 1, "even": 1, "jump": 1}),
+                          "xt": TILE_XY.shape, "vis": 1, "even": 1, "jump": 1}),
         chan1=StructLayout({"a": ArrayLayout(chan_s, 3), "lt01": 1, "lt02": 1, "lt12": 1,
                             "da1": signed(cfg.channel_delta_width),
                             "da2": signed(cfg.channel_delta_width),
@@ -334,7 +339,13 @@ class TriangleSetup(wiring.Component):
     i : In(stream.Signature(triangle_layout(cfg)))
         Three vertices (x, y, z, attr[3]) and a tag.
     o : Out(stream.Signature(record_layout(cfg)))
-        The record, as :func:`hshade.model.setup.setup` computes it.
+        The record, as :func:`hshade.model.setup.setup` computes it, in
+        the tile's coordinates.
+    origin : In(TILE_ORIGIN)
+        The frame pixel at the tile's top-left corner (``x``, ``y``,
+        0..2047), taken with each triangle: the set-up draws the
+        ``width`` x ``height`` window of the frame there, as
+        :func:`hshade.model.setup.setup` with that ``origin``.
     o_ready_next : In(1), with ``ready_ahead``
         ``o.ready`` on the next cycle, as a function of this cycle's state.
     busy : Out(1)
@@ -348,6 +359,7 @@ class TriangleSetup(wiring.Component):
         members = {
             "i": In(stream.Signature(triangle_layout(cfg))),
             "o": Out(stream.Signature(record_layout(cfg))),
+            "origin": In(TILE_ORIGIN),
             "busy": Out(1),
         }
         if ready_ahead:
@@ -366,15 +378,17 @@ class TriangleSetup(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         ready_next = self.o_ready_next if self.ready_ahead else None
-        built = build_setup(m, self.cfg, self.i, self.o, platform=platform, ready_next=ready_next)
+        built = build_setup(m, self.cfg, self.i, self.o, origin=self.origin, platform=platform,
+                            ready_next=ready_next)
         m.d.comb += self.busy.eq(built.busy)
         return m
 
 
-def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None):
+def build_setup(m, cfg, tri_in, rec_out, *, origin=None, platform=None, ready_next=None):
     """Build the set-up into module ``m`` between streams ``tri_in``
-    (triangles) and ``rec_out`` (records), with ``ready_next`` as
-    :class:`TriangleSetup`'s ``o_ready_next`` (or None). Returns a
+    (triangles) and ``rec_out`` (records), with ``origin`` and
+    ``ready_next`` as :class:`TriangleSetup`'s ``origin`` (None: the
+    frame's (0, 0)) and ``o_ready_next`` (or None). Returns a
     namespace of ``busy``, the busy signal, and ``triangle`` and ``lanes``,
     the two :class:`~hshade.hdl.pipeline.Stage` objects (their latencies:
     :func:`setup_stages`; their schedules:
@@ -383,7 +397,9 @@ def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None):
     t_adv, l_adv = Signal(init=1, name="tri_adv"), Signal(init=1, name="lane_adv")
     tstage, lstage = Stage(m, t_adv, platform=platform), Stage(m, l_adv, platform=platform)
 
-    tri = _sort(tstage, tri_in)
+    if origin is None:
+        origin = Signal(TILE_ORIGIN, name="no_origin")
+    tri = _sort(tstage, tri_in, origin)
     tri = _differences(tstage, cfg, lay, tri)
     tri = _area(tstage, cfg, tri)
     tri = _normalize(tstage, cfg, tri)
@@ -410,14 +426,24 @@ def build_setup(m, cfg, tri_in, rec_out, *, platform=None, ready_next=None):
 
 # -- the triangle steps --------------------------------------------------------
 
-def _sort(stage, tri_in):
+def _tile_vertex(v, origin):
+    """Vertex ``v`` in the tile's coordinates: its position less the tile's
+    ``origin``, its depth and attributes as they are."""
+    return Cat((v.x - origin.x)[:TILE_XY.width], (v.y - origin.y)[:TILE_XY.width],
+               v.z, v.attr)
+
+
+def _sort(stage, tri_in, origin):
     """Steps 1 and 2: the order of the vertices' y (ties by input
-    position), then the vertices sorted by it. Marks the input, its tag
-    and its valid bit at step 0."""
+    position), with the vertices moved to the tile's coordinates beside it
+    (a translation keeps the order); then the vertices sorted by it. Marks
+    the input, the origin, the tag and the valid bit at step 0."""
     tri = stage.mark(tri_in.payload, 0)
+    origin = stage.mark(origin, 0)
     verts = [tri.v[k] for k in range(3)]
     with stage.step("order"):
-        raw = [stage.reg(v.as_value(), name=f"v{k}") for k, v in enumerate(verts)]
+        raw = [stage.reg(_tile_vertex(v, origin), name=f"v{k}", shape=TILE_VERTEX)
+               for k, v in enumerate(verts)]
         before = {(j, k): stage.reg(verts[j].y <= verts[k].y, name=f"before{j}{k}")
                   for j in range(3) for k in range(j + 1, 3)}
 
@@ -426,7 +452,7 @@ def _sort(stage, tri_in):
     with stage.step("sort"):
         ranks = [sum(is_before(j, k) for j in range(3) if j != k) for k in range(3)]
         srt = [stage.reg(Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2])),
-                         name=f"v{k}", shape=VERTEX) for k in range(3)]
+                         name=f"v{k}", shape=TILE_VERTEX) for k in range(3)]
     return SimpleNamespace(v=srt, tag=tri.tag, valid=stage.mark(tri_in.valid, 0))
 
 
@@ -471,7 +497,7 @@ def _area(stage, cfg, tri):
         p1 = stage.product(g.dx1, g.dy2, name="p1")
         p2 = stage.product(g.dx2, g.dy1, name="p2")
         y_sw = Mux(g.y1 < g.y_start, g.y_start, Mux(g.y1 > g.y_end, g.y_end, g.y1))
-        y_switch = stage.reg(y_sw, name="yswitch", shape=signed(SCREEN.width))
+        y_switch = stage.reg(y_sw, name="yswitch", shape=TILE_XY.shape)
         empty = stage.reg(g.off_x | (g.y_start >= g.y_end), name="empty")
     with stage.step("area"):
         area = p1 - p2

@@ -17,6 +17,11 @@ the pixel stage is busy.
 
 Configuration, clear and read-out wait until everything before them has left
 the pipeline (``status.busy`` low); triangles stream.
+
+A frame larger than the buffers is drawn in tiles (docs/shader.md, "Tiles"):
+a CLEAR command carries the frame pixel of the tile's top-left corner, the
+rasterizer draws the buffers' window of the frame there, and fragments and
+read-out carry frame coordinates.
 """
 
 from types import SimpleNamespace
@@ -27,9 +32,9 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
-from .depth import DepthCommand, DepthUnit, frame_layout
-from .layouts import POLY_ID_WIDTH, TRIANGLE_CMD_LAYOUT
+from ..formats import FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
+from .depth import DepthCommand, DepthUnit
+from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, TRIANGLE_CMD_LAYOUT
 from .light import CONFIG_LAYOUT, LightUnit
 from .raster import Rasterizer
 from .skid import SkidBuffer
@@ -37,7 +42,7 @@ from .vertex import VertexStage
 
 
 __all__ = ["Op", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL", "fragment_out_layout",
-           "ShadingModule"]
+           "FRAME_OUT_LAYOUT", "ShadingModule"]
 
 #: Cycles per pixel at steady state: the pixel light unit's initiation
 #: interval (six multipliers shared over two cycles).
@@ -48,14 +53,15 @@ class Op(enum.Enum, shape=2):
     """What a command does (numbered as :data:`hshade.formats.OP_CODES`)."""
     CONFIG = 0      # load the light, the halfway vector and the material
     TRIANGLE = 1    # shade a triangle
-    CLEAR = 2       # clear the depth and colour buffers
+    CLEAR = 2       # clear the buffers; start the tile at the body's origin
     READ_OUT = 3    # stream the buffers out on ``frame``
 
 
 #: A command: ``op`` and its body.
 COMMAND_LAYOUT = StructLayout({
     "op": Op,
-    "body": UnionLayout({"config": CONFIG_LAYOUT, "triangle": TRIANGLE_CMD_LAYOUT}),
+    "body": UnionLayout({"config": CONFIG_LAYOUT, "triangle": TRIANGLE_CMD_LAYOUT,
+                         "clear": TILE_ORIGIN}),
 })
 
 #: Counters (32 bits, wrapping) and the busy flag.
@@ -69,16 +75,22 @@ STATUS_LAYOUT = StructLayout({
 
 
 def fragment_out_layout(width, height):
-    viewport = DepthConfig(width=width, height=height)
+    """A fragment of ``frag``, at its frame coordinates (the buffers'
+    ``width`` and ``height`` do not change it)."""
     return StructLayout({
-        "x": unsigned(viewport.x_width),
-        "y": unsigned(viewport.y_width),
+        "x": FRAME_XY.shape,
+        "y": FRAME_XY.shape,
         "z": SCREEN_DEPTH.shape,
         "rgb": ArrayLayout(INTENSITY.shape, 3),
         "passed": 1,
         "phong": 1,
         "poly": unsigned(POLY_ID_WIDTH),
     })
+
+
+#: A pixel of ``frame``: the buffers' pixel at its frame coordinates.
+FRAME_OUT_LAYOUT = StructLayout({"x": FRAME_XY.shape, "y": FRAME_XY.shape,
+                                 "z": SCREEN_DEPTH.shape, "rgb": ArrayLayout(INTENSITY.shape, 3)})
 
 
 def _raster_tag():
@@ -99,7 +111,7 @@ class ShadingModule(wiring.Component):
     Parameters (keyword-only)
     ----------
     width, height : int
-        Viewport and buffer size, 1..1024 (64 x 64).
+        The buffers' size, a tile of the frame, 1..2048 (64 x 64).
     normalize : bool
         Renormalize interpolated normals in the pixel light unit (True).
     vertex_fifo : int
@@ -112,8 +124,9 @@ class ShadingModule(wiring.Component):
         Every fragment, in command order, with ``passed`` set if the depth
         test wrote it, ``phong`` if it was lit per pixel, and the id of its
         polygon (its index since reset, wrapping at 16 bits).
-    frame : Out(stream.Signature(frame_layout))
-        The buffers in raster order after a READ_OUT command.
+    frame : Out(stream.Signature(FRAME_OUT_LAYOUT))
+        The buffers in raster order after a READ_OUT command, at frame
+        coordinates (the tile's origin added).
     status : Out(STATUS_LAYOUT)
     """
     def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16):
@@ -132,7 +145,7 @@ class ShadingModule(wiring.Component):
         super().__init__({
             "cmd": In(stream.Signature(COMMAND_LAYOUT)),
             "frag": Out(stream.Signature(fragment_out_layout(width, height))),
-            "frame": Out(stream.Signature(frame_layout(self.depth_cfg))),
+            "frame": Out(stream.Signature(FRAME_OUT_LAYOUT)),
             "status": Out(STATUS_LAYOUT),
         })
 
@@ -145,13 +158,16 @@ class ShadingModule(wiring.Component):
         m = Module()
         parts = self._blocks(m)
         config = Signal(CONFIG_LAYOUT, name="config")
-        m.d.comb += [parts.vertex.setup.eq(config), parts.light.setup.eq(config)]
+        origin = Signal(TILE_ORIGIN, name="tile_origin")
+        m.d.comb += [parts.vertex.setup.eq(config), parts.light.setup.eq(config),
+                     parts.raster.origin.eq(origin)]
         busy = self._busy(m, parts)
         self._decoder(m, parts, config, busy)
+        self._tile(m, origin, busy)
         self._vertex_to_raster(m, parts)
         self._raster_to_light(m, parts)
         self._light_to_depth(m, parts)
-        self._outputs(m, parts)
+        self._outputs(m, parts, origin)
         return m
 
     def _blocks(self, m):
@@ -238,6 +254,14 @@ class ShadingModule(wiring.Component):
         with m.If(self.cmd.valid & (cmd.op == Op.CONFIG) & ~busy):
             m.d.sync += config.eq(cmd.body.config)
 
+    def _tile(self, m, origin, busy):
+        """The tile's origin, from the body of a CLEAR command. A clear is
+        taken only with the pipeline empty, so every triangle after it,
+        and no triangle before it, is drawn in the new tile."""
+        cmd = self.cmd.payload
+        with m.If(self.cmd.valid & (cmd.op == Op.CLEAR) & self.cmd.ready):
+            m.d.sync += origin.eq(cmd.body.clear)
+
     def _vertex_to_raster(self, m, parts):
         """Lit triangles to the rasterizer: normals for Phong, colours
         otherwise, the Phong bit and polygon id in the tag."""
@@ -299,14 +323,16 @@ class ShadingModule(wiring.Component):
             poly_fifo.w_data.eq(Cat(done_px.phong, done_px.poly)),
         ]
 
-    def _outputs(self, m, parts):
+    def _outputs(self, m, parts, origin):
         """The depth unit's results, joined with their Phong bit and polygon
-        id, to ``frag``; its read-out to ``frame``."""
+        id, to ``frag``; its read-out to ``frame``; both at frame
+        coordinates."""
         depth, poly_fifo = parts.depth, parts.poly_fifo
         res = depth.o.payload
         out = self.frag.payload
         m.d.comb += [
-            out.x.eq(res.x), out.y.eq(res.y), out.z.eq(res.z), out.rgb.eq(res.rgb),
+            out.x.eq(res.x + origin.x), out.y.eq(res.y + origin.y),
+            out.z.eq(res.z), out.rgb.eq(res.rgb),
             out.passed.eq(res.passed), out.phong.eq(poly_fifo.r_data[0]),
             out.poly.eq(poly_fifo.r_data[1:]),
             self.frag.valid.eq(depth.o.valid & poly_fifo.r_rdy),
@@ -314,4 +340,8 @@ class ShadingModule(wiring.Component):
             poly_fifo.r_en.eq(self.frag.valid & self.frag.ready),
             self.status.fragments.eq(depth.written),
         ]
-        wiring.connect(m, wiring.flipped(self.frame), depth.frame)
+        pixel, frame = depth.frame.payload, self.frame.payload
+        m.d.comb += [frame.x.eq(pixel.x + origin.x), frame.y.eq(pixel.y + origin.y),
+                     frame.z.eq(pixel.z), frame.rgb.eq(pixel.rgb),
+                     self.frame.valid.eq(depth.frame.valid),
+                     depth.frame.ready.eq(self.frame.ready)]

@@ -22,12 +22,10 @@ import sys
 
 from amaranth.hdl import Shape
 
-from ..formats import DepthConfig
 from ..hdl.axis import (BODY_LAYOUT, BODY_WORDS, HEADER_MAGIC, TDATA_WIDTHS, WORD_BITS,
                         CommandHeader, DeframeError, axis_status_layout, words_of)
-from ..hdl.depth import frame_layout
 from ..hdl.pipeline import layout_leaves
-from ..hdl.shader import Op, fragment_out_layout
+from ..hdl.shader import FRAME_OUT_LAYOUT, Op, fragment_out_layout
 
 
 __all__ = ["Leaf", "leaves", "c_header", "doc_tables", "DOC", "doc_block_pattern",
@@ -72,7 +70,7 @@ def leaves(layout):
 #: Items whose fields the header describes, for a viewport.
 def _items(width, height):
     return {"FRAG": fragment_out_layout(width, height),
-            "FRAME": frame_layout(DepthConfig(width=width, height=height))}
+            "FRAME": FRAME_OUT_LAYOUT}
 
 
 def _c_type(leaf):

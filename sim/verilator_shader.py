@@ -23,9 +23,7 @@ import pathlib
 import subprocess
 import tempfile
 
-from ..formats import DepthConfig
-from ..hdl.depth import frame_layout
-from ..hdl.shader import COMMAND_LAYOUT, STATUS_LAYOUT, fragment_out_layout
+from ..hdl.shader import COMMAND_LAYOUT, FRAME_OUT_LAYOUT, STATUS_LAYOUT, fragment_out_layout
 from .harness import CosimMismatch, pack, unpacker
 from .cpp_driver import CPP_PRELUDE, cpp_hex_writer, cpp_name, cpp_setter, words_of
 from .shader_sim import (ResetPoint, ShaderHang, ShaderRun, Xorshift, hang_message, hang_window,
@@ -340,7 +338,7 @@ def _parse_events(events, port_map, width, height):
     """The driver's event lines as a ShaderRun."""
     run = ShaderRun()
     frag = unpacker(fragment_out_layout(width, height))
-    frame = unpacker(frame_layout(DepthConfig(width=width, height=height)))
+    frame = unpacker(FRAME_OUT_LAYOUT)
     masks = {k: (1 << port_map[k][1]) - 1 for k in ("frag__payload", "frame__payload", "status")}
     frag_mask, frame_mask = masks["frag__payload"], masks["frame__payload"]
     for line in events.splitlines():

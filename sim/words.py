@@ -39,6 +39,11 @@ __all__ = ["TLAST_MODES", "header_word", "command_words", "to_words", "to_beats"
 _HEADER = data.Layout.cast(CommandHeader)
 _MASK = (1 << WORD_BITS) - 1
 
+#: The body of a command given without one: a CLEAR without a tile origin
+#: clears the tile at (0, 0), the frame's own (as the ``cmd`` port's zero
+#: body does).
+_NO_BODY = {Op.CLEAR: {"x": 0, "y": 0}}
+
 #: Where :func:`to_beats` puts ``tlast``: on each command's last word, or
 #: only on the stream's last word (a DMA engine's one packet).
 TLAST_MODES = ("command", "stream")
@@ -59,7 +64,8 @@ def command_words(command):
     words = [header_word(op)]
     member = BODY_MEMBER[op]
     if member is not None:
-        raw = pack(BODY_LAYOUT[op], command["body"][member], path=f"body.{member}")
+        raw = pack(BODY_LAYOUT[op], command["body"].get(member, _NO_BODY.get(op)),
+                   path=f"body.{member}")
         words += [(raw >> (WORD_BITS * k)) & _MASK for k in range(BODY_WORDS[op])]
     return words
 

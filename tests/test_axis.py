@@ -27,7 +27,7 @@ from hshade.sim.words import (from_words, header_word, item_words, run_axis,
 
 
 SIZE = 16
-CLEAR = {"op": OP_CLEAR, "body": {}}
+CLEAR = {"op": OP_CLEAR, "body": {"clear": {"x": 0, "y": 0}}}
 READ_OUT = {"op": OP_READ_OUT, "body": {}}
 
 
@@ -52,10 +52,11 @@ def beats_in(beats):
 
 def test_words_per_command():
     """The lengths come from the layouts: 9 body words of CONFIG (264 bits),
-    10 of TRIANGLE (314), none for CLEAR and READ_OUT."""
-    assert BODY_WORDS == {Op.CONFIG: 9, Op.TRIANGLE: 10, Op.CLEAR: 0, Op.READ_OUT: 0}
+    10 of TRIANGLE (314), 1 of CLEAR (the tile's origin, 22 bits), none for
+    READ_OUT."""
+    assert BODY_WORDS == {Op.CONFIG: 9, Op.TRIANGLE: 10, Op.CLEAR: 1, Op.READ_OUT: 0}
     commands = scene("phong", 2)
-    assert [len(to_words([c])) for c in commands] == [10, 1, 11, 11, 1]
+    assert [len(to_words([c])) for c in commands] == [10, 2, 11, 11, 1]
     head = header_word(Op.TRIANGLE)
     assert head == (HEADER_MAGIC << 16) | (10 << 8) | 1
 
@@ -91,8 +92,8 @@ def test_every_engine_takes_the_words():
 def test_to_beats_tlast():
     commands = scene("flat", 2)
     per_command = to_beats(commands)
-    assert [k for k, (_, last) in enumerate(per_command) if last] == [9, 10, 21, 32, 33]
-    assert [k for k, (_, last) in enumerate(to_beats(commands, tlast="stream")) if last] == [33]
+    assert [k for k, (_, last) in enumerate(per_command) if last] == [9, 11, 22, 33, 34]
+    assert [k for k, (_, last) in enumerate(to_beats(commands, tlast="stream")) if last] == [34]
     with pytest.raises(ValueError, match="tlast must be one of command, stream, not 'x'"):
         to_beats(commands, tlast="x")
 
@@ -162,7 +163,7 @@ def _bad_cases():
         "magic": [(head ^ (1 << 31), 0)] + good[1:],
         "reserved": [(head | (1 << 5), 0)] + good[1:],
         "length": [(header_word(Op.TRIANGLE, 9), 0)] + good[1:],
-        "length_clear": [(header_word(Op.CLEAR, 1), 0), (0, 1)],
+        "length_clear": [(header_word(Op.CLEAR, 2), 0), (0, 0), (0, 1)],
         "bad_header_with_tlast": [(head ^ 0xFFFF0000, 1)],
         # tlast inside a command: the partial command is dropped
         "short": [(w, int(k == 4)) for k, w in enumerate(words[:5])],
@@ -361,11 +362,9 @@ def cocotb_cases(tdata_width):
     """Two modes (tlast on each command; one packet for the whole stream)
     and a stream with a corrupted header compared with the frame it was
     meant to draw, which must fail."""
-    from hshade.hdl.depth import frame_layout
-    from hshade.formats import DepthConfig
-    from hshade.hdl.shader import fragment_out_layout
+    from hshade.hdl.shader import FRAME_OUT_LAYOUT, fragment_out_layout
     frag_layout = fragment_out_layout(SIZE, SIZE)
-    pixel_layout = frame_layout(DepthConfig(width=SIZE, height=SIZE))
+    pixel_layout = FRAME_OUT_LAYOUT
 
     def case(name, commands, beats, *, errors=0, expect_mismatch=False):
         model = shade(commands, ShaderParams(width=SIZE, height=SIZE))

@@ -14,9 +14,7 @@ import pytest
 from amaranth.lib import data
 
 from hshade.hdl.axis import BODY_LAYOUT, BODY_WORDS, CommandHeader
-from hshade.hdl.depth import frame_layout
-from hshade.hdl.shader import Op, fragment_out_layout
-from hshade.formats import DepthConfig
+from hshade.hdl.shader import FRAME_OUT_LAYOUT, Op, fragment_out_layout
 from hshade.model.shader import OP_CLEAR, OP_CONFIG, OP_READ_OUT, triangle_command
 from hshade.sim.header import DOC, c_header, doc_block_pattern, doc_tables, leaves
 from hshade.sim.render import prepare
@@ -36,13 +34,14 @@ def commands_of_each_kind():
     config = {"op": OP_CONFIG, "body": {"config": setup.port_value()}}
     tri = triangle_command([(-2048, 2047), (5, -7), (1000, -1000)], [0, 65535, 12345],
                            [(-32768, 0, 32767), (1, -1, 2), (-300, 400, -500)], (7, -8, 9), 3)
-    return [config, tri, {"op": OP_CLEAR, "body": {}}, {"op": OP_READ_OUT, "body": {}}]
+    clear = {"op": OP_CLEAR, "body": {"clear": {"x": 2047, "y": 640}}}
+    return [config, tri, clear, {"op": OP_READ_OUT, "body": {}}]
 
 
 def _args(op, command):
     """The C arguments of ``hshade_pack_<op>`` for ``command``: its leaves'
     values, in the header's order."""
-    member = {Op.CONFIG: "config", Op.TRIANGLE: "triangle"}.get(op)
+    member = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear"}.get(op)
     values = []
     for leaf in leaves(BODY_LAYOUT[op]) if member else []:
         value = command["body"][member]
@@ -91,10 +90,10 @@ def test_c_reads_items_as_python_unpacks(tmp_path):
     """``hshade_get_bits`` (and the sign extension of a signed field) on a
     fragment's and a frame pixel's words gives their fields."""
     layouts = {"FRAG": fragment_out_layout(64, 64),
-               "FRAME": frame_layout(DepthConfig(width=64, height=64))}
-    items = {"FRAG": {"x": 63, "y": 1, "z": 0xBEEF, "rgb": [255, 0, 129], "passed": 1,
+               "FRAME": FRAME_OUT_LAYOUT}
+    items = {"FRAG": {"x": 2047, "y": 1, "z": 0xBEEF, "rgb": [255, 0, 129], "passed": 1,
                       "phong": 0, "poly": 0xFFFE},
-             "FRAME": {"x": 5, "y": 62, "z": 65535, "rgb": [1, 2, 3]}}
+             "FRAME": {"x": 5, "y": 1062, "z": 65535, "rgb": [1, 2, 3]}}
     body = ["int main(void)", "{"]
     want = []
     for name, layout in layouts.items():

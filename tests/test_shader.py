@@ -28,12 +28,16 @@ SAME_IN_BOTH = ("fragments", "frag_cycles", "cmd_cycles", "frames", "frame_cycle
                 "cycles")
 
 
-def run_engine(engine, commands, *, size, n_fragments=None, **kwargs):
-    """``commands`` through the Amaranth simulator or the Verilator engine."""
+def run_engine(engine, commands, *, size, width=None, height=None, n_fragments=None,
+               **kwargs):
+    """``commands`` through the Amaranth simulator or the Verilator engine,
+    with buffers of ``size`` x ``size`` (or ``width`` x ``height``)."""
+    width, height = width or size, height or size
     if engine == "amaranth":
-        return run_shader(ShadingModule(width=size, height=size), commands,
+        return run_shader(ShadingModule(width=width, height=height), commands,
                           n_fragments=n_fragments, **kwargs)
-    return run_verilated_shader(commands, width=size, height=size, **kwargs)
+    kwargs.pop("name", None)
+    return run_verilated_shader(commands, width=width, height=height, **kwargs)
 
 
 def assert_same_runs(name, fast, run):
