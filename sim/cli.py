@@ -74,12 +74,15 @@ def _is_identifier(name):
 # -- checks, each made before the command does any work ----------------------
 
 def _sides(flag, text, lo, hi, what, forms="N or WxH (e.g. 640x480)"):
-    """``N`` (N x N) or ``WxH`` as ``(W, H)``, each side lo..hi."""
-    match = re.fullmatch(r"\s*(-?\d+)\s*(?:[xX]\s*(-?\d+)\s*)?", text)
-    if not match:
-        raise UsageError(f"{flag} must be {forms}, not {text!r}")
-    width = int(match[1])
-    height = width if match[2] is None else int(match[2])
+    """``N`` (N x N) or ``WxH`` as ``(W, H)``, each side lo..hi; a side is
+    read as ``int()`` reads it, as a ``type=int`` flag's value is."""
+    parts = text.lower().split("x")
+    try:
+        if len(parts) > 2:
+            raise ValueError(text)
+        width, height = int(parts[0]), int(parts[-1])
+    except ValueError:
+        raise UsageError(f"{flag} must be {forms}, not {text!r}") from None
     if not (lo <= width <= hi and lo <= height <= hi):
         raise UsageError(f"{flag} {text} is outside {lo}..{hi} a side, {what}")
     return width, height
@@ -350,7 +353,8 @@ def _cmd_render(args):
                       tile=_tile(args.tile, args.engine), vcd=args.vcd, progress=True)
     _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
     height, width = frame.rgb.shape[:2]
-    tiles = "one viewport" if frame.tiles is None else f"{len(frame.tiles)} tiles"
+    count = 0 if frame.tiles is None else len(frame.tiles)
+    tiles = "one viewport" if not count else f"{count} tile" + ("s" if count > 1 else "")
     print(f"wrote {args.output}: {args.scene}, {args.mode}, {args.engine}; "
           f"{len(frame.fragments)} fragments, {frame.phong_polygons} of {frame.polygons_sent} "
           f"polygons Phong; {width}x{height} in {tiles}")
@@ -460,7 +464,7 @@ def _bench_model(args):
 
 def _shown_size(size):
     """A figure's ``size`` (N, or [width, height]) as ``WxH``."""
-    width, height = size if isinstance(size, list) else (size, size)
+    width, height = size if isinstance(size, (list, tuple)) else (size, size)
     return f"{width}x{height}"
 
 

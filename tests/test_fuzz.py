@@ -89,7 +89,7 @@ def _vectors(lo, hi):
 
 #: In-range values of the scene fields, so that a mutation is often good.
 GOOD_VALUES = {
-    "size": st.integers(16, 1024), "azimuth": st.floats(-360, 360),
+    "size": st.integers(1, 2048), "azimuth": st.floats(-360, 360),
     "elevation": st.floats(-90, 90), "fill": st.floats(0.05, 4.0),
     "direction": _vectors(-1e6, 1e6), "color": _vectors(0, 1), "ambient": _vectors(0, 1),
     "diffuse": _vectors(0, 1), "specular": _vectors(0, 1), "shininess": st.integers(1, 128),
@@ -330,14 +330,52 @@ def _int_flag(draw, argv, bad, flag, lo, hi):
             bad.append(flag)
 
 
-def _size(draw, argv, bad):
+def _sides_of(text):
+    """``N`` or ``WxH`` as the command line reads it: (W, H), or None."""
+    parts = text.lower().split("x")
+    if len(parts) > 2:
+        return None
+    sides = [_int(part) for part in parts]
+    return None if None in sides else (sides[0], sides[-1])
+
+
+def _sides_flag(draw, argv, bad, flag, lo, hi, *, square=False, none_ok=None):
+    """Maybe ``flag`` with ``N`` or ``WxH`` (good sides lo..hi; only square
+    ones if ``square``; ``none`` good if ``none_ok``, which is None when
+    ``none`` is not drawn); adds it to ``bad`` unless it is good."""
+    if not draw(st.booleans()):
+        return
+    good = st.one_of(st.integers(lo, hi).map(str),
+                     st.tuples(st.integers(lo, hi), st.integers(lo, hi)).map(
+                         lambda s: f"{s[0]}x{s[1]}"))
+    texts = [flag_values(good), number_texts.map(lambda t: f"{t}x64")]
+    if none_ok is not None:
+        texts.append(st.just("none"))
+    text = draw(st.one_of(*texts))
+    argv.append(f"{flag}={text}")
+    if text == "none":
+        ok = none_ok
+    else:
+        sides = _sides_of(text)
+        ok = (sides is not None and all(lo <= v <= hi for v in sides)
+              and not (square and sides[0] != sides[1]))
+    if not ok:
+        bad.append(flag)
+
+
+def _size(draw, argv, bad, *, square=False):
     """Maybe a --size flag; adds it to ``bad`` unless it is good."""
-    _int_flag(draw, argv, bad, "--size", 16, 1024)
+    _sides_flag(draw, argv, bad, "--size", 1, 2048, square=square)
+
+
+def _tile(draw, argv, bad, engine):
+    """Maybe a --tile flag; ``none`` goes with the model engine only."""
+    _sides_flag(draw, argv, bad, "--tile", 1, 1024, none_ok=engine == "model")
 
 
 def _fake_frame(*args, **kwargs):
     return SimpleNamespace(rgb=np.zeros((16, 16, 3), np.uint8), fragments=[],
-                           phong_polygons=0, polygons=0)
+                           phong_polygons=0, polygons=0, polygons_sent=0, tiles=None)
 
 
 def check_render_flags(data):
@@ -348,6 +386,7 @@ def check_render_flags(data):
         argv, bad = ["render", "--scene", "cube", "--mode", data.draw(st.sampled_from(MODES)),
                      f"--engine={engine}"], []
         _size(data.draw, argv, bad)
+        _tile(data.draw, argv, bad, engine)
         _int_flag(data.draw, argv, bad, "--scale", 1, 8)
         vcd = None
         if data.draw(st.booleans()):
@@ -364,23 +403,27 @@ def check_render_flags(data):
             assert os.path.isfile(png)
 
 
-def _fake_report(scene, mode, engine, *, size, clock_mhz, progress):
+def _fake_report(scene, mode, engine, *, size, tile, clock_mhz, progress):
     hz = clock_mhz * 1e6
     return {"scene": scene, "mode": mode, "engine": engine, "size": size or 64,
+            "width": 64, "height": 64, "tile": list(tile), "tiles": 1, "triangles": 12,
+            "triangles_sent": 12, "frame_cycles": 200, "readout_cycles": 100,
             "polygons": [], "total_cycles": 100, "pixels": 10, "cycles_per_pixel": 10.0,
             "phong_polygons": 0, "clock_mhz": clock_mhz, "polygons_per_s": 12 * hz / 100,
-            "pixels_per_s": 10 * hz / 100, "status": {}}
+            "pixels_per_s": 10 * hz / 100, "frames_per_s": hz / 200, "status": {}}
 
 
 def check_report_flags(data):
     with pytest.MonkeyPatch.context() as mp:
         work = Work(_fake_report)
         mp.setattr("hshade.sim.render.report", work)
+        engine = data.draw(st.sampled_from(['rtl', 'verilator']))
         argv, bad = ["report", "--scene", "cube", "--mode", data.draw(st.sampled_from(MODES)),
-                     f"--engine={data.draw(st.sampled_from(['rtl', 'verilator']))}"], []
+                     f"--engine={engine}"], []
         if data.draw(st.booleans()):
             argv.append("--json")
         _size(data.draw, argv, bad)
+        _tile(data.draw, argv, bad, engine)
         if data.draw(st.booleans()):
             text = data.draw(flag_values(st.floats(1e-3, 1000)))
             argv.append(f"--clock={text}")
@@ -412,7 +455,7 @@ def check_quality_flags(data):
         mp.setattr("hshade.model.quality.plot_sweeps",
                    lambda sweeps, path: open(path, "wb").close())
         argv, bad = ["quality", "--json"], []
-        _size(data.draw, argv, bad)
+        _size(data.draw, argv, bad, square=True)
         plot = None
         if data.draw(st.booleans()):
             plot, good = data.draw(output_paths(folder, "plot.png"))
