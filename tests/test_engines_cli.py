@@ -95,3 +95,41 @@ def test_report_rtl_equals_verilator(scene, size, capsys):
     verilated = _report(scene, "htest", "verilator", capsys, size)
     assert rtl["total_cycles"] == verilated["total_cycles"]
     assert [r["cycles"] for r in rtl["polygons"]] == [r["cycles"] for r in verilated["polygons"]]
+
+
+@pytest.mark.parametrize("scene, size, tile", [("sphere", "100x70", "32x32"),
+                                               ("fill", "70x130", "64x64"),
+                                               ("square10", "150x100", "64x64")])
+def test_tiled_verilator_equals_the_whole_frame(scene, size, tile, tmp_path):
+    """A frame of many tiles through the Verilator engine: the model's
+    frame drawn in one viewport, pixel for pixel. (Two tile sizes, the
+    module's and the report's below: a Verilator build each, cached.)"""
+    out = {}
+    for engine, t in (("verilator", tile), ("model", "none")):
+        out[engine] = tmp_path / f"{engine}.png"
+        assert main(["render", "--scene", scene, "--mode", "htest", "--engine", engine,
+                     "--size", size, "--tile", t, "-o", str(out[engine])]) == 0
+    assert out["verilator"].read_bytes() == out["model"].read_bytes()
+
+
+def test_tiled_rtl_equals_the_whole_frame(tmp_path):
+    out = {}
+    for engine, t in (("rtl", "16x16"), ("model", "none")):
+        out[engine] = tmp_path / f"{engine}.png"
+        assert main(["render", "--scene", "fill", "--mode", "phong", "--engine", engine,
+                     "--size", "24x20", "--tile", t, "-o", str(out[engine])]) == 0
+    assert out["rtl"].read_bytes() == out["model"].read_bytes()
+
+
+def test_tiled_report(capsys):
+    """``report`` checks the tiled frame against the model's tiled stream
+    itself; here its tiles, triangles and cycles add up."""
+    assert main(["report", "--scene", "sphere", "--mode", "phong", "--engine", "verilator",
+                 "--size", "100x70", "--tile", "32x32", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert (rep["width"], rep["height"], rep["tile"], rep["tiles"]) == (100, 70, [32, 32], 12)
+    assert rep["triangles_sent"] == len(rep["polygons"]) > rep["triangles"] > 0
+    assert rep["readout_cycles"] >= 12 * 32 * 32
+    assert rep["frame_cycles"] > rep["total_cycles"]
+    assert rep["frames_per_s"] == pytest.approx(rep["clock_mhz"] * 1e6 / rep["frame_cycles"])
+    assert {row["triangle"] for row in rep["polygons"]} <= set(range(rep["triangles"]))
