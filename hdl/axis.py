@@ -88,7 +88,7 @@ class DeframeError(enum.Enum, shape=2):
 
 #: The ``COMMAND_LAYOUT.body`` member each op carries (None: no body).
 BODY_MEMBER = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear",
-               Op.READ_OUT: None}
+               Op.READ_OUT: "read_out"}
 
 #: The layout of the body of each op (None: no body).
 BODY_LAYOUT = {op: (None if member is None else COMMAND_LAYOUT["body"].shape[member].shape)

@@ -16,7 +16,12 @@ pixel need no stall (docs/raster.md, "Read-after-write").
 Commands, taken when no fragment is being tested: *clear* writes the
 farthest depth and ``clear_rgb`` to every pixel (width x height cycles) and
 zeroes the counter of written fragments; *read out* streams every pixel's
-depth and colour on ``frame`` in raster order. Fragments wait meanwhile.
+depth and colour on ``frame`` in raster order; *read out and clear* does
+both in one sweep, each pixel cleared the cycle after it is read. A clear
+of buffers that nothing has written since they were last cleared (at
+reset, by a clear, or behind a read-out) has nothing to write and takes
+one cycle: a tile read out and cleared costs the next tile no sweep.
+Fragments wait meanwhile.
 """
 
 from types import SimpleNamespace
@@ -34,9 +39,10 @@ from .pipeline import can_take, payload_register
 __all__ = ["DepthCommand", "depth_in_layout", "depth_out_layout", "frame_layout", "DepthUnit"]
 
 
-class DepthCommand(enum.Enum, shape=1):
+class DepthCommand(enum.Enum, shape=2):
     CLEAR = 0
     READ_OUT = 1
+    READ_OUT_CLEAR = 2      # read out, and clear behind the read
 
 
 def depth_in_layout(cfg):
@@ -94,7 +100,7 @@ class DepthUnit(wiring.Component):
     o : Out(stream.Signature(depth_out_layout(cfg)))
         Every fragment, in order, with ``passed`` set if it was written.
     cmd : In(stream.Signature(DepthCommand))
-        ``CLEAR`` or ``READ_OUT``.
+        ``CLEAR``, ``READ_OUT`` or ``READ_OUT_CLEAR``.
     frame : Out(stream.Signature(frame_layout(cfg)))
         The buffers in raster order, after ``READ_OUT``.
     written : Out(count_width)
@@ -138,7 +144,7 @@ class DepthUnit(wiring.Component):
         # (if/elif rather than a switch, whose Verilog is a case statement
         # without a default that Verilator's CASEINCOMPLETE flags)
         with m.If(mode == _Mode.RUN):
-            _fragment_ports(m, cfg, bufs, st, write)
+            _fragment_ports(m, cfg, bufs, st, write, ctl)
             _take_command(m, self.cmd, ctl, count)
         with m.Elif(mode == _Mode.CLEAR):
             _clear_sweep(m, cfg, ctl, bufs)
@@ -166,8 +172,17 @@ def _buffers(m, cfg):
 def _command_state(cfg):
     """The mode, and the address of a clear or read-out with its pixel's x
     and y. The address runs to ``size``: a read-out steps past its last
-    pixel and waits there for its last reads to leave."""
+    pixel and waits there for its last reads to leave. ``clean``: no pixel
+    written since the buffers were last cleared; it describes the memories,
+    which start cleared and keep their contents through a reset, so it
+    starts set and a reset leaves it as it is (a sweep cut short by a
+    reset never set it). ``wipe``: the read-out clears behind it, at
+    ``wipe_addr`` when ``wipe_pending``."""
     return SimpleNamespace(mode=Signal(_Mode, name="mode"),
+                           clean=Signal(init=1, name="clean", reset_less=True),
+                           wipe=Signal(name="wipe"),
+                           wipe_pending=Signal(name="wipe_pending"),
+                           wipe_addr=Signal(range(cfg.size), name="wipe_addr", **_DATA),
                            addr=Signal(range(cfg.size + 1), name="cmd_addr"),
                            x=Signal(range(cfg.width), name="cmd_x"),
                            y=Signal(range(cfg.height), name="cmd_y"))
@@ -268,10 +283,10 @@ def _frame_registers(m, cfg, frame, old):
                            rgb=rgb)
 
 
-def _fragment_ports(m, cfg, bufs, st, write):
+def _fragment_ports(m, cfg, bufs, st, write, ctl):
     """RUN mode's ports: the depth read of the fragment being taken, its
     data registered for step B, and step B's writes of a passing
-    fragment's depth and colour."""
+    fragment's depth and colour (after which the buffers are not clean)."""
     m.d.comb += [bufs.depth_r.addr.eq(_pixel_address(cfg, st.frag)), bufs.depth_r.en.eq(st.adv),
                  bufs.depth_w.addr.eq(st.b_addr), bufs.depth_w.data.eq(st.b.z),
                  bufs.depth_w.en.eq(write),
@@ -279,17 +294,25 @@ def _fragment_ports(m, cfg, bufs, st, write):
                  bufs.colour_w.en.eq(write)]
     with m.If(st.adv):
         m.d.sync += st.old.eq(bufs.depth_r.data)
+    with m.If(write):
+        m.d.sync += ctl.clean.eq(0)
 
 
 def _take_command(m, cmd, ctl, count):
-    """In RUN mode, a command taken starts its sweep at pixel 0; a clear
-    also zeroes the ``written`` counter."""
+    """In RUN mode, a command taken starts its sweep at pixel 0 (a clear
+    of clean buffers has none); a clear and a read-out that clears also
+    zero the ``written`` counter."""
     with m.If(cmd.valid & cmd.ready):
         m.d.sync += [ctl.addr.eq(0), ctl.x.eq(0), ctl.y.eq(0)]
         with m.If(cmd.payload == DepthCommand.CLEAR):
-            m.d.sync += [ctl.mode.eq(_Mode.CLEAR), count.eq(0)]
+            m.d.sync += count.eq(0)
+            with m.If(~ctl.clean):
+                m.d.sync += ctl.mode.eq(_Mode.CLEAR)
         with m.Else():
-            m.d.sync += ctl.mode.eq(_Mode.READ_OUT)
+            wipe = cmd.payload == DepthCommand.READ_OUT_CLEAR
+            m.d.sync += [ctl.mode.eq(_Mode.READ_OUT), ctl.wipe.eq(wipe)]
+            with m.If(wipe):
+                m.d.sync += count.eq(0)
 
 
 def _step_address(m, cfg, ctl):
@@ -307,15 +330,24 @@ def _clear_sweep(m, cfg, ctl, bufs):
                  bufs.colour_w.data.eq(cfg.clear_rgb), bufs.colour_w.en.eq(1)]
     _step_address(m, cfg, ctl)
     with m.If(ctl.addr == cfg.size - 1):
-        m.d.sync += ctl.mode.eq(_Mode.RUN)
+        m.d.sync += [ctl.mode.eq(_Mode.RUN), ctl.clean.eq(1)]
 
 
 def _read_out(m, cfg, ctl, bufs, fr, old):
     """READ_OUT mode, under ``frame``'s stall: the address, the buffers'
     read (its pixel's coordinates in the ``frame_read_*`` registers), and
-    the output register. Back to RUN as the last pixel leaves ``frame``."""
+    the output register. Back to RUN as the last pixel leaves ``frame``.
+    With ``wipe``, each pixel read is cleared on the next cycle, when the
+    read has moved on (a write and a read of one address on the two ports
+    of a block RAM in one cycle may read either value)."""
     m.d.comb += [bufs.depth_r.addr.eq(ctl.addr), bufs.depth_r.en.eq(fr.adv),
-                 bufs.colour_r.addr.eq(ctl.addr), bufs.colour_r.en.eq(fr.adv)]
+                 bufs.colour_r.addr.eq(ctl.addr), bufs.colour_r.en.eq(fr.adv),
+                 bufs.depth_w.addr.eq(ctl.wipe_addr), bufs.depth_w.data.eq(cfg.clear_depth),
+                 bufs.depth_w.en.eq(ctl.wipe_pending),
+                 bufs.colour_w.addr.eq(ctl.wipe_addr), bufs.colour_w.data.eq(cfg.clear_rgb),
+                 bufs.colour_w.en.eq(ctl.wipe_pending)]
+    m.d.sync += [ctl.wipe_pending.eq(ctl.wipe & fr.adv & (ctl.addr < cfg.size)),
+                 ctl.wipe_addr.eq(ctl.addr)]
     with m.If(fr.adv):
         m.d.sync += [fr.f_valid.eq(fr.r_valid), fr.f_xy.eq(fr.r_xy), old.eq(bufs.depth_r.data),
                      fr.rgb.eq(bufs.colour_r.data)]
@@ -326,3 +358,5 @@ def _read_out(m, cfg, ctl, bufs, fr, old):
             m.d.sync += fr.r_valid.eq(0)
             with m.If(~fr.r_valid):
                 m.d.sync += ctl.mode.eq(_Mode.RUN)
+                with m.If(ctl.wipe):
+                    m.d.sync += ctl.clean.eq(1)

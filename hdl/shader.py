@@ -54,14 +54,14 @@ class Op(enum.Enum, shape=2):
     CONFIG = 0      # load the light, the halfway vector and the material
     TRIANGLE = 1    # shade a triangle
     CLEAR = 2       # clear the buffers; start the tile at the body's origin
-    READ_OUT = 3    # stream the buffers out on ``frame``
+    READ_OUT = 3    # stream the buffers out on ``frame`` (and clear them, if the body says)
 
 
 #: A command: ``op`` and its body.
 COMMAND_LAYOUT = StructLayout({
     "op": Op,
     "body": UnionLayout({"config": CONFIG_LAYOUT, "triangle": TRIANGLE_CMD_LAYOUT,
-                         "clear": TILE_ORIGIN}),
+                         "clear": TILE_ORIGIN, "read_out": StructLayout({"clear": 1})}),
 })
 
 #: Counters (32 bits, wrapping) and the busy flag.
@@ -236,7 +236,8 @@ class ShadingModule(wiring.Component):
             vertex.i.valid.eq(self.cmd.valid & is_tri),
             depth.cmd.valid.eq(self.cmd.valid & is_buffer_op & ~busy),
             depth.cmd.payload.eq(Mux(cmd.op == Op.CLEAR, DepthCommand.CLEAR,
-                                     DepthCommand.READ_OUT)),
+                                     Mux(cmd.body.read_out.clear, DepthCommand.READ_OUT_CLEAR,
+                                         DepthCommand.READ_OUT))),
         ]
         with m.Switch(cmd.op):
             with m.Case(Op.TRIANGLE):

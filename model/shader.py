@@ -147,6 +147,11 @@ def _clear_origin(body):
     return int(origin.get("x", 0)), int(origin.get("y", 0))
 
 
+def _clears_behind(body):
+    """Whether a READ_OUT command clears the buffers behind its read."""
+    return bool(((body or {}).get("read_out") or {}).get("clear", 0))
+
+
 def _shade_reference(tris, first_poly, setup, params, run):
     """The per-triangle reference of :func:`_shade_arrays` for a run of
     triangle commands: dicts through :func:`~.raster.rasterize` (set-up and
@@ -263,6 +268,8 @@ def shade(commands, params=None, *, reference=False):
             run.origin = _clear_origin(cmd.get("body"))
         elif op == OP_READ_OUT:
             run.frames.append(frame_payloads(run.buffers, run.origin))
+            if _clears_behind(cmd.get("body")):
+                run.buffers.clear()
         else:
             raise ValueError(f"unknown command op {op!r}")
     flush()

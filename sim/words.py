@@ -39,10 +39,10 @@ __all__ = ["TLAST_MODES", "header_word", "command_words", "to_words", "to_beats"
 _HEADER = data.Layout.cast(CommandHeader)
 _MASK = (1 << WORD_BITS) - 1
 
-#: The body of a command given without one: a CLEAR without a tile origin
-#: clears the tile at (0, 0), the frame's own (as the ``cmd`` port's zero
-#: body does).
-_NO_BODY = {Op.CLEAR: {"x": 0, "y": 0}}
+#: The body of a command given without one, as the ``cmd`` port's zero
+#: body: a CLEAR of the tile at (0, 0), the frame's own; a READ_OUT that
+#: keeps the buffers.
+_NO_BODY = {Op.CLEAR: {"x": 0, "y": 0}, Op.READ_OUT: {"clear": 0}}
 
 #: Where :func:`to_beats` puts ``tlast``: on each command's last word, or
 #: only on the stream's last word (a DMA engine's one packet).

@@ -28,7 +28,7 @@ from hshade.sim.words import (from_words, header_word, item_words, run_axis,
 
 SIZE = 16
 CLEAR = {"op": OP_CLEAR, "body": {"clear": {"x": 0, "y": 0}}}
-READ_OUT = {"op": OP_READ_OUT, "body": {}}
+READ_OUT = {"op": OP_READ_OUT, "body": {"read_out": {"clear": 0}}}
 
 
 def scene(mode, triangles=8):
@@ -52,11 +52,11 @@ def beats_in(beats):
 
 def test_words_per_command():
     """The lengths come from the layouts: 9 body words of CONFIG (264 bits),
-    10 of TRIANGLE (314), 1 of CLEAR (the tile's origin, 22 bits), none for
-    READ_OUT."""
-    assert BODY_WORDS == {Op.CONFIG: 9, Op.TRIANGLE: 10, Op.CLEAR: 1, Op.READ_OUT: 0}
+    10 of TRIANGLE (314), 1 of CLEAR (the tile's origin, 22 bits) and 1 of
+    READ_OUT (whether it clears)."""
+    assert BODY_WORDS == {Op.CONFIG: 9, Op.TRIANGLE: 10, Op.CLEAR: 1, Op.READ_OUT: 1}
     commands = scene("phong", 2)
-    assert [len(to_words([c])) for c in commands] == [10, 2, 11, 11, 1]
+    assert [len(to_words([c])) for c in commands] == [10, 2, 11, 11, 2]
     head = header_word(Op.TRIANGLE)
     assert head == (HEADER_MAGIC << 16) | (10 << 8) | 1
 
@@ -92,8 +92,8 @@ def test_every_engine_takes_the_words():
 def test_to_beats_tlast():
     commands = scene("flat", 2)
     per_command = to_beats(commands)
-    assert [k for k, (_, last) in enumerate(per_command) if last] == [9, 11, 22, 33, 34]
-    assert [k for k, (_, last) in enumerate(to_beats(commands, tlast="stream")) if last] == [34]
+    assert [k for k, (_, last) in enumerate(per_command) if last] == [9, 11, 22, 33, 35]
+    assert [k for k, (_, last) in enumerate(to_beats(commands, tlast="stream")) if last] == [35]
     with pytest.raises(ValueError, match="tlast must be one of command, stream, not 'x'"):
         to_beats(commands, tlast="x")
 

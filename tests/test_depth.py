@@ -7,6 +7,7 @@ output stalls throughout."""
 import numpy as np
 import pytest
 
+from amaranth.hdl import Value
 from amaranth.sim import Simulator
 
 from hshade.formats import DepthConfig
@@ -14,9 +15,9 @@ from hshade.hdl.depth import DepthCommand, DepthUnit
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
 from hshade.model.raster import rasterize
 from hshade.model.setup import triangle_payload
-from hshade.sim.harness import cosim, receive, send
+from hshade.sim.harness import cosim, pack, receive, send
 
-from raster_cases import check_frame, clear_first, read_out
+from raster_cases import check_frame, clear_first, read_out, wait_idle
 
 
 def check(dut, fragments, *, name, seed=0, gap=0.25, stall=0.25, clear_before=False,
@@ -238,3 +239,59 @@ def test_vectorized_model_stops_at_a_bad_fragment():
     assert str(err_got.value) == str(err_want.value)
     assert same_buffers(got, want) and got.written > 0
     assert depth_test([], got) == []
+
+
+def test_read_out_that_clears():
+    """READ_OUT_CLEAR streams the buffers as READ_OUT does and leaves them
+    cleared, under random frame stalls; a CLEAR then has nothing to write
+    and takes one cycle, while a CLEAR after a write sweeps every pixel."""
+    dut = DepthUnit(width=16, height=8, clear_rgb=0x123456)
+    fragments = random_fragments(dut.cfg, 300, 5)
+    model = DepthBuffers(dut.cfg)
+    depth_test(fragments, model)
+    first = frame_payloads(model)
+    model.clear()
+    second_frags = random_fragments(dut.cfg, 200, 6)
+    depth_test(second_frags, model)
+
+    async def command_cycles(ctx, command):
+        """Cycles from ``command`` taken until the unit is idle again."""
+        await send(ctx, dut.cmd, command.value, name=command.name)
+        cycles = 0
+        while ctx.get(dut.busy):
+            await ctx.tick()
+            cycles += 1
+        return cycles
+
+    async def bench(ctx):
+        await send_fragments(ctx, dut, fragments)
+        assert await command_cycles(ctx, DepthCommand.CLEAR) == dut.cfg.size  # written: swept
+        await send_fragments(ctx, dut, fragments)
+        await send(ctx, dut.cmd, DepthCommand.READ_OUT_CLEAR.value, name="read out, clear")
+        frame = await receive(ctx, dut.frame, dut.cfg.size, stall=0.4, seed=3, name="frame")
+        check_frame("read_out_clear", first, frame)
+        await wait_idle(ctx, dut)
+        assert ctx.get(dut.written) == 0
+        assert await command_cycles(ctx, DepthCommand.CLEAR) == 0         # clean: no sweep
+        await send_fragments(ctx, dut, second_frags)
+        await send(ctx, dut.cmd, DepthCommand.READ_OUT.value, name="read out")
+        frame = await receive(ctx, dut.frame, dut.cfg.size, stall=0.2, seed=4, name="frame")
+        check_frame("after_read_out_clear", frame_payloads(model), frame)
+
+    sim = Simulator(dut)
+    sim.add_clock(1e-6)
+    sim.add_testbench(bench)
+    sim.run()
+
+
+async def send_fragments(ctx, dut, fragments):
+    """``fragments`` into ``dut.i`` and their results out of ``dut.o``, then
+    wait until the unit is idle."""
+    payload = Value.cast(dut.i.payload)
+    ctx.set(dut.o.ready, 1)
+    for f in fragments:
+        ctx.set(payload, pack(dut.i.payload.shape(), f))
+        ctx.set(dut.i.valid, 1)
+        await ctx.tick().until(dut.i.ready)
+    ctx.set(dut.i.valid, 0)
+    await wait_idle(ctx, dut)

@@ -35,13 +35,14 @@ def commands_of_each_kind():
     tri = triangle_command([(-2048, 2047), (5, -7), (1000, -1000)], [0, 65535, 12345],
                            [(-32768, 0, 32767), (1, -1, 2), (-300, 400, -500)], (7, -8, 9), 3)
     clear = {"op": OP_CLEAR, "body": {"clear": {"x": 2047, "y": 640}}}
-    return [config, tri, clear, {"op": OP_READ_OUT, "body": {}}]
+    return [config, tri, clear, {"op": OP_READ_OUT, "body": {"read_out": {"clear": 1}}}]
 
 
 def _args(op, command):
     """The C arguments of ``hshade_pack_<op>`` for ``command``: its leaves'
     values, in the header's order."""
-    member = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear"}.get(op)
+    member = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear",
+              Op.READ_OUT: "read_out"}.get(op)
     values = []
     for leaf in leaves(BODY_LAYOUT[op]) if member else []:
         value = command["body"][member]
