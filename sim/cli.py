@@ -382,7 +382,9 @@ def _format_report(rep):
     lines = [f"{'id':>5} {'mode':8} {'pixels':>6} {'setup':>6} {'cycles':>7}"]
     for row in rep["polygons"]:
         setup = "-" if row["setup_cycles"] is None else str(row["setup_cycles"])
-        lines.append(f"{row['id']:>5} {row['mode']:8} {row['pixels']:>6} {setup:>6} "
+        # a polygon without fragments: the Verilator engine cannot see its mode
+        mode = row["mode"] or "-"
+        lines.append(f"{row['id']:>5} {mode:8} {row['pixels']:>6} {setup:>6} "
                      f"{row['cycles']:>7}")
     cpp = rep["cycles_per_pixel"]
     lines += [

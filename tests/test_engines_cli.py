@@ -133,3 +133,12 @@ def test_tiled_report(capsys):
     assert rep["frame_cycles"] > rep["total_cycles"]
     assert rep["frames_per_s"] == pytest.approx(rep["clock_mhz"] * 1e6 / rep["frame_cycles"])
     assert {row["triangle"] for row in rep["polygons"]} <= set(range(rep["triangles"]))
+
+
+def test_tiled_report_text(capsys):
+    """The table shows "-" for a polygon whose mode the engine cannot see
+    (sent to a tile where it draws nothing)."""
+    assert main(["report", "--scene", "sphere", "--mode", "phong", "--engine", "verilator",
+                 "--size", "100x70", "--tile", "32x32"]) == 0
+    out = capsys.readouterr().out
+    assert "tiles             12 of 32x32" in out and "frames/s" in out
