@@ -13,7 +13,7 @@ So the host renders a W x H frame as:
   pixels inside the frame, in their order (the depth test keeps the first
   of equal depths, so the order within a tile must be the frame's);
 - :func:`tiled_commands`: CONFIG, then per tile CLEAR(origin), its
-  triangles, READ_OUT;
+  triangles, READ_OUT (clearing behind its read);
 - :func:`assemble`: the read-outs (frame coordinates) into the frame's
   image and depth, the pixels of edge tiles beyond the frame dropped.
 
@@ -168,7 +168,8 @@ def clear_command(origin):
 def tiled_commands(quantized, mode, setup, grid, *, bins=None):
     """The command stream of a frame rendered tile by tile: CONFIG, then
     per tile of ``grid`` CLEAR(its origin), its triangles of ``quantized``
-    (a :class:`~.host.QuantizedGeometry`) in their order, READ_OUT.
+    (a :class:`~.host.QuantizedGeometry`) in their order, READ_OUT with
+    ``clear`` set (the buffers cleared behind the read, docs/shader.md).
     ``mode`` is a mode number (or one per triangle); ``bins`` is
     :func:`bin_triangles` of them, when already made. Raises ``ValueError``
     as :func:`~.shader.frame_commands` does for a value outside its
@@ -179,7 +180,9 @@ def tiled_commands(quantized, mode, setup, grid, *, bins=None):
         raise ValueError(f"bins has {len(bins)} tiles, the grid {len(grid)}")
     whole = frame_commands(quantized, mode, setup)
     config, triangles = whole[0], whole[1:]
-    read_out = {"op": OP_CODES["read_out"], "body": {}}
+    # the read-out clears the buffers behind it, so the next tile's CLEAR
+    # finds them clean and skips its sweep: one sweep of the buffers a tile
+    read_out = {"op": OP_CODES["read_out"], "body": {"read_out": {"clear": 1}}}
     commands = [config]
     for origin, indices in zip(grid.origins, bins):
         commands.append(clear_command(origin))

@@ -183,6 +183,7 @@ def test_tiled_commands():
     clears = [c["body"]["clear"] for c in commands if c["op"] == OP_CLEAR]
     assert [(c["x"], c["y"]) for c in clears] == grid.origins
     assert ops.count(OP_TRIANGLE) == len(sent)
+    assert all(c["body"] == {"read_out": {"clear": 1}} for c in commands if c["op"] == OP_READ_OUT)
     # each tile: CLEAR, its triangles in order, READ_OUT
     quantized = quantize(scene.geometry)
     bins = bin_triangles(quantized.xy, grid)
