@@ -15,7 +15,7 @@ import sys
 
 import numpy as np
 
-from ..model.scene import MAX_FRAME, MIN_SIZE, SceneError
+from ..model.scene import MAX_FRAME, MIN_SIZE, SceneError, get_scene
 from .render import DEFAULT_TILE
 from .units import ParameterError
 
@@ -422,6 +422,15 @@ def _cmd_report(args):
         print(_format_report(rep))
 
 
+def _cmd_tiles(args):
+    from .tilecost import format_cost, tile_cost
+    size = _frame_size(args.size)
+    tiles = [_tile(text, args.engine) for text in (args.tile or ["32x32", "64x64", "128x128"])]
+    get_scene(args.scene, size)          # a bad --scene or scene file, before the work
+    cost = tile_cost(args.scene, args.mode, size, tiles, engine=args.engine)
+    print(json.dumps(cost, indent=2) if args.json else format_cost(cost))
+
+
 def _cmd_bench(args):
     _check_size(args.size)
     _check_int("--runs", args.runs, 1, MAX_RUNS)
@@ -445,7 +454,6 @@ def _cmd_bench(args):
 
 
 def _bench_model(args):
-    from ..model.scene import get_scene
     from .bench import bench_model
     size = _frame_size(args.size)
     get_scene(args.scene, size)               # a bad --scene or scene file, before the work
@@ -581,6 +589,19 @@ def build_parser():
                           f"{MAX_MHZ:g})")
     rep.add_argument("--json", action="store_true")
     rep.set_defaults(func=_cmd_report)
+
+    til = sub.add_parser("tiles", help="what tiling costs: frame cycles in tiles of several "
+                                       "sizes against one untiled module")
+    til.add_argument("--scene", required=True,
+                     help="square10, fill, sphere, torus, cube, or a .json/.toml scene file")
+    til.add_argument("--mode", required=True, choices=modes)
+    til.add_argument("--size", metavar="WxH", default="640x480",
+                     help=f"the frame (default 640x480; {MIN_SIZE} to {MAX_FRAME} a side)")
+    til.add_argument("--tile", action="append", metavar="TWxTH",
+                     help="a tile size to measure (repeat it; default 32x32, 64x64, 128x128)")
+    til.add_argument("--engine", default="verilator", choices=["verilator", "rtl"])
+    til.add_argument("--json", action="store_true")
+    til.set_defaults(func=_cmd_tiles)
 
     ben = sub.add_parser("bench", help="speed of the engines (sim) or of the model (model)")
     ben.add_argument("what", choices=["sim", "model"],

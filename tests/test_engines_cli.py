@@ -142,3 +142,29 @@ def test_tiled_report_text(capsys):
                  "--size", "100x70", "--tile", "32x32"]) == 0
     out = capsys.readouterr().out
     assert "tiles             12 of 32x32" in out and "frames/s" in out
+
+
+def test_tiles_cost(capsys):
+    """``hshade tiles``: a frame in tiles against one untiled module, the
+    same fragments, the extra cycles and the read-out's share as measured."""
+    assert main(["tiles", "--scene", "sphere", "--mode", "gouraud", "--size", "24x20",
+                 "--tile", "8x8", "--tile", "24x10", "--engine", "rtl", "--json"]) == 0
+    cost = json.loads(capsys.readouterr().out)
+    whole, tiled = cost["untiled"], cost["tiled"]
+    assert whole["tiles"] == 1 and [t["tiles"] for t in tiled] == [9, 2]
+    assert whole["readout_cycles"] == 24 * 20 and tiled[0]["readout_cycles"] == 9 * 64
+    for row in tiled:
+        assert row["pixels"] == whole["pixels"] > 0
+        assert row["triangles_sent"] >= whole["triangles_sent"]
+        assert row["extra"] == pytest.approx(row["frame_cycles"] / whole["frame_cycles"] - 1)
+    # the untiled module is sent the triangles that reach the frame
+    assert 0 < whole["triangles_sent"] <= whole["triangles"]
+    assert main(["tiles", "--scene", "sphere", "--mode", "gouraud", "--size", "24x20",
+                 "--tile", "8x8", "--engine", "rtl"]) == 0
+    assert "vs untiled" in capsys.readouterr().out
+
+
+def test_tiles_cost_errors(capsys):
+    assert main(["tiles", "--scene", "sphere", "--mode", "phong", "--tile", "0x8"]) == 2
+    err = capsys.readouterr().err
+    assert "--tile" in err and "0x8" in err and len(err.strip().splitlines()) == 1
