@@ -257,6 +257,11 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
     rows = polygon_report(commands, run, modes, interval=PIXEL_INTERVAL)
     for row, triangle in zip(rows, sent.tolist()):
         row["triangle"] = triangle
+    return _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz)
+
+
+def _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz):
+    """:func:`report`'s dict from the run and its per-polygon ``rows``."""
     start = run.cmd_cycles[0]
     end = run.frag_cycles[-1] + 1 if run.frag_cycles else start
     total = end - start

@@ -137,3 +137,18 @@ def test_origin_far_in_the_frame():
     got = pixels_of(run.frames, frame)
     assert {p: got[p] for p in want if p in got} == {p: want[p] for p in want if p in got}
     assert len([p for p in want if p in got]) == 3 * 32 * 32
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene", ["sphere", "torus", "scenes/icosphere5.toml"])
+@pytest.mark.parametrize("mode", ["flat", "gouraud", "phong", "htest"])
+def test_640x480_tiled_verilator_is_the_whole_frame(scene, mode):
+    """The README's claim: at 640 x 480 in the module's 64 x 64 tiles, the
+    Verilator engine's frame is the model's whole frame, every pixel."""
+    import pathlib
+    from hshade.sim.render import run_frame
+    spec = str(pathlib.Path(__file__).parent.parent / scene) if scene.endswith(".toml") else scene
+    tiled = run_frame(spec, mode, "verilator", size=(640, 480))
+    whole = run_frame(spec, mode, "model", size=(640, 480), tile=None)
+    np.testing.assert_array_equal(tiled.rgb, whole.rgb)
+    np.testing.assert_array_equal(tiled.depth, whole.depth)
