@@ -265,7 +265,8 @@ def test_max_cycles():
 
 
 def quiet_cases(size):
-    """Command streams with long quiet stretches: a CLEAR with a READ_OUT
+    """Command streams with long quiet stretches: a CLEAR of written
+    buffers (a clear of clean ones has nothing to sweep) with a READ_OUT
     waiting behind it; a FIFO full of triangles walked row by row without a
     pixel after the last command was taken."""
     config = fill_commands(size)[0]
@@ -273,7 +274,7 @@ def quiet_cases(size):
     empty = triangle_command(np.array([(-30, -5), (-30, 40), (1, 40)]), [9, 9, 9], normals,
                              normals[0], MODES["gouraud"])
     read_out = {"op": OP_READ_OUT, "body": {}}
-    return {"clear": [config, {"op": OP_CLEAR, "body": {}}, read_out],
+    return {"clear": fill_commands(size) + [{"op": OP_CLEAR, "body": {}}, read_out],
             "empty_triangles": [config] + [empty] * 40 + [read_out]}
 
 
@@ -283,8 +284,8 @@ def test_quiet_bound_holds(case):
     rate, is within :func:`quiet_cycles` (and not far below it)."""
     size = 16
     run = run_verilated_shader(quiet_cases(size)[case], width=size, height=size)
-    assert not run.fragments
-    longest = np.diff(sorted(run.cmd_cycles + run.frame_cycles)).max()
+    assert (case == "clear") == bool(run.fragments)
+    longest = np.diff(sorted(run.cmd_cycles + run.frame_cycles + run.frag_cycles)).max()
     assert quiet_cycles(size, size) / 8 < longest <= quiet_cycles(size, size)
 
 
