@@ -105,7 +105,8 @@ def test_rtl_tiles_equal_the_whole_frame():
     assert_same_runs("tiles_40x28", fast, run)
 
 
-@pytest.mark.parametrize("frame,tile", [((300, 200), (64, 64)), ((250, 130), (32, 48))])
+@pytest.mark.parametrize("frame,tile", [((300, 200), (64, 64)),
+                                        pytest.param((250, 130), (32, 48), marks=pytest.mark.slow)])
 def test_verilator_tiles_equal_the_whole_frame(frame, tile):
     check_tiled("verilator", mixed_triangles(300, 2, frame), frame, tile,
                 name=f"tiles_{frame[0]}x{frame[1]}", seed=6)
