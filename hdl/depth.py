@@ -19,7 +19,7 @@ zeroes the counter of written fragments; *read out* streams every pixel's
 depth and colour on ``frame`` in raster order; *read out and clear* does
 both in one sweep, each pixel cleared the cycle after it is read. A clear
 of buffers that nothing has written since they were last cleared (at
-reset, by a clear, or behind a read-out) has nothing to write and takes
+power-up, by a clear, or behind a read-out) has nothing to write and takes
 one cycle: a tile read out and cleared costs the next tile no sweep.
 Fragments wait meanwhile.
 """

@@ -49,8 +49,8 @@ from amaranth.lib import data, wiring, stream
 from amaranth.lib.data import StructLayout, ArrayLayout, UnionLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (RasterConfig, SCREEN, TILE_XY, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM, EDGE_STEP,
-                       RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
+from ..formats import (RasterConfig, SCREEN, TILE_XY, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM,
+                       EDGE_STEP, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
 from .arith import groups, leading_one, mul_terms, sum_mod
 from .divider import divider_datapath
 from .layouts import TILE_ORIGIN

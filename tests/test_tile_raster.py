@@ -102,10 +102,12 @@ def test_a_triangle_far_left_and_above_costs_no_row():
     assert rec is not None and rec.y_start == 0
 
 
-def origin_bench(origin):
-    async def set_origin(ctx, dut):
+def set_origin(dut, origin):
+    """A ``setup`` hook for :func:`~hshade.sim.harness.run_stream`: the
+    origin on ``dut.origin`` before the first triangle."""
+    async def setup(ctx):
         ctx.set(dut.origin, {"x": origin[0], "y": origin[1]})
-    return set_origin
+    return setup
 
 
 @pytest.mark.parametrize("origin", [(0, 0), (2047, 2047), (640, 1000), (1984, 13)])
@@ -116,7 +118,7 @@ def test_rtl_setup_records_at_an_origin(origin):
     kept = [k for k, r in enumerate(recs) if r is not None]
     dut = TriangleSetup(RasterConfig())
     cosim(dut, tris, expected, name=f"setup_origin_{origin[0]}_{origin[1]}", seed=7,
-          n_outputs=len(expected), extra_cycles=60, setup=lambda ctx: origin_bench(origin)(ctx, dut),
+          n_outputs=len(expected), extra_cycles=60, setup=set_origin(dut, origin),
           describe=lambda k: f"triangle {kept[k]} {tris[kept[k]]} at origin {origin}",
           part_of=record_part)
 
@@ -129,5 +131,5 @@ def test_rtl_fragments_at_an_origin(origin, size):
     dut = Rasterizer(width=size[0], height=size[1])
     cosim(dut, tris, fragment_payloads(frags), name=f"raster_origin_{origin[0]}", seed=10,
           n_outputs=len(frags), extra_cycles=60,
-          setup=lambda ctx: origin_bench(origin)(ctx, dut),
+          setup=set_origin(dut, origin),
           describe=lambda k: f"triangle {int(source[k])} at origin {origin}")
