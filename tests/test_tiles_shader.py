@@ -16,24 +16,25 @@ import numpy as np
 import pytest
 
 from hshade.formats import NORMAL, SCREEN_DEPTH
-from hshade.model.shader import (OP_CLEAR, OP_CONFIG, OP_READ_OUT, ShaderParams, shade,
-                                 triangle_command)
+from hshade.model.shader import OP_CONFIG, OP_READ_OUT, ShaderParams, shade, triangle_command
+from hshade.model.tiles import TileGrid, clear_command
 from hshade.sim.render import prepare
 
 from test_shader import assert_same_runs, check_run, run_engine
 
 
-def tile_origins(frame, tile):
-    """The origins of the tiles that cover ``frame`` (w, h), in raster order."""
-    return [(x, y) for y in range(0, frame[1], tile[1]) for x in range(0, frame[0], tile[0])]
-
-
 def tiled_commands(config, triangles, frame, tile):
-    """CONFIG, then per tile its CLEAR at the origin, every triangle, READ_OUT."""
+    """CONFIG, then per tile of the grid its CLEAR at the origin, every
+    triangle (not binned: most miss the tile) and a READ_OUT that keeps the
+    buffers (the host's stream, :func:`hshade.model.tiles.tiled_commands`,
+    bins and clears behind its read-outs)."""
+    return _per_tile(config, triangles, TileGrid(*frame, *tile).origins)
+
+
+def _per_tile(config, triangles, origins):
     commands = [config]
-    for ox, oy in tile_origins(frame, tile):
-        commands += ([{"op": OP_CLEAR, "body": {"clear": {"x": ox, "y": oy}}}] + triangles
-                     + [{"op": OP_READ_OUT, "body": {}}])
+    for origin in origins:
+        commands += [clear_command(origin)] + triangles + [{"op": OP_READ_OUT, "body": {}}]
     return commands
 
 
@@ -123,11 +124,7 @@ def test_origin_far_in_the_frame():
             v["x"], v["y"] = min(v["x"] + 1990, 2047), min(v["y"] + 1990, 2047)
     triangles.append(triangle_command(np.array([[-2048, -2048], [2047, -2048], [2047, 2040]]),
                                       [10, 20, 30], np.full((3, 3), 9000), [9000] * 3, 3))
-    origins = [(2016, 2016), (1984, 2016), (2016, 1984)]
-    commands = [config]
-    for ox, oy in origins:
-        commands += ([{"op": OP_CLEAR, "body": {"clear": {"x": ox, "y": oy}}}] + triangles
-                     + [{"op": OP_READ_OUT, "body": {}}])
+    commands = _per_tile(config, triangles, [(2016, 2016), (1984, 2016), (2016, 1984)])
     model = shade(commands, ShaderParams(width=32, height=32))
     run = run_engine("verilator", commands, size=None, width=32, height=32, stall=0.1, seed=8)
     check_run("far_tiles", model, run, decisions=False)
