@@ -40,7 +40,7 @@ from amaranth.lib.wiring import In, Out
 from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
 from .pipeline import load_ahead, payload_register
 from .arith import groups, mul_terms, sum_mod
-from .setup import EDGE, SETUP_LATENCY, TriangleSetup, record_layout, triangle_layout
+from .setup import edge_layout, SETUP_LATENCY, TriangleSetup, record_layout, triangle_layout
 from .layouts import TILE_ORIGIN
 
 
@@ -189,7 +189,8 @@ def _walker_registers(cfg):
     r.y = data(cfg.row_width, "row_y")
     r.switch = Signal(name="row_switch")             # y + 1 == y_switch
     r.cur = data(record_layout(cfg), "row_rec")      # the record's constants
-    r.long, r.short = data(EDGE, "row_long"), data(EDGE, "row_short")
+    edge = edge_layout(cfg)
+    r.long, r.short = data(edge, "row_long"), data(edge, "row_short")
     r.v0 = [data(k, f"row_v{c}") for c in range(RASTER_CHANNELS)]
     r.has = Signal(name="clip_row_has")              # the row being clipped has a pixel
     r.cs, r.m1, r.m2 = data(span, "clip_span"), data(span, "mul_span"), data(span, "start_span")
@@ -294,8 +295,9 @@ def _clip_step(m, cfg, r, en):
     """2: the row's span, clipped to the viewport, and whether it has a
     pixel (an empty row is dropped here)."""
     cur = r.cur
-    left = EDGE(Mux(cur.left_long, r.long.as_value(), r.short.as_value()))
-    right = EDGE(Mux(cur.left_long, r.short.as_value(), r.long.as_value()))
+    edge = edge_layout(cfg)
+    left = edge(Mux(cur.left_long, r.long.as_value(), r.short.as_value()))
+    right = edge(Mux(cur.left_long, r.short.as_value(), r.long.as_value()))
 
     def clip(x):
         return Mux(x < 0, 0, Mux(x > cfg.width, cfg.width, x))[:cfg.column_width]

@@ -49,28 +49,40 @@ from amaranth.lib import data, wiring, stream
 from amaranth.lib.data import StructLayout, ArrayLayout, UnionLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (RasterConfig, SCREEN, TILE_XY, SCREEN_DEPTH, ATTR, EDGE_X, EDGE_TERM,
-                       EDGE_STEP, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES, unsigned_width)
+from ..formats import (RasterConfig, TILE_XY, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS,
+                       RASTER_LANES, unsigned_width)
 from .arith import groups, leading_one, mul_terms, sum_mod
 from .divider import divider_datapath
 from .layouts import TILE_ORIGIN
 from .pipeline import Stage, can_take, field_registers, load_ahead, measure
 
 
-__all__ = ["VERTEX", "TILE_VERTEX", "EDGE", "triangle_layout", "channel_layout", "record_layout",
+__all__ = ["vertex_layout", "tile_vertex_layout", "edge_layout", "triangle_layout",
+           "channel_layout", "record_layout",
            "TRIANGLE_STAGES", "LANE_STAGES", "SETUP_LATENCY", "setup_latency", "setup_stages",
            "build_setup", "TriangleSetup", "RECORD_PARTS", "record_part"]
 
-#: A vertex of the triangle stream.
-VERTEX = StructLayout({"x": SCREEN.shape, "y": SCREEN.shape, "z": SCREEN_DEPTH.shape,
-                       "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS)})
-#: A vertex in the set-up, in the tile's coordinates (the vertex less the
-#: tile origin).
-TILE_VERTEX = StructLayout({"x": TILE_XY.shape, "y": TILE_XY.shape, "z": SCREEN_DEPTH.shape,
-                            "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS)})
-#: An edge's DDA state (see :class:`hshade.model.setup.Edge`).
-EDGE = StructLayout({"x": EDGE_X.shape, "err": EDGE_TERM.shape, "step": EDGE_STEP.shape,
-                     "inc": EDGE_TERM.shape, "den": EDGE_TERM.shape})
+def _vertex(position):
+    return StructLayout({"x": position.shape, "y": position.shape, "z": SCREEN_DEPTH.shape,
+                         "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS)})
+
+
+def vertex_layout(cfg):
+    """A vertex of the triangle stream, its position in ``cfg.screen``."""
+    return _vertex(cfg.screen)
+
+
+def tile_vertex_layout(cfg):
+    """A vertex in the set-up, in the tile's coordinates (the vertex less
+    the tile origin, ``cfg.tile_xy``)."""
+    return _vertex(cfg.tile_xy)
+
+
+def edge_layout(cfg):
+    """An edge's DDA state (see :class:`hshade.model.setup.Edge`)."""
+    term = cfg.edge_term.shape
+    return StructLayout({"x": cfg.edge_x.shape, "err": term, "step": cfg.edge_step.shape,
+                         "inc": term, "den": term})
 
 
 def setup_latency(triangle_stages, lane_stages):
@@ -108,7 +120,7 @@ def __getattr__(name):
 
 
 def triangle_layout(cfg):
-    return StructLayout({"v": ArrayLayout(VERTEX, 3), "tag": unsigned(cfg.tag_width)})
+    return StructLayout({"v": ArrayLayout(vertex_layout(cfg), 3), "tag": unsigned(cfg.tag_width)})
 
 
 def channel_layout(cfg):
@@ -121,7 +133,7 @@ def record_layout(cfg):
     row = unsigned(cfg.row_width)
     return StructLayout({
         "y_start": row, "y_switch": row, "y_end": row, "left_long": 1,
-        "edge": ArrayLayout(EDGE, 3),
+        "edge": ArrayLayout(edge_layout(cfg), 3),
         "chan": ArrayLayout(channel_layout(cfg), RASTER_CHANNELS),
         "tag": unsigned(cfg.tag_width),
     })
@@ -163,39 +175,23 @@ class Lane(data.Struct):
     lane: range(RASTER_LANES)
 
 
-class EdgeVisibility(data.Struct):
-    """An edge has a visible row; the rows it skips above the viewport."""
-    vis: 1
-    skip: unsigned(SCREEN.width)
-
-
-class EdgeSide(data.Struct):
-    """An edge lane's fields beside the divider: the dividend (signed), dy,
-    the edge's top x, its visibility and dx - dy's parity."""
-    num: signed(26)
-    dy: unsigned(SCREEN.width)
-    xt: TILE_XY.shape
-    vis: 1
-    even: 1
-
-
-class EdgeStep(data.Struct):
-    """An edge's per-row step (lanes 1..3)."""
-    step: EDGE_STEP.shape
-    inc: EDGE_TERM.shape
-    den: EDGE_TERM.shape
-
-
-class EdgeStart(data.Struct):
-    """An edge's state at its first visible row (lanes 4..6)."""
-    x: EDGE_X.shape
-    err: EDGE_TERM.shape
-
-
-class EdgeResult(data.Union):
-    """An edge lane's result: its step or its start."""
-    step: EdgeStep
-    start: EdgeStart
+def _edge_bundles(cfg):
+    """The edge lanes' bundles, whose widths follow the vertex format."""
+    term = cfg.edge_term.shape
+    return SimpleNamespace(
+        # an edge has a visible row; the rows it skips above the viewport
+        # and the first row's centre below the top vertex, doubled, T0
+        visibility=StructLayout({"vis": 1, "skip": unsigned(cfg.skip_width),
+                                 "t0": unsigned(cfg.subpixel_bits + 1)}),
+        # an edge lane's fields beside the divider: the dividend (signed),
+        # dy, the whole pixels of the edge's top x, its visibility
+        side=StructLayout({"num": signed(cfg.divider.a_width + 1), "dy": term,
+                           "xi": TILE_XY.shape, "vis": 1}),
+        # a lane's result: an edge's per-row step (lanes 1..3) or its state
+        # at its first visible row (lanes 4..6)
+        result=UnionLayout({
+            "step": StructLayout({"step": cfg.edge_step.shape, "inc": term, "den": term}),
+            "start": StructLayout({"x": cfg.edge_x.shape, "err": term})}))
 
 
 #: The start value's factor in a channel lane: -x0 or y_start - y0, and
@@ -209,33 +205,36 @@ def _layouts(cfg):
     delta = signed(cfg.delta_width)
     chan_s = signed(cfg.channel_width)
     row = unsigned(cfg.row_width)
-    screen_u = unsigned(SCREEN.width)
-    anchor = dict(zip(ANCHOR_FIELDS, (signed(TILE_XY.width + 1), delta, delta)))
+    term, skip, xy = cfg.edge_term.shape, unsigned(cfg.skip_width), cfg.tile_xy.shape
+    anchor = dict(zip(ANCHOR_FIELDS, (signed(cfg.tile_xy.width + 1), delta, delta)))
+    edges = _edge_bundles(cfg)
     tri0 = StructLayout({"ashift": signed(6), "left_long": 1, "tag": unsigned(cfg.tag_width)})
     tri7 = StructLayout({"y_start": row, "y_switch": row, "y_end": row})
     return SimpleNamespace(
         # triangle step 2: the sorted vertices' geometry, and channel values
         geo=StructLayout({
-            **{k: TILE_XY.shape for k in ("x0", "y0", "x1", "y1", "y2")},
+            **{k: xy for k in ("x0", "y0", "x1", "y1", "y2")},
             **{k: delta for k in ("dx1", "dy1", "dx2", "dy2", "dx12", "dy12")},
-            "y_start": TILE_XY.shape, "y_end": TILE_XY.shape, "off_x": 1}),
+            **{k: TILE_XY.shape for k in ("r0", "r1", "r2")}, "off_x": 1}),
         vals=ArrayLayout(ArrayLayout(chan_s, 3), RASTER_CHANNELS),
         # lane step 0: the edge's operands; lanes 0 and 7's triangle fields; the channel
-        op=StructLayout({"xt": TILE_XY.shape, "dx": delta, "dy": screen_u, "vis": 1,
-                         "skip": screen_u, "jump": 1, "area_n": unsigned(cfg.AREA_NORM_BITS)}),
+        op=StructLayout({"xt": xy, "dx": delta, "dy": term, "vis": 1, "skip": skip,
+                         "t0": unsigned(cfg.subpixel_bits + 1), "jump": 1,
+                         "area_n": unsigned(cfg.AREA_NORM_BITS)}),
         tri0=tri0, tri7=tri7,
         chan=StructLayout({"a": ArrayLayout(chan_s, 3), "u": delta, "v": delta, "axis": 1,
                            "flip": 1, **anchor}),
         # lane step 1
-        op1=StructLayout({"half": signed(SCREEN.width + 2), "dx": delta, "dy": screen_u,
-                          "xt": TILE_XY.shape, "vis": 1, "even": 1, "jump": 1}),
+        op1=StructLayout({"dterm": signed(cfg.delta_width + cfg.subpixel_bits + 1),
+                          "dx": delta, "dy": term, "xi": TILE_XY.shape, "vis": 1, "jump": 1}),
         chan1=StructLayout({"a": ArrayLayout(chan_s, 3), "lt01": 1, "lt02": 1, "lt12": 1,
                             "da1": signed(cfg.channel_delta_width),
                             "da2": signed(cfg.channel_delta_width),
                             "u": delta, "v": delta, "axis": 1, "flip": 1, **anchor}),
         # lane step 2 on: an edge lane's or lanes 0 and 7's side fields; the
         # channel's values kept for the start value
-        side=UnionLayout({"edge": EdgeSide, "tri0": tri0, "tri7": tri7}),
+        side=UnionLayout({"edge": edges.side, "tri0": tri0, "tri7": tri7}),
+        visibility=edges.visibility, result=edges.result,
         keep=StructLayout({"asum": signed(cfg.channel_width + 1), "ext": chan_s, "axis": 1,
                            "factor": signed(cfg.start_factor_width)}),
     )
@@ -289,15 +288,16 @@ def extremes(lt01, lt02, lt12, values):
     return low, high
 
 
-def anchor_factor(base, d_low, d_high, width):
+def anchor_factor(base, d_low, d_high, one, width):
     """A lane's factor of its gradient in twice the start value: twice the
-    distance along the lane's axis from the channel's anchor (the midpoint
-    of the edge between its smallest and largest vertices) to the centre
-    of column 0 (x lanes) or of row y_start (y lanes), 2 base + 1 - d_low -
-    d_high, with ``base`` -x0 or y_start - y0 and ``d_*`` the two vertices'
-    offsets from v0 on the axis (0 for v0 itself). Its value fits
-    ``width`` signed bits, so it is computed modulo 2^width."""
-    return ((base << 1) + 1 - d_low - d_high)[:width].as_signed()
+    distance along the lane's axis (vertex units, ``one`` to a pixel) from
+    the channel's anchor (the midpoint of the edge between its smallest and
+    largest vertices) to the centre of column 0 (x lanes) or of row y_start
+    (y lanes), 2 base + P - d_low - d_high, with ``base`` -x0 or y_start P -
+    y0 and ``d_*`` the two vertices' offsets from v0 on the axis (0 for v0
+    itself). Its value fits ``width`` signed bits, so it is computed modulo
+    2^width."""
+    return ((base << 1) + one - d_low - d_high)[:width].as_signed()
 
 
 def start_share(stage, factor, grad, base, width):
@@ -399,9 +399,9 @@ def build_setup(m, cfg, tri_in, rec_out, *, origin=None, platform=None, ready_ne
 
     if origin is None:
         origin = Signal(TILE_ORIGIN, name="no_origin")
-    tri = _sort(tstage, tri_in, origin)
+    tri = _sort(tstage, cfg, tri_in, origin)
     tri = _differences(tstage, cfg, lay, tri)
-    tri = _area(tstage, cfg, tri)
+    tri = _area(tstage, cfg, lay, tri)
     tri = _normalize(tstage, cfg, tri)
     tri = _triangle_out(tstage, tri)
 
@@ -426,14 +426,15 @@ def build_setup(m, cfg, tri_in, rec_out, *, origin=None, platform=None, ready_ne
 
 # -- the triangle steps --------------------------------------------------------
 
-def _tile_vertex(v, origin):
+def _tile_vertex(cfg, v, origin):
     """Vertex ``v`` in the tile's coordinates: its position less the tile's
-    ``origin``, its depth and attributes as they are."""
-    return Cat((v.x - origin.x)[:TILE_XY.width], (v.y - origin.y)[:TILE_XY.width],
+    ``origin`` (whole pixels), its depth and attributes as they are."""
+    bits, width = cfg.subpixel_bits, cfg.tile_xy.width
+    return Cat((v.x - (origin.x << bits))[:width], (v.y - (origin.y << bits))[:width],
                v.z, v.attr)
 
 
-def _sort(stage, tri_in, origin):
+def _sort(stage, cfg, tri_in, origin):
     """Steps 1 and 2: the order of the vertices' y (ties by input
     position), with the vertices moved to the tile's coordinates beside it
     (a translation keeps the order); then the vertices sorted by it. Marks
@@ -442,8 +443,8 @@ def _sort(stage, tri_in, origin):
     origin = stage.mark(origin, 0)
     verts = [tri.v[k] for k in range(3)]
     with stage.step("order"):
-        raw = [stage.reg(_tile_vertex(v, origin), name=f"v{k}", shape=TILE_VERTEX)
-               for k, v in enumerate(verts)]
+        raw = [stage.reg(_tile_vertex(cfg, v, origin), name=f"v{k}",
+                         shape=tile_vertex_layout(cfg)) for k, v in enumerate(verts)]
         before = {(j, k): stage.reg(verts[j].y <= verts[k].y, name=f"before{j}{k}")
                   for j in range(3) for k in range(j + 1, 3)}
 
@@ -452,25 +453,33 @@ def _sort(stage, tri_in, origin):
     with stage.step("sort"):
         ranks = [sum(is_before(j, k) for j in range(3) if j != k) for k in range(3)]
         srt = [stage.reg(Mux(ranks[0] == k, raw[0], Mux(ranks[1] == k, raw[1], raw[2])),
-                         name=f"v{k}", shape=TILE_VERTEX) for k in range(3)]
+                         name=f"v{k}", shape=tile_vertex_layout(cfg)) for k in range(3)]
     return SimpleNamespace(v=srt, tag=tri.tag, valid=stage.mark(tri_in.valid, 0))
 
 
+def pixel_row(cfg, y):
+    """The first pixel row whose centre is at or below ``y`` (vertex units),
+    ceil(y / P - 1/2) (:func:`hshade.model.setup.pixel_row`)."""
+    return (((y << 1) + (cfg.subpixel_one - 1)) >> (cfg.subpixel_bits + 1))[:TILE_XY.width]
+
+
 def _differences(stage, cfg, lay, tri):
-    """Step 3: the differences, rows and bounding box of the sorted
+    """Step 3: the differences, pixel rows and bounding box of the sorted
     vertices; each vertex's channel values (depth, widened to signed, then
     the attributes)."""
     v0, v1, v2 = tri.v
     x0, y0, x1, y1, x2, y2 = v0.x, v0.y, v1.x, v1.y, v2.x, v2.y
+    # the bounding box misses the viewport's pixel centres, or has one on
+    # its left side only (see :func:`hshade.model.setup.off_columns`)
+    left, right = cfg.subpixel_one >> 1, ((2 * cfg.width - 1) * cfg.subpixel_one) >> 1
     with stage.step("differences"):
         geo = _bundle(stage, lay.geo, {
             "x0": x0, "y0": y0, "x1": x1, "y1": y1, "y2": y2,
             "dx1": x1 - x0, "dy1": y1 - y0, "dx2": x2 - x0, "dy2": y2 - y0,
             "dx12": x2 - x1, "dy12": y2 - y1,
-            "y_start": Mux(y0 < 0, 0, y0), "y_end": Mux(y2 > cfg.height, cfg.height, y2),
-            # the bounding box misses the viewport's pixel centres
-            "off_x": ((x0 <= 0) & (x1 <= 0) & (x2 <= 0))
-                     | ((x0 >= cfg.width) & (x1 >= cfg.width) & (x2 >= cfg.width)),
+            "r0": pixel_row(cfg, y0), "r1": pixel_row(cfg, y1), "r2": pixel_row(cfg, y2),
+            "off_x": ((x0 <= left) & (x1 <= left) & (x2 <= left))
+                     | ((x0 > right) & (x1 > right) & (x2 > right)),
         }, name="geo")
         vals = Signal(lay.vals, name=stage.full_name("vals"), reset_less=True)
         with stage.m.If(stage.advance):
@@ -481,28 +490,43 @@ def _differences(stage, cfg, lay, tri):
     return SimpleNamespace(geo=geo, vals=vals, tag=tri.tag, valid=tri.valid)
 
 
-def _area(stage, cfg, tri):
-    """Steps 4 and 5: the area's products, the switch row, the edges'
-    visibility and the rows they skip above the viewport; then the area,
-    its negation (for its magnitude a step later) and the empty flag."""
+def _clamp_row(cfg, row):
+    return Mux(row < 0, 0, Mux(row > cfg.height, cfg.height, row))
+
+
+def _area(stage, cfg, lay, tri):
+    """Steps 4 and 5: the area's products, the rows (first visible,
+    switch, past last), the edges' visibility, the rows they skip above the
+    viewport and their first rows' offsets from their top vertices; then
+    the area, its negation (for its magnitude a step later) and the empty
+    flag."""
     g = tri.geo
+    one = cfg.subpixel_one
     with stage.step("products"):
         edges = []
-        for e, (yt, yb) in enumerate([(g.y0, g.y2), (g.y0, g.y1), (g.y1, g.y2)]):
-            # a visible row: max(yt, 0) < min(yb, height), as compares side by side
-            edges.append(_bundle(stage, EdgeVisibility, {
-                "vis": (yt < yb) & (yb > 0) & (yt < cfg.height),
-                "skip": Mux(yt < 0, -yt, 0),
+        for e, (yt, rt, rb) in enumerate([(g.y0, g.r0, g.r2), (g.y0, g.r0, g.r1),
+                                          (g.y1, g.r1, g.r2)]):
+            # a visible row: max(rt, 0) < min(rb, height), as compares side by
+            # side; T0, the first row's centre below the top vertex, doubled
+            edges.append(_bundle(stage, lay.visibility, {
+                "vis": (rt < rb) & (rb > 0) & (rt < cfg.height),
+                "skip": Mux(rt < 0, -rt, 0),
+                "t0": (one - (yt << 1))[:cfg.subpixel_bits + 1],
             }, name=f"edge{e}"))
         p1 = stage.product(g.dx1, g.dy2, name="p1")
         p2 = stage.product(g.dx2, g.dy1, name="p2")
-        y_sw = Mux(g.y1 < g.y_start, g.y_start, Mux(g.y1 > g.y_end, g.y_end, g.y1))
-        y_switch = stage.reg(y_sw, name="yswitch", shape=TILE_XY.shape)
-        empty = stage.reg(g.off_x | (g.y_start >= g.y_end), name="empty")
+        # the rows are in order, so the switch row clamped to the viewport is
+        # also clamped to the triangle's visible rows
+        y_start = stage.reg(Mux(g.r0 < 0, 0, g.r0), name="ystart", shape=TILE_XY.shape)
+        y_end = stage.reg(Mux(g.r2 > cfg.height, cfg.height, g.r2), name="yend",
+                          shape=TILE_XY.shape)
+        y_switch = stage.reg(_clamp_row(cfg, g.r1), name="yswitch", shape=TILE_XY.shape)
+        no_rows = (g.r0 >= g.r2) | (g.r0 >= cfg.height) | (g.r2 <= 0)
+        empty = stage.reg(g.off_x | no_rows, name="empty")
     with stage.step("area"):
         area = p1 - p2
         return SimpleNamespace(
-            **vars(tri), edges=edges, y_switch=y_switch,
+            **vars(tri), edges=edges, y_start=y_start, y_end=y_end, y_switch=y_switch,
             area=stage.reg(area, name="area", shape=signed(cfg.area_width)),
             narea=stage.reg(p2 - p1, name="narea", shape=signed(cfg.area_width)),
             empty=stage.reg(empty | (area == 0), name="empty"))
@@ -530,7 +554,7 @@ def _triangle_out(stage, tri):
     """The triangle at its last step (the triangle steps' latency), where
     the lanes are issued from; its valid bit and empty flag there and a
     step before, which the triangle steps' enable reads ahead."""
-    names = ("geo", "vals", "y_switch", "area_n", "shift", "neg", "empty")
+    names = ("geo", "vals", "y_start", "y_end", "y_switch", "area_n", "shift", "neg", "empty")
     out = stage.outputs({**{k: getattr(tri, k) for k in names},
                          **{f"edge{e}": v for e, v in enumerate(tri.edges)}})
     last = stage.latency
@@ -610,41 +634,58 @@ def _issue_lanes(stage, cfg, lay, tri, issuer):
         op=issued(lay.op, {
             "xt": by_edge([op[0] for op in edge_ops]), "dx": by_edge([op[1] for op in edge_ops]),
             "dy": by_edge([op[2] for op in edge_ops]), "vis": by_edge([e.vis for e in tri.edges]),
-            "skip": by_edge([e.skip for e in tri.edges]), "jump": lane >= 4,
+            "skip": by_edge([e.skip for e in tri.edges]),
+            "t0": by_edge([e.t0 for e in tri.edges]), "jump": lane >= 4,
             "area_n": tri.area_n,
         }, name="op"),
         # lanes 0 and 7 have no edge: their side fields carry the triangle's own
         tri0=issued(lay.tri0, {"ashift": tri.shift, "left_long": ~tri.neg, "tag": tri.tag},
                     name="tri0"),
-        tri7=issued(lay.tri7, {"y_start": g.y_start, "y_switch": tri.y_switch,
-                               "y_end": g.y_end}, name="tri7"),
+        tri7=issued(lay.tri7, {"y_start": tri.y_start, "y_switch": tri.y_switch,
+                               "y_end": tri.y_end}, name="tri7"),
         chan=issued(lay.chan, {
             "a": by_channel([tri.vals[c].as_value() for c in range(RASTER_CHANNELS)]),
             # x gradient: da1 dy2 - da2 dy1; y gradient: -(da1 dx2 - da2 dx1);
             # both negated for a negative area (|area| is divided)
             "u": Mux(axis, g.dx2, g.dy2), "v": Mux(axis, g.dx1, g.dy1), "axis": axis,
             "flip": tri.neg ^ axis,
-            # the start value's factor: -x0 or y_start - y0, and v1's and
+            # the start value's factor: -x0 or y_start P - y0, and v1's and
             # v2's offsets from v0 on the lane's own axis
-            "base": Mux(axis, g.y_start - g.y0, -g.x0),
+            "base": Mux(axis, (tri.y_start << cfg.subpixel_bits) - g.y0, -g.x0),
             "d1": Mux(axis, g.dy1, g.dx1), "d2": Mux(axis, g.dy2, g.dx2),
         }, name="chan"))
 
 
 # -- the lane steps ------------------------------------------------------------
 
+def _dy_term(cfg, xf, dy, width):
+    """(2 xf - P) dy - 1 modulo 2^width, the start's term in dy, in logic:
+    (xf dy) << 1 plus ~(dy << S), which is -(dy << S) - 1 (with no subpixel
+    bits, xf is 0 and the term is ~dy)."""
+    bits = cfg.subpixel_bits
+    # -(dy << S) - 1 in signed arithmetic (wider than ``width``), then cut
+    terms = [(-1 - (dy << bits))[:width]]
+    if bits:
+        terms += [(t << 1)[:width] for t in mul_terms(xf, dy, width, a_signed=False)]
+    return sum_mod(terms, width).as_signed()
+
+
 def _lane_first(stage, cfg, lay, lanes):
-    """Lane step 1: m's product and half-term; the channel's differences
-    and the comparisons that find its smallest and largest vertex."""
+    """Lane step 1: the start numerator's products, T dx (T = 2 P skip + T0,
+    the first visible row's centre below the top vertex, doubled) and the
+    term in dy; the channel's differences and the comparisons that find
+    its smallest and largest vertex."""
     e, c = lanes.op, lanes.chan
     a0, a1, a2 = c.a[0], c.a[1], c.a[2]
+    bits = cfg.subpixel_bits
     with stage.step("half"):
         return SimpleNamespace(
             op=_bundle(stage, lay.op1, {
-                "half": (e.dx - e.dy - 1) >> 1, "dx": e.dx, "dy": e.dy,
-                "xt": e.xt, "vis": e.vis, "even": ~(e.dx - e.dy)[0], "jump": e.jump,
+                "dterm": _dy_term(cfg, e.xt[:bits], e.dy, lay.op1["dterm"].shape.width),
+                "dx": e.dx, "dy": e.dy, "xi": e.xt[bits:].as_signed(), "vis": e.vis,
+                "jump": e.jump,
             }, name="op"),
-            mprod=stage.product(e.skip, e.dx, name="mprod"),
+            mprod=stage.product(Cat(e.t0, e.skip), e.dx, name="mprod"),
             chan=_bundle(stage, lay.chan1, {
                 "a": c.a, "lt01": a0 < a1, "lt02": a0 < a2, "lt12": a1 < a2,
                 "da1": a1 - a0, "da2": a2 - a0, "u": c.u, "v": c.v,
@@ -657,10 +698,10 @@ def _divider_operands(stage, cfg, lay, first):
     """Lane steps 2 and 3: the divider's dividend and divisor, and the
     gradient's numerator, registered.
 
-    Step 2: the dividend dx (lanes 1..3), or m = skip dx + floor((dx - dy
-    - 1) / 2) (lanes 4..6; 0 for an edge with no visible row, whose skip
-    may reach past it); lanes 0 and 7 carry the triangle's own fields in
-    its place. The numerator's products. Step 3: about 2^23 / area_n (lane
+    Step 2: the dividend dx (lanes 1..3), or m = floor((T dx + (2 xf - P)
+    dy - 1) / 2P) (lanes 4..6; 0 for an edge with no visible row, whose
+    skip may reach past it); lanes 0 and 7 carry the triangle's own fields
+    in its place. The numerator's products. Step 3: about 2^23 / area_n (lane
     0, the reciprocal, ``cfg.recip_dividend``), |dx| / dy or |m| / dy
     (lanes 1..6); the numerator."""
     m, div, issued = stage.m, cfg.divider, first.lanes
@@ -677,10 +718,10 @@ def _divider_operands(stage, cfg, lay, first):
                     m.d.sync += side.tri7.eq(tri7)
                 with m.Default():
                     o = first.op
-                    m.d.sync += [side.edge.num.eq(Mux(o.jump, Mux(o.vis, first.mprod + o.half,
-                                                                  0), o.dx)),
-                                 side.edge.dy.eq(o.dy), side.edge.xt.eq(o.xt),
-                                 side.edge.vis.eq(o.vis), side.edge.even.eq(o.even)]
+                    start = (first.mprod + o.dterm) >> (cfg.subpixel_bits + 1)
+                    m.d.sync += [side.edge.num.eq(Mux(o.jump, Mux(o.vis, start, 0), o.dx)),
+                                 side.edge.dy.eq(o.dy), side.edge.xi.eq(o.xi),
+                                 side.edge.vis.eq(o.vis)]
         stage.made(side, tri0, tri7, number, first.op, first.mprod)
         pa = stage.product(first.chan.da1, first.chan.u, name="pa")
         pb = stage.product(first.chan.da2, first.chan.v, name="pb")
@@ -712,7 +753,8 @@ def _channel_ends(stage, cfg, lay, first):
     with stage.step("ends", at=stage.step_of(c) + 1):
         return _bundle(stage, lay.keep, {
             "asum": smallest + largest, "ext": Mux(c.axis, largest, smallest), "axis": c.axis,
-            "factor": anchor_factor(c.base, d_low, d_high, cfg.start_factor_width),
+            "factor": anchor_factor(c.base, d_low, d_high, cfg.subpixel_one,
+                                    cfg.start_factor_width),
         }, name="keep")
 
 
@@ -722,43 +764,44 @@ def _edge_result(stage, cfg, quot, ops):
     remainder (the correction's product, the remainder, the correction),
     then the edge's step (lanes 1..3) or start (lanes 4..6) at S + 5."""
     m, side = stage.m, ops.side
-    qf = cfg.RECIP_QUOT_FRAC
+    qf, x_width = cfg.RECIP_QUOT_FRAC, cfg.edge_x.width
     with stage.scope("edge", start=quot):
         with stage.step("round"):
-            rounded = ((quot + (1 << (qf - 1))) >> qf)[:EDGE_X.width - 1]
+            rounded = ((quot + (1 << (qf - 1))) >> qf)[:x_width - 1]
             approx = stage.reg(Mux(stage[side].edge.num < 0, -rounded, rounded), name="approx",
-                               shape=signed(EDGE_X.width))
+                               shape=signed(x_width))
         with stage.step("product"):
             qprod = stage.product(approx, stage[side].edge.dy, name="qprod")
             approx = stage.reg(approx, name="approx")
         with stage.step("remainder"):
             rem = stage.reg(stage[side].edge.num - qprod, name="rem",
-                            shape=signed(EDGE_X.width + 1))
+                            shape=signed(x_width + 1))
             approx = stage.reg(approx, name="approx")
         with stage.step("correct"):
             qq, rr = _fix(approx, rem, stage[side].edge.dy)
-            quot = stage.reg(qq, name="quot", shape=signed(EDGE_X.width))
-            rem = stage.reg(rr, name="rem", shape=unsigned(SCREEN.width))
+            quot = stage.reg(qq, name="quot", shape=signed(x_width))
+            rem = stage.reg(rr, name="rem", shape=cfg.edge_term.shape)
         with stage.step("result"):
             ed = stage[side].edge
             number = stage.at(ops.lane, name="lane", control=True).lane
-            result = Signal(EdgeResult, name=stage.full_name("edge"), reset_less=True)
+            result = Signal(_layouts(cfg).result, name=stage.full_name("edge"), reset_less=True)
             with m.If(stage.advance):
                 with m.If(~ed.vis):
                     m.d.sync += result.eq(0)
                 with m.Elif(number >= 4):
-                    m.d.sync += [result.start.x.eq(ed.xt + quot + 1),
-                                 result.start.err.eq(((ed.dy - rem) << 1) - 1 - ed.even)]
+                    m.d.sync += [result.start.x.eq(ed.xi + quot + 1),
+                                 result.start.err.eq(ed.dy - 1 - rem)]
                 with m.Else():
-                    m.d.sync += [result.step.step.eq(quot), result.step.inc.eq(rem << 1),
-                                 result.step.den.eq(ed.dy << 1)]
+                    m.d.sync += [result.step.step.eq(quot), result.step.inc.eq(rem),
+                                 result.step.den.eq(ed.dy)]
             return stage.made(result, ed, number, quot, rem)
 
 
 def _gradient(stage, cfg, quot, ops):
-    """The channel lanes' steps after the divider's (S): the gradient,
-    modulo 2^(K + 1), at S + 4: the numerator times lane 0's reciprocal, in
-    two halves of the numerator (two 18 x 18 multipliers), rounded and
+    """The channel lanes' steps after the divider's (S): the gradient per
+    pixel, modulo 2^(K + 1 + subpixel_bits), at S + 4: the numerator times
+    lane 0's reciprocal, in two halves of the numerator (two 18 x 18
+    multipliers), times P (a numerator is per vertex unit), rounded and
     shifted.
 
     The reciprocal and its shift are caught from lane 0 at S + 1 and held
@@ -790,21 +833,23 @@ def _gradient(stage, cfg, quot, ops):
             half = stage.reg(Const(1) << (gshift - 1)[:unsigned_width(cfg.grad_shift_max)],
                              name="half")
         with stage.step("round"):
-            rounded = stage.reg((phi << split) + plo + half, name="round")
+            bits = cfg.subpixel_bits
+            rounded = stage.reg((phi << (split + bits)) + (plo << bits) + half, name="round")
             shift = stage.reg(shift, name="gshift")
         with stage.step("shift"):
-            return stage.reg((rounded >> shift)[:cfg.interp.width + 1], name="grad")
+            return stage.reg((rounded >> shift)[:cfg.interp.width + 1 + bits], name="grad")
 
 
 def _start_value(stage, cfg, grad, keep):
-    """The lane's share of twice the start value, modulo 2^(K + 1), three
-    steps after its gradient's: x lanes (a_lo + a_hi) << frac + fx Gx; y
-    lanes fy Gy (their sum, halved, is the value at column 0 of the first
-    visible row, see :func:`hshade.model.setup.start_value`)."""
+    """The lane's share of 2P times the start value, modulo 2^(K + 1 + S),
+    three steps after its gradient's: x lanes (a_lo + a_hi) << (frac + S) +
+    fx Gx; y lanes fy Gy (their sum, floored by 2P, is the value at column
+    0 of the first visible row, see :func:`hshade.model.setup.start_value`)."""
+    bits = cfg.subpixel_bits
     with stage.scope("start", start=grad):
         keep = stage[keep]
-        base = Mux(keep.axis, 0, keep.asum << cfg.attr_frac)
-        return start_share(stage, keep.factor, grad, base, cfg.interp.width + 1)
+        base = Mux(keep.axis, 0, keep.asum << (cfg.attr_frac + bits))
+        return start_share(stage, keep.factor, grad, base, cfg.interp.width + 1 + bits)
 
 
 # -- the record --------------------------------------------------------------
@@ -813,10 +858,11 @@ def _gather(m, cfg, rec_out, l_adv, lanes, ready_next, platform):
     """The lanes gathered into the record register, lane by lane, and the
     lanes' enable ``l_adv``: they advance only when the record register is
     free or being taken, so a waiting record never changes."""
-    k_width = cfg.interp.width
+    k_width, low = cfg.interp.width, cfg.subpixel_bits + 1
     rec = field_registers(m, rec_out.payload, name="rec")
-    # bit 0 of each x lane's share: the start is the two shares' sum halved
-    share_low = Signal(RASTER_CHANNELS, name="rec_sharelow", reset_less=True)
+    # the low bits of each x lane's share: the start is the two shares'
+    # sum floored by 2P
+    share_low = Signal(ArrayLayout(low, RASTER_CHANNELS), name="rec_sharelow", reset_less=True)
     lane, side, keep = lanes.lane, lanes.side, lanes.keep
     grad, share, eres = lanes.grad, lanes.share, lanes.edge
     arrive = l_adv & lane.valid
@@ -825,11 +871,12 @@ def _gather(m, cfg, rec_out, l_adv, lanes, ready_next, platform):
         for c in range(RASTER_CHANNELS):
             ch = rec.chan[c]
             with m.If(ln == 2 * c):
-                m.d.sync += [ch.dx.eq(grad[:k_width]), ch.start.eq(share[1:]),
-                             ch.lo.eq(keep.ext), share_low[c].eq(share[0])]
+                m.d.sync += [ch.dx.eq(grad[:k_width]), ch.start.eq(share[low:]),
+                             ch.lo.eq(keep.ext), share_low[c].eq(share[:low])]
             with m.If(ln == 2 * c + 1):
+                carry = (share_low[c] + share[:low]) >> low
                 m.d.sync += [ch.dy.eq(grad[:k_width]), ch.hi.eq(keep.ext),
-                             ch.start.eq(ch.start + share[1:] + (share_low[c] & share[0]))]
+                             ch.start.eq(ch.start + share[low:] + carry)]
         for k in range(3):
             with m.If(ln == 1 + k):
                 m.d.sync += [rec.edge[k].step.eq(eres.step.step),

@@ -343,7 +343,7 @@ class DividerConfig:
     table_kind: str = "minimax"
 
     def __post_init__(self):
-        _check_int("a_width", self.a_width, 2, 24)
+        _check_int("a_width", self.a_width, 2, 34)
         _check_int("b_width", self.b_width, 1, 20)
         if not isinstance(self.a_signed, bool):
             raise TypeError(f"a_signed must be a bool, not {self.a_signed!r}")
@@ -575,8 +575,9 @@ class LightConfig:
 
 # -- triangle setup, rasterizer, depth buffer (issue 4) ----------------------
 #
-# Triangles come in with integer screen vertices; the rasterizer emits the
-# pixels whose centres (x + 0.5, y + 0.5) the top-left rule gives them, with
+# Triangles come in with screen vertices in fixed point (subpixel_bits
+# fractional bits, 0 for whole pixels); the rasterizer emits the pixels
+# whose centres (x + 0.5, y + 0.5) the top-left rule gives them, with
 # depth and three attributes interpolated at the centre. Edges are walked
 # exactly (an integer DDA with an error term, the Bresenham form), so shared
 # edges are watertight and the coverage is that of exact edge functions.
@@ -585,33 +586,41 @@ class LightConfig:
 # the log-space divider; they are accumulated modulo 2^interp.width (see
 # RasterConfig.interp). docs/raster.md has the derivations and ranges.
 
-__all__ += ["SCREEN", "FRAME_XY", "TILE_XY", "ATTR", "EDGE_X", "EDGE_TERM", "EDGE_STEP",
-            "RASTER_ATTRS", "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig", "DepthConfig",
-            "MAX_VIEWPORT"]
+__all__ += ["SCREEN", "FRAME_XY", "TILE_XY", "ATTR", "MAX_SUBPIXEL_BITS", "screen_format",
+            "tile_format", "RASTER_ATTRS", "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig",
+            "DepthConfig", "MAX_VIEWPORT"]
 
-#: A vertex coordinate in whole pixels, -2048..2047 (x grows right, y down).
-SCREEN = Fixed("screen", signed=True, int_bits=11, frac_bits=0)
+#: The most fractional bits a vertex position may have
+#: (:attr:`RasterConfig.subpixel_bits`); Direct3D 10 and later ask for 8.
+MAX_SUBPIXEL_BITS = 8
+
+
+def screen_format(subpixel_bits=0):
+    """A vertex coordinate, -2048..2048 - 2^-subpixel_bits pixels (x grows
+    right, y down), with ``subpixel_bits`` fractional bits."""
+    return Fixed("screen", signed=True, int_bits=11, frac_bits=subpixel_bits)
+
+
+def tile_format(subpixel_bits=0):
+    """A vertex coordinate in the set-up: the screen format less the tile's
+    origin (:data:`FRAME_XY`, whole pixels), -4095..2048 pixels. Exact edge
+    functions and the plane equations do not change under a translation by
+    whole pixels, so a pixel's coverage and values are those of the whole
+    frame whichever tile it is drawn in."""
+    return Fixed("tile_xy", signed=True, int_bits=12, frac_bits=subpixel_bits)
+
+
+#: A vertex coordinate in whole pixels (the format with no subpixel bits).
+SCREEN = screen_format(0)
 #: A pixel of the frame, 0..2047: the tile origin (the CLEAR command's) and
 #: the coordinates of the module's fragments and read-out.
 FRAME_XY = Fixed("frame_xy", signed=False, int_bits=11, frac_bits=0)
-#: A vertex coordinate in the set-up: SCREEN less the tile's origin
-#: (FRAME_XY), -4095..2047. Exact edge functions and the plane equations
-#: do not change under an integer translation, so a pixel's coverage and
-#: values are those of the whole frame whichever tile it is drawn in.
-TILE_XY = Fixed("tile_xy", signed=True, int_bits=12, frac_bits=0)
+#: A set-up coordinate in whole pixels (:func:`tile_format` with no subpixel
+#: bits): also the range of a pixel row or column before clipping.
+TILE_XY = tile_format(0)
 #: A generic vertex attribute, an integer: an RGB intensity 0..255
 #: (Gouraud), a NORMAL component (Phong) or 0 (flat). Depth is SCREEN_DEPTH.
 ATTR = Fixed("attr", signed=True, int_bits=15, frac_bits=0)
-#: An edge's pixel column: the first covered pixel of a left edge, the first
-#: uncovered one of a right edge, before clipping to the viewport, in the
-#: set-up's coordinates (TILE_XY). Its range is -4095..2047 on the edge's
-#: rows; the extra bits hold one step (up to 4095) beyond them.
-EDGE_X = Fixed("edge_x", signed=True, int_bits=13, frac_bits=0)
-#: An edge's error term, its increment per row (2 (dx mod dy)) and its
-#: denominator (2 dy): 0..8190, in units of 1 / (2 dy) pixel.
-EDGE_TERM = Fixed("edge_term", signed=False, int_bits=13, frac_bits=0)
-#: An edge's whole pixels per row, floor(dx / dy): -4095..4095.
-EDGE_STEP = Fixed("edge_step", signed=True, int_bits=12, frac_bits=0)
 #: Attributes per vertex and interpolated channels (depth first).
 RASTER_ATTRS = 3
 RASTER_CHANNELS = 1 + RASTER_ATTRS
@@ -621,10 +630,6 @@ RASTER_CHANNELS = 1 + RASTER_ATTRS
 #: the area's reciprocal, lanes 1..3 each edge's dx / dy, lanes 4..6 each
 #: edge's start.
 RASTER_LANES = 8
-
-#: |dx|, |dy| of an edge, and the largest doubled area.
-_SCREEN_SPAN = SCREEN.raw_max - SCREEN.raw_min
-_AREA_MAX = 2 * _SCREEN_SPAN * _SCREEN_SPAN
 
 
 #: The largest viewport side, in pixels: a tile's buffers, or a whole frame
@@ -655,9 +660,11 @@ class RasterConfig(_Viewport):
     """The rasterizer's parameters (viewport, tag, interpolation precision)
     and every width derived from them.
 
-    ``width`` x ``height``: the viewport, 1..1024 each; pixels outside it are
+    ``width`` x ``height``: the viewport, 1..2048 each; pixels outside it are
     never emitted. ``tag_width``: bits of the per-triangle tag copied to each
     of its fragments. ``attr_frac``: fractional bits of the interpolators.
+    ``subpixel_bits``: fractional bits of the vertex positions, 0 (whole
+    pixels) to :data:`MAX_SUBPIXEL_BITS`.
     ``table_size``, ``log_frac``, ``mant_frac``: the precision of the two
     log-space dividers of the set-up.
     """
@@ -671,6 +678,7 @@ class RasterConfig(_Viewport):
     table_size: int = 64
     log_frac: int = 16
     mant_frac: int = 18
+    subpixel_bits: int = 0
 
     #: The area's magnitude is normalized to this many bits (leading one on
     #: top) before its reciprocal is taken.
@@ -693,6 +701,7 @@ class RasterConfig(_Viewport):
         self._check_viewport()
         _check_int("tag_width", self.tag_width, 1, 64)
         _check_int("attr_frac", self.attr_frac, 8, 16)
+        _check_int("subpixel_bits", self.subpixel_bits, 0, MAX_SUBPIXEL_BITS)
         # the divider validates table_size, log_frac and mant_frac
         self.divider
 
@@ -708,17 +717,68 @@ class RasterConfig(_Viewport):
         """A span bound, 0..width."""
         return unsigned_width(self.width)
 
+    # -- vertex positions and edges
+
+    @property
+    def screen(self):
+        """A vertex coordinate of the triangle stream."""
+        return screen_format(self.subpixel_bits)
+
+    @property
+    def tile_xy(self):
+        """A vertex coordinate in the set-up, in the tile's coordinates."""
+        return tile_format(self.subpixel_bits)
+
+    @property
+    def subpixel_one(self):
+        """One pixel in the units of a vertex coordinate, P = 2^subpixel_bits."""
+        return 1 << self.subpixel_bits
+
+    @property
+    def span(self):
+        """The largest |dx| or |dy| of an edge, in vertex units."""
+        return self.screen.raw_max - self.screen.raw_min
+
+    @property
+    def skip_width(self):
+        """Rows an edge skips above the viewport: fewer than its dy / P."""
+        return unsigned_width(self.span >> self.subpixel_bits)
+
+    @property
+    def edge_term(self):
+        """An edge's error term, its increment per row (dx mod dy) and its
+        denominator (dy): 0..span, in units of 1 / dy pixel."""
+        return Fixed("edge_term", signed=False, int_bits=unsigned_width(self.span), frac_bits=0)
+
+    @property
+    def edge_step(self):
+        """An edge's whole pixels per row, floor(dx / dy): -span..span (an
+        edge with a dy below a pixel is walked one row at most)."""
+        return Fixed("edge_step", signed=True,
+                     int_bits=signed_width(-self.span, self.span) - 1, frac_bits=0)
+
+    @property
+    def edge_x(self):
+        """An edge's pixel column: the first covered pixel of a left edge,
+        the first uncovered one of a right edge, before clipping to the
+        viewport, in the tile's coordinates: -4096..2048 on the edge's rows,
+        and one step beyond them."""
+        lo = TILE_XY.raw_min - 1 - self.span - 1
+        hi = SCREEN.raw_max + 1 + self.span + 1
+        return Fixed("edge_x", signed=True, int_bits=signed_width(lo, hi) - 1, frac_bits=0)
+
     # -- set-up arithmetic
 
     @property
     def delta_width(self):
-        """A coordinate difference, -4095..4095."""
-        return signed_width(-_SCREEN_SPAN, _SCREEN_SPAN)
+        """A coordinate difference, -span..span."""
+        return signed_width(-self.span, self.span)
 
     @property
     def area_width(self):
         """Twice the signed area, dx1 dy2 - dx2 dy1."""
-        return signed_width(-_AREA_MAX, _AREA_MAX)
+        area_max = 2 * self.span * self.span
+        return signed_width(-area_max, area_max)
 
     @property
     def channel_delta_width(self):
@@ -736,7 +796,7 @@ class RasterConfig(_Viewport):
     def numer_width(self):
         """A gradient's numerator, e.g. da1 dy2 - da2 dy1."""
         span = (1 << (self.channel_delta_width - 1)) - 1
-        return signed_width(-2 * span * _SCREEN_SPAN, 2 * span * _SCREEN_SPAN)
+        return signed_width(-2 * span * self.span, 2 * span * self.span)
 
     @property
     def recip_dividend(self):
@@ -749,20 +809,33 @@ class RasterConfig(_Viewport):
     @property
     def start_factor_width(self):
         """A factor of a gradient in twice a channel's start value (the
-        distance, doubled, from its anchor to the centre of column 0 or of
-        the first visible row): 1 - x_lo - x_hi or 2 y_start + 1 - y_lo - y_hi,
-        signed."""
-        low = 1 - 2 * SCREEN.raw_max
-        high = max(1 - 2 * SCREEN.raw_min, 2 * (self.height - 1) + 1 - 2 * SCREEN.raw_min)
-        return signed_width(low, high)
+        distance, doubled, in vertex units, from its anchor to the centre of
+        column 0 or of the first visible row): P - x_lo - x_hi or
+        (2 y_start + 1) P - y_lo - y_hi, signed, in the tile's coordinates,
+        where a vertex lies in -4095 P..2048 P - 1. The y factor is below
+        2P when y_start > 0 (the anchor's rows are then at or below the
+        first), so both lie in P - 2 x_max..P - 2 x_min."""
+        one = self.subpixel_one
+        lowest = self.screen.raw_min - FRAME_XY.raw_max * one
+        return signed_width(one - 2 * self.screen.raw_max, one - 2 * lowest)
+
+    @property
+    def edge_dividend_max(self):
+        """The largest |m| of an edge's start, m = k dx + floor(D / 2P):
+        k < dy / P rows skipped, D = T0 dx + (2 xf - P) dy - 1 with
+        0 <= T0 < 2P, 0 <= xf < P (docs/raster.md)."""
+        skip = (self.span - 1) >> self.subpixel_bits
+        return skip * self.span + self.span + self.span // 2 + 1
 
     @property
     def divider(self):
         """The set-up's one divider, shared by the lanes: about 2^23 / area_n
         (the reciprocal, :attr:`recip_dividend`), |dx| / dy and |m| / dy (an
-        edge's step and start; |m| < 2^24), unsigned, 14 fractional bits
-        (the signs are applied outside)."""
-        return DividerConfig(a_width=24, b_width=self.AREA_NORM_BITS, a_signed=False,
+        edge's step and start, |m| up to :attr:`edge_dividend_max`: 2^24
+        without subpixel bits), unsigned, 14 fractional bits (the signs are
+        applied outside)."""
+        a_width = max(unsigned_width(self.edge_dividend_max), self.RECIP_SCALE)
+        return DividerConfig(a_width=a_width, b_width=self.AREA_NORM_BITS, a_signed=False,
                              quot_frac=self.RECIP_QUOT_FRAC, log_frac=self.log_frac,
                              table_size=self.table_size, mant_frac=self.mant_frac)
 

@@ -8,13 +8,15 @@ the reference: ``tests/test_fast_model.py`` compares the two block by block
 and record by record.
 
 The arithmetic is int64 throughout. For triangles of the input formats
-(coordinates in :data:`~hshade.formats.SCREEN`, depths and attributes in
-their formats, which :func:`triangle_arrays` checks) every intermediate is
-below 2^50 in magnitude: twice a channel's start value, the widest, is
-(a_lo + a_hi) 2^attr_frac (< 2^34) plus two factors below 2^13 times
-gradients below 2^(interp.width + 1) = 2^35; a gradient's numerator times
-the reciprocal is below 2^29 * 2^18; the walker's ``(y - y_start) dy`` and
-``x dx`` are below 2^10 * 2^34. So no Python integers are needed.
+(coordinates in ``cfg.screen``, S = ``cfg.subpixel_bits`` fractional bits,
+depths and attributes in their formats, which :func:`triangle_arrays`
+checks) no intermediate needs a Python integer: a gradient's numerator
+times the reciprocal is below 2^(29 + S) * 2^18; the walker's ``(y -
+y_start) dy`` and ``x dx`` are below 2^11 * 2^34. Twice a channel's start
+value is (a_lo + a_hi) 2^(attr_frac + S) plus two factors below 2^(13 + S)
+times gradients modulo 2^(interp.width + 1 + S): its products may pass
+2^63 when S > 4, and int64 arrays wrap modulo 2^64, which the start, taken
+modulo 2^(interp.width + 1 + S), does not see.
 
 The divider, log2 and exp2 models (and so their tables) are the ones the
 per-triangle set-up calls: they already take arrays, and
@@ -25,11 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import ATTR, RASTER_ATTRS, RASTER_CHANNELS, SCREEN, SCREEN_DEPTH, RasterConfig
+from ..formats import ATTR, RASTER_ATTRS, RASTER_CHANNELS, SCREEN_DEPTH, RasterConfig
 from .arith import leading_one
 from .divider import divide
 from .raster import FRAGMENT_FIELDS
-from .setup import Channel, Edge, SetupRecord, approx_quotient
+from .setup import Channel, Edge, SetupRecord, approx_quotient, pixel_row
 
 
 __all__ = ["EDGE_FIELDS", "CHANNEL_FIELDS", "TriangleArrays", "triangle_arrays", "SetupArrays",
@@ -64,11 +66,11 @@ def _check_range(name, values, lo, hi):
         raise ValueError(f"triangle {t}: a {name} outside {lo}..{hi}: {values[t].tolist()}")
 
 
-def triangle_arrays(triangles):
+def triangle_arrays(triangles, cfg=RasterConfig()):
     """:class:`TriangleArrays` of triangle dicts (as :func:`~.setup.setup`
     takes them), or of a :class:`TriangleArrays` (as int64). Raises ``ValueError``
-    for a value outside its format, where int64 could no longer hold the
-    set-up's intermediates."""
+    for a value outside its format (positions in ``cfg.screen``), where
+    int64 could no longer hold the set-up's intermediates."""
     if isinstance(triangles, TriangleArrays):
         tris = TriangleArrays(*(np.asarray(a, np.int64) for a in
                                 (triangles.xy, triangles.chan, triangles.tag)))
@@ -79,7 +81,7 @@ def triangle_arrays(triangles):
         flat = np.array(rows, np.int64).reshape(len(rows), 3, 2 + RASTER_CHANNELS)
         tris = TriangleArrays(xy=flat[:, :, :2], chan=flat[:, :, 2:],
                               tag=np.array([int(t["tag"]) for t in triangles], np.int64))
-    _check_range("coordinate", tris.xy, SCREEN.raw_min, SCREEN.raw_max)
+    _check_range("coordinate", tris.xy, cfg.screen.raw_min, cfg.screen.raw_max)
     _check_range("depth", tris.chan[:, :, 0], SCREEN_DEPTH.raw_min, SCREEN_DEPTH.raw_max)
     _check_range("attribute", tris.chan[:, :, 1:], ATTR.raw_min, ATTR.raw_max)
     return tris
@@ -135,16 +137,21 @@ def edge_start_many(cfg, x_top, y_top, dx, dy, valid=True):
     an array (..., 5) with columns :data:`EDGE_FIELDS`, zeros for an edge
     with no visible row. Edges where ``valid`` is false are zeros too (the
     triangle has no record; their numbers are not divided)."""
-    y_first = np.maximum(y_top, 0)
-    visible = (dy != 0) & (y_first < np.minimum(y_top + dy, cfg.height)) & valid
+    one, bits = cfg.subpixel_one, cfg.subpixel_bits
+    row_top = pixel_row(cfg, y_top)
+    y_first = np.maximum(row_top, 0)
+    visible = ((dy != 0) & (y_first < np.minimum(pixel_row(cfg, y_top + dy), cfg.height))
+               & valid)
     # an edge not divided gets 0 / 1, which the divider takes
     dx, dy = np.where(visible, dx, 0), np.where(visible, dy, 1)
-    k = np.where(visible, y_first - y_top, 0)
+    k = np.where(visible, y_first - row_top, 0)
     step, rem = exact_floor_many(approx_quotient(cfg, dx, dy), dx, dy)
-    m = k * dx + ((dx - dy - 1) >> 1)
+    first_row = (one - 2 * y_top) & (2 * one - 1)
+    frac = x_top & (one - 1)
+    m = k * dx + ((first_row * dx + (2 * frac - one) * dy - 1) >> (bits + 1))
     jump, s = exact_floor_many(approx_quotient(cfg, m, dy), m, dy)
-    even = ((dx - dy) & 1) == 0
-    out = np.stack([x_top + jump + 1, 2 * (dy - s) - 1 - even, step, 2 * rem, 2 * dy], axis=-1)
+    out = np.stack(np.broadcast_arrays((x_top >> bits) + jump + 1, dy - 1 - s, step, rem, dy),
+                   axis=-1)
     return np.where(visible[..., None], out, 0)
 
 
@@ -178,16 +185,26 @@ def _round_shift(value, shift):
     return (value + np.left_shift(1, shift - 1)) >> shift
 
 
+def _scaled_round_shift(value, bits, shift):
+    """round(value 2^bits / 2^shift) with a shift per element (>= 1): the
+    product is not widened where the shift takes the bits off again, so it
+    stays within int64."""
+    net = shift - bits
+    return np.where(net >= 1, _round_shift(value, np.maximum(net, 1)),
+                    value << np.maximum(-net, 0))
+
+
 def gradients_many(cfg, xy, chan, area2):
     """The loop body of :func:`~.setup.setup` up to the gradients, over N
     triangles and every channel: ``(grad_x, grad_y)`` (N, RASTER_CHANNELS),
-    modulo 2^(interp.width + 1), of sorted vertices ``xy``, ``chan`` and
-    nonzero ``area2``."""
+    modulo 2^(interp.width + 1 + S), of sorted vertices ``xy``, ``chan``
+    and nonzero ``area2``."""
     recip, area_shift = reciprocal_many(cfg, area2)
     shift = (cfg.grad_shift_base + area_shift)[:, None]
     if (shift < 1).any():
         raise AssertionError(f"gradient shift {int(shift.min())} below 1")
-    mask1 = (1 << (cfg.interp.width + 1)) - 1
+    bits = cfg.subpixel_bits
+    mask1 = (1 << (cfg.interp.width + 1 + bits)) - 1
     dx1, dy1 = (xy[:, 1] - xy[:, 0]).T
     dx2, dy2 = (xy[:, 2] - xy[:, 0]).T
     sign = np.where(area2 > 0, 1, -1)
@@ -195,8 +212,8 @@ def gradients_many(cfg, xy, chan, area2):
     num_x = (sign * dy2)[:, None] * da1 - (sign * dy1)[:, None] * da2
     num_y = (sign * dx1)[:, None] * da2 - (sign * dx2)[:, None] * da1
     recip = recip[:, None]
-    return (_round_shift(num_x * recip, shift) & mask1,
-            _round_shift(num_y * recip, shift) & mask1)
+    return (_scaled_round_shift(num_x * recip, bits, shift) & mask1,
+            _scaled_round_shift(num_y * recip, bits, shift) & mask1)
 
 
 def start_value_many(cfg, values, points, y_start, grad_x, grad_y):
@@ -211,9 +228,10 @@ def start_value_many(cfg, values, points, y_start, grad_x, grad_y):
               for p in (xs, ys))
     xh, yh = (np.take_along_axis(np.broadcast_to(p, values.shape), hi[..., None], axis=-1)[..., 0]
               for p in (xs, ys))
-    twice = ((vl + vh) * (1 << cfg.attr_frac) + (1 - xl - xh) * grad_x
-             + (2 * y_start[:, None] + 1 - yl - yh) * grad_y)
-    return (twice & ((1 << (cfg.interp.width + 1)) - 1)) >> 1
+    one, bits = cfg.subpixel_one, cfg.subpixel_bits
+    twice = ((vl + vh) * (1 << (cfg.attr_frac + bits)) + (one - xl - xh) * grad_x
+             + ((2 * y_start[:, None] + 1) * one - yl - yh) * grad_y)
+    return (twice & ((1 << (cfg.interp.width + 1 + bits)) - 1)) >> (bits + 1)
 
 
 def setup_many(triangles, cfg=RasterConfig(), origin=(0, 0)):
@@ -221,16 +239,18 @@ def setup_many(triangles, cfg=RasterConfig(), origin=(0, 0)):
     :class:`TriangleArrays`) in the tile at ``origin``: a
     :class:`SetupArrays`; :func:`records` turns it into what
     ``[setup(t, cfg, origin) for t in triangles]`` gives."""
-    tris = triangle_arrays(triangles)
+    tris = triangle_arrays(triangles, cfg)
     xy, chan = sort_vertices_many(tris)
-    xy = xy - np.asarray(origin, np.int64)
+    xy = xy - np.asarray(origin, np.int64) * cfg.subpixel_one
     x, y = xy[:, :, 0], xy[:, :, 1]
     dx1, dy1 = x[:, 1] - x[:, 0], y[:, 1] - y[:, 0]
     dx2, dy2 = x[:, 2] - x[:, 0], y[:, 2] - y[:, 0]
     area2 = dx1 * dy2 - dx2 * dy1
-    y_start, y_end = np.maximum(y[:, 0], 0), np.minimum(y[:, 2], cfg.height)
-    keep = ((area2 != 0) & (y_start < y_end) & (x.max(axis=1) > 0)
-            & (x.min(axis=1) < cfg.width))
+    rows = pixel_row(cfg, y)
+    y_start, y_end = np.maximum(rows[:, 0], 0), np.minimum(rows[:, 2], cfg.height)
+    one = cfg.subpixel_one
+    keep = ((area2 != 0) & (y_start < y_end) & (x.max(axis=1) > one >> 1)
+            & (x.min(axis=1) <= ((2 * cfg.width - 1) * one) >> 1))
     # the edges long v0-v2, short v0-v1, short v1-v2 along axis 1
     top = np.array([0, 0, 1])
     bottom = np.array([2, 1, 2])
@@ -246,7 +266,7 @@ def setup_many(triangles, cfg=RasterConfig(), origin=(0, 0)):
     channels = np.stack([start, grad_x & mask, grad_y & mask, values.min(axis=-1),
                          values.max(axis=-1)], axis=-1)
     return SetupArrays(keep=keep, y_start=y_start,
-                       y_switch=np.minimum(np.maximum(y[:, 1], y_start), y_end), y_end=y_end,
+                       y_switch=np.clip(rows[:, 1], 0, cfg.height), y_end=y_end,
                        left_long=area2 > 0, edges=edges, channels=channels, tag=tris.tag)
 
 

@@ -6,6 +6,11 @@ RTL's record holds:
 * three edges, each walked from its top vertex down (the long edge v0-v2,
   and the short edges v0-v1 and v1-v2 of the vertices sorted by y), as the
   exact DDA state at the edge's first visible row;
+
+Vertex positions are fixed point with ``cfg.subpixel_bits`` = S fractional
+bits: a coordinate's unit is 1 / P pixel, P = 2^S, and the centre of pixel
+(x, y) is at ((x + 1/2) P, (y + 1/2) P). Rows, columns, the edges' steps
+and the gradients (per pixel) are in whole pixels.
 * four channels (depth, then the three attributes), each as its value at
   column 0 of the first visible row and its gradients per pixel, modulo
   2^interp.width, with the clamp range of its vertices' values; each
@@ -27,18 +32,20 @@ from ..formats import RasterConfig, RASTER_ATTRS, RASTER_CHANNELS
 from .divider import divide
 
 
-__all__ = ["Edge", "Channel", "SetupRecord", "sort_vertices", "approx_quotient", "edge_start",
+__all__ = ["Edge", "Channel", "SetupRecord", "sort_vertices", "pixel_row", "approx_quotient",
+           "edge_start",
            "reciprocal", "anchor_vertices", "start_value",
            "setup", "record_payload", "triangle_payload", "vertex_channels"]
 
 
 @dataclass(frozen=True)
 class Edge:
-    """An edge's DDA state at a row: ``x`` is the first pixel right of the
-    edge, ceil(x_edge(y + 1/2) - 1/2), and ``err`` the error term e with
-    ``(2 k + 1) dx - dy = (x - x_top) 2 dy - e``, 0 <= e < 2 dy, at row
-    y = y_top + k. ``step`` = floor(dx / dy), ``inc`` = 2 (dx mod dy),
-    ``den`` = 2 dy. All zero for an edge with no visible row."""
+    """An edge's DDA state at a row: ``x`` is the first pixel whose centre
+    is on or right of the edge, ceil(x_edge((y + 1/2) P) / P - 1/2), and
+    ``err`` the error term e = dy - 1 - (m mod dy), 0 <= e < dy, of the
+    numerator m with x = floor(x_top / P) + floor(m / dy) + 1, which grows
+    by dx a row (:func:`edge_start`). ``step`` = floor(dx / dy), ``inc`` =
+    dx mod dy, ``den`` = dy. All zero for an edge with no visible row."""
     x: int = 0
     err: int = 0
     step: int = 0
@@ -88,6 +95,15 @@ def sort_vertices(tri):
     return [verts[k] for k in order]
 
 
+def pixel_row(cfg, y):
+    """The first pixel row whose centre is at or below ``y`` (vertex
+    units): ceil(y / P - 1/2). An edge from y_top to y_bottom has the rows
+    ``pixel_row(y_top)`` to ``pixel_row(y_bottom) - 1``: a centre on a
+    top vertex or a horizontal top edge is the triangle's, one on a bottom
+    one is not (the top half of the top-left rule)."""
+    return (2 * y + cfg.subpixel_one - 1) >> (cfg.subpixel_bits + 1)
+
+
 def _exact_floor(cfg, quotient, a, b):
     """floor(a / b) and a mod b from an approximate integer ``quotient``:
     one multiply-subtract and a correction of one either way, as the RTL
@@ -113,25 +129,34 @@ def approx_quotient(cfg, a, b):
 
 
 def edge_start(cfg, x_top, y_top, dx, dy):
-    """The exact DDA state of an edge (top vertex, dx, dy >= 0) at its first
-    visible row max(y_top, 0).
+    """The exact DDA state of an edge (top vertex, dx, dy >= 0, vertex
+    units) at its first visible row, max(pixel_row(y_top), 0).
 
-    Two divisions by dy, both through the log-space divider and both made
-    exact by a one-step correction: dx / dy gives step and inc; m / dy with
-    m = k dx + floor((dx - dy - 1) / 2), k the rows skipped above the
-    viewport (k < dy), gives x = x_top + floor(m / dy) + 1, and its
-    remainder s the error term 2 (dy - s) - 1 - [dx - dy even].
+    At a row whose centre is T (doubled vertex units) below the top vertex,
+    the first pixel on or right of the edge is x = ceil(N / (2 P dy)), N =
+    dy (2 x_top - P) + T dx. With x_top = P xi + xf (0 <= xf < P) and T =
+    2 P k + T0 (k rows skipped above the viewport, T0 = (P - 2 y_top) mod
+    2P the first row's), x = xi + floor(m / dy) + 1 with
+
+        m = k dx + floor((T0 dx + (2 xf - P) dy - 1) / 2P),
+
+    which grows by exactly dx a row: the DDA's numerator. Two divisions by
+    dy, both through the log-space divider and both made exact by a
+    one-step correction: dx / dy gives step and inc, m / dy the start x
+    and, from its remainder s, the error term dy - 1 - s.
     """
-    y_first = max(y_top, 0)
-    if dy == 0 or y_first >= min(y_top + dy, cfg.height):
+    one, bits = cfg.subpixel_one, cfg.subpixel_bits
+    row_top = pixel_row(cfg, y_top)
+    y_first = max(row_top, 0)
+    if dy == 0 or y_first >= min(pixel_row(cfg, y_top + dy), cfg.height):
         return Edge()
-    k = y_first - y_top
+    k = y_first - row_top
     step, rem = _exact_floor(cfg, approx_quotient(cfg, dx, dy), dx, dy)
-    m = k * dx + ((dx - dy - 1) >> 1)
+    first_row = (one - 2 * y_top) % (2 * one)
+    frac = x_top & (one - 1)
+    m = k * dx + ((first_row * dx + (2 * frac - one) * dy - 1) >> (bits + 1))
     jump, s = _exact_floor(cfg, approx_quotient(cfg, m, dy), m, dy)
-    even = (dx - dy) % 2 == 0
-    return Edge(x=x_top + jump + 1, err=2 * (dy - s) - 1 - even, step=step, inc=2 * rem,
-                den=2 * dy)
+    return Edge(x=(x_top >> bits) + jump + 1, err=dy - 1 - s, step=step, inc=rem, den=dy)
 
 
 def reciprocal(cfg, area2):
@@ -178,36 +203,39 @@ def start_value(cfg, values, points, y_start, grad_x, grad_y):
     (xm, ym) of the edge between its smallest and largest vertices
     (:func:`anchor_vertices`), where the value is their mean am:
 
-        am + Gx (1/2 - xm) + Gy (y_start + 1/2 - ym)
-          = (2 am + Gx fx + Gy fy) / 2,  fx = 1 - xl - xh,
-                                          fy = 2 y_start + 1 - yl - yh
+        am + Gx (P/2 - xm) / P + Gy ((y_start + 1/2) P - ym) / P
+          = (2 P am + Gx fx + Gy fy) / 2P,  fx = P - xl - xh,
+                                            fy = (2 y_start + 1) P - yl - yh
 
-    with 2 am = al + ah an integer: the sum modulo 2^(interp.width + 1),
-    halved (floor). ``points`` are the sorted vertices' (x, y), the
-    gradients modulo 2^(interp.width + 1)."""
+    with 2 am = al + ah an integer: the sum modulo 2^(interp.width + 1 +
+    S), floored by 2P. ``points`` are the sorted vertices' (x, y) in vertex
+    units, the gradients (per pixel) modulo 2^(interp.width + 1 + S)."""
     lo, hi = anchor_vertices(values)
     (xl, yl), (xh, yh) = points[lo], points[hi]
-    twice = (((values[lo] + values[hi]) << cfg.attr_frac) + (1 - xl - xh) * grad_x
-             + (2 * y_start + 1 - yl - yh) * grad_y)
-    return (twice & ((1 << (cfg.interp.width + 1)) - 1)) >> 1
+    one, bits = cfg.subpixel_one, cfg.subpixel_bits
+    twice = (((values[lo] + values[hi]) << (cfg.attr_frac + bits)) + (one - xl - xh) * grad_x
+             + ((2 * y_start + 1) * one - yl - yh) * grad_y)
+    return (twice & ((1 << (cfg.interp.width + 1 + bits)) - 1)) >> (bits + 1)
 
 
 def setup(tri, cfg=RasterConfig(), origin=(0, 0)):
     """The :class:`SetupRecord` of triangle ``tri`` (a dict as the stream takes
-    it: ``{"v": [{"x", "y", "z", "attr": [3]}] * 3, "tag"}``) drawn into the
-    ``cfg.width`` x ``cfg.height`` tile whose top-left pixel is ``origin``
-    (x, y) of the frame, or ``None`` when it has none there. The record is
-    in the tile's coordinates (:data:`~hshade.formats.TILE_XY`): the
-    vertices less the origin, the order of their rows unchanged."""
+    it: ``{"v": [{"x", "y", "z", "attr": [3]}] * 3, "tag"}``, positions in
+    ``cfg.screen``) drawn into the ``cfg.width`` x ``cfg.height`` tile whose
+    top-left pixel is ``origin`` (x, y) of the frame, or ``None`` when it
+    has none there. The record is in the tile's coordinates
+    (``cfg.tile_xy``): the vertices less the origin, the order of their
+    rows unchanged."""
     v0, v1, v2 = sort_vertices(tri)
-    ox, oy = origin
+    one = cfg.subpixel_one
+    ox, oy = origin[0] * one, origin[1] * one
     x0, x1, x2 = (int(v["x"]) - ox for v in (v0, v1, v2))
     y0, y1, y2 = (int(v["y"]) - oy for v in (v0, v1, v2))
     dx1, dy1, dx2, dy2 = x1 - x0, y1 - y0, x2 - x0, y2 - y0
     area2 = dx1 * dy2 - dx2 * dy1
-    y_start, y_end = max(y0, 0), min(y2, cfg.height)
-    xs = (x0, x1, x2)
-    if area2 == 0 or y_start >= y_end or max(xs) <= 0 or min(xs) >= cfg.width:
+    rows = [pixel_row(cfg, y) for y in (y0, y1, y2)]
+    y_start, y_end = max(rows[0], 0), min(rows[2], cfg.height)
+    if area2 == 0 or y_start >= y_end or off_columns(cfg, (x0, x1, x2)):
         return None
     edges = (edge_start(cfg, x0, y0, dx2, dy2),
              edge_start(cfg, x0, y0, dx1, dy1),
@@ -215,8 +243,8 @@ def setup(tri, cfg=RasterConfig(), origin=(0, 0)):
 
     recip, area_shift = reciprocal(cfg, area2)
     shift = cfg.grad_shift_base + area_shift
-    width = cfg.interp.width
-    mask, mask1 = (1 << width) - 1, (1 << (width + 1)) - 1
+    width, bits = cfg.interp.width, cfg.subpixel_bits
+    mask, mask1 = (1 << width) - 1, (1 << (width + 1 + bits)) - 1
     sign = 1 if area2 > 0 else -1
     points = ((x0, y0), (x1, y1), (x2, y2))
     channels = []
@@ -225,16 +253,25 @@ def setup(tri, cfg=RasterConfig(), origin=(0, 0)):
         da1, da2 = a1 - a0, a2 - a0
         num_x = sign * (da1 * dy2 - da2 * dy1)
         num_y = sign * (da2 * dx1 - da1 * dx2)
-        # the gradients, kept modulo 2^(width + 1) for the start's halving
-        grad_x = _round_shift(num_x * recip, shift) & mask1
-        grad_y = _round_shift(num_y * recip, shift) & mask1
+        # the gradients per pixel (num / area2 per vertex unit, times P),
+        # kept modulo 2^(width + 1 + S) for the start's division by 2P
+        grad_x = _round_shift((num_x * recip) << bits, shift) & mask1
+        grad_y = _round_shift((num_y * recip) << bits, shift) & mask1
         start = start_value(cfg, values, points, y_start, grad_x, grad_y)
         channels.append(Channel(start=start, dx=grad_x & mask, dy=grad_y & mask,
                                 lo=min(values), hi=max(values)))
     assert len(channels) == RASTER_CHANNELS
-    return SetupRecord(y_start=y_start, y_switch=min(max(y1, y_start), y_end), y_end=y_end,
+    return SetupRecord(y_start=y_start, y_switch=min(max(rows[1], 0), cfg.height), y_end=y_end,
                        left_long=area2 > 0, edges=edges, channels=tuple(channels),
                        tag=int(tri["tag"]))
+
+
+def off_columns(cfg, xs):
+    """The vertices' x (vertex units) all lie left of, or at, the centre
+    of column 0, or all right of the last column's: no centre can be
+    inside, nor on a left edge."""
+    one = cfg.subpixel_one
+    return max(xs) <= one >> 1 or min(xs) > ((2 * cfg.width - 1) * one) >> 1
 
 
 def record_payload(rec):

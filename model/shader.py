@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, DepthConfig,
+                       screen_format,
                        LightConfig, RasterConfig)
 from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
 from .fast import TriangleArrays, rasterize_many
@@ -29,10 +30,17 @@ class ShaderParams:
     width: int = 64
     height: int = 64
     normalize: bool = True
+    subpixel_bits: int = 0
 
     @property
     def raster(self):
-        return RasterConfig(width=self.width, height=self.height, tag_width=1 + POLY_ID_WIDTH)
+        return RasterConfig(width=self.width, height=self.height, tag_width=1 + POLY_ID_WIDTH,
+                            subpixel_bits=self.subpixel_bits)
+
+    @property
+    def screen(self):
+        """The format of a triangle command's vertex positions."""
+        return screen_format(self.subpixel_bits)
 
     @property
     def depth(self):
@@ -46,8 +54,9 @@ class ShaderParams:
     def of(cls, params):
         """``params`` as :class:`ShaderParams`: itself; the viewport of a
         :class:`~hshade.model.scene.Scene` (its ``width`` x ``height``, or
-        ``size`` x ``size``: the whole frame in one viewport); the module's
-        defaults for ``None``."""
+        ``size`` x ``size``: the whole frame in one viewport) and its
+        ``subpixel_bits`` (0 if it has none); the module's defaults for
+        ``None``."""
         if params is None:
             return cls()
         if isinstance(params, cls):
@@ -57,7 +66,8 @@ class ShaderParams:
         if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
                    for v in (width, height)):
             raise TypeError(f"params must be ShaderParams or a Scene, not {params!r}")
-        return cls(width=int(width), height=int(height))
+        return cls(width=int(width), height=int(height),
+                   subpixel_bits=int(getattr(params, "subpixel_bits", 0)))
 
 
 @dataclass(frozen=True)
@@ -289,7 +299,7 @@ def shade_geometry(quantized, mode, setup, params=None, *, clear=False, read_out
     count = len(xy)
     xy, z, normals, face = (xy.reshape(count, 3, 2), z.reshape(count, 3),
                             normals.reshape(count, 3, 3), face.reshape(count, 3))
-    check_triangles(xy, z, normals, face)
+    check_triangles(xy, z, normals, face, screen=_screen_of(quantized))
     modes = np.broadcast_to(np.asarray(mode, np.int64), (count,))
     run = ShadeRun(buffers=DepthBuffers(params.depth))
     if clear:
@@ -302,24 +312,32 @@ def shade_geometry(quantized, mode, setup, params=None, *, clear=False, read_out
     return run
 
 
+def _screen_of(quantized):
+    """The position format of host triangles (0 subpixel bits if they do
+    not say)."""
+    return screen_format(getattr(quantized, "subpixel_bits", 0))
+
+
 def _check_range(where, name, value, fmt, what):
     if not fmt.raw_min <= value <= fmt.raw_max:
         raise ValueError(f"{where}: {name} = {value} is outside the {what} range "
                          f"{fmt.raw_min}..{fmt.raw_max}")
 
 
-def check_triangle(xy, z, normals, face, *, index=None):
+def check_triangle(xy, z, normals, face, *, index=None, screen=SCREEN):
     """Raise ``ValueError`` naming the triangle, the vertex, the field and the
     value if a raw vertex position, depth or normal does not fit its format
-    (:data:`~hshade.formats.SCREEN`, :data:`~hshade.formats.SCREEN_DEPTH`,
+    (``screen``, :data:`~hshade.formats.SCREEN` for whole pixels or
+    :func:`~hshade.formats.screen_format` of the module's subpixel bits;
+    :data:`~hshade.formats.SCREEN_DEPTH`,
     :data:`~hshade.formats.NORMAL`): the command fields hold only those bits,
     and a value cut to them is another triangle, silently. (The host clips
     its triangles to fit, :func:`hshade.model.host.quantize`.)"""
     triangle = "triangle" if index is None else f"triangle {index}"
     for k in range(3):
         where = f"{triangle} vertex {k}"
-        _check_range(where, "x", int(xy[k][0]), SCREEN, "screen")
-        _check_range(where, "y", int(xy[k][1]), SCREEN, "screen")
+        _check_range(where, "x", int(xy[k][0]), screen, "screen")
+        _check_range(where, "y", int(xy[k][1]), screen, "screen")
         _check_range(where, "z", int(z[k]), SCREEN_DEPTH, "depth")
         for c, axis in enumerate("xyz"):
             _check_range(where, f"normal {axis}", int(normals[k][c]), NORMAL, "normal")
@@ -327,25 +345,26 @@ def check_triangle(xy, z, normals, face, *, index=None):
         _check_range(triangle, f"face normal {axis}", int(face[c]), NORMAL, "normal")
 
 
-def check_triangles(xy, z, normals, face):
+def check_triangles(xy, z, normals, face, *, screen=SCREEN):
     """:func:`check_triangle` of T triangles at once (arrays (T, 3, 2),
     (T, 3), (T, 3, 3), (T, 3)): the same message, for the first triangle
     with a value outside its format."""
-    fits = ((xy >= SCREEN.raw_min) & (xy <= SCREEN.raw_max)).all(axis=(1, 2))
+    fits = ((xy >= screen.raw_min) & (xy <= screen.raw_max)).all(axis=(1, 2))
     fits &= ((z >= SCREEN_DEPTH.raw_min) & (z <= SCREEN_DEPTH.raw_max)).all(axis=1)
     fits &= ((normals >= NORMAL.raw_min) & (normals <= NORMAL.raw_max)).all(axis=(1, 2))
     fits &= ((face >= NORMAL.raw_min) & (face <= NORMAL.raw_max)).all(axis=1)
     if not fits.all():
         t = int(np.argmin(fits))
-        check_triangle(xy[t], z[t], normals[t], face[t], index=t)
+        check_triangle(xy[t], z[t], normals[t], face[t], index=t, screen=screen)
 
 
-def triangle_command(xy, z, normals, face, mode, *, index=None):
-    """One TRIANGLE command from integer vertex positions (3, 2), depths
-    (3,), normals (3, 3), a face normal (3,) and a mode number; raises
-    ``ValueError`` for a value outside its format (:func:`check_triangle`;
-    ``index`` numbers the triangle in the message)."""
-    check_triangle(xy, z, normals, face, index=index)
+def triangle_command(xy, z, normals, face, mode, *, index=None, screen=SCREEN):
+    """One TRIANGLE command from raw vertex positions (3, 2) in ``screen``,
+    depths (3,), normals (3, 3), a face normal (3,) and a mode number;
+    raises ``ValueError`` for a value outside its format
+    (:func:`check_triangle`; ``index`` numbers the triangle in the
+    message)."""
+    check_triangle(xy, z, normals, face, index=index, screen=screen)
     return {"op": OP_TRIANGLE, "body": {"triangle": {
         "v": [{"x": int(xy[k][0]), "y": int(xy[k][1]), "z": int(z[k]),
                "normal": [int(c) for c in normals[k]]} for k in range(3)],
@@ -355,7 +374,8 @@ def triangle_command(xy, z, normals, face, mode, *, index=None):
 def frame_commands(quantized, mode, setup, *, clear=False, read_out=False):
     """The command stream of one frame: CONFIG, (CLEAR), one TRIANGLE per
     triangle of ``quantized`` (a :class:`~hshade.model.host.QuantizedGeometry`)
-    in ``mode`` (a number, or an array of one per triangle), (READ_OUT)."""
+    in ``mode`` (a number, or an array of one per triangle), (READ_OUT).
+    Positions are checked against the format of its ``subpixel_bits``."""
     modes = np.broadcast_to(np.asarray(mode), (len(quantized),))
     commands = [{"op": OP_CONFIG, "body": {"config": setup.port_value()}}]
     if clear:
@@ -365,7 +385,7 @@ def frame_commands(quantized, mode, setup, *, clear=False, read_out=False):
                             (quantized.xy, quantized.z, quantized.normals, quantized.face))
     xy, z, normals, face = (xy.reshape(count, 3, 2), z.reshape(count, 3),
                             normals.reshape(count, 3, 3), face.reshape(count, 3))
-    check_triangles(xy, z, normals, face)
+    check_triangles(xy, z, normals, face, screen=_screen_of(quantized))
     # triangle_command of each, from Python lists made at once
     for pos, depth, norm, f, m in zip(xy.tolist(), z.tolist(), normals.tolist(), face.tolist(),
                                       modes.astype(np.int64).tolist()):

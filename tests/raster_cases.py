@@ -175,11 +175,12 @@ def fan(seed, *, centre=(31, 33), spokes=20, rmin=8, rmax=40):
     return tris, poly
 
 
-def strictly_inside(poly, x, y):
+def strictly_inside(poly, x, y, *, one=1):
     """Pixel centres of integer pixels ``x``, ``y`` strictly inside the
-    polygon ``poly`` (exact: doubled integer coordinates, winding number;
-    centres on its boundary are not strictly inside)."""
-    cx, cy = 2 * np.asarray(x) + 1, 2 * np.asarray(y) + 1
+    polygon ``poly`` (vertex units, ``one`` to a pixel; exact: doubled
+    integer coordinates, winding number; centres on its boundary are not
+    strictly inside)."""
+    cx, cy = (2 * np.asarray(x) + 1) * one, (2 * np.asarray(y) + 1) * one
     wind = np.zeros(cx.shape, np.int64)
     on_edge = np.zeros(cx.shape, bool)
     n = len(poly)
@@ -195,9 +196,10 @@ def strictly_inside(poly, x, y):
     return (wind != 0) & ~on_edge
 
 
-def on_outline(poly, x, y):
-    """Pixel centres of ``x``, ``y`` exactly on the polygon's boundary."""
-    cx, cy = 2 * np.asarray(x) + 1, 2 * np.asarray(y) + 1
+def on_outline(poly, x, y, *, one=1):
+    """Pixel centres of ``x``, ``y`` exactly on the polygon's boundary
+    (vertex units, ``one`` to a pixel)."""
+    cx, cy = (2 * np.asarray(x) + 1) * one, (2 * np.asarray(y) + 1) * one
     on = np.zeros(cx.shape, bool)
     n = len(poly)
     for k in range(n):

@@ -37,7 +37,8 @@ from hshade.hdl.setup import TriangleSetup, record_part, triangle_layout
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
 from hshade.model.raster import (coverage_exact, fragment_payloads, raster_accuracy, rasterize,
                                  spans_exact, walk)
-from hshade.model.setup import (anchor_vertices, approx_quotient, edge_start, record_payload,
+from hshade.model.setup import (Edge, anchor_vertices, approx_quotient, edge_start, pixel_row,
+                                record_payload,
                                 setup, start_value)
 from hshade.sim.cli import main
 from hshade.sim.harness import CosimMismatch, cosim, field_differences, run_stream
@@ -344,24 +345,40 @@ def test_coverage_matches_ideal_renderer():
         assert set(zip(px[inside].tolist(), py[inside].tolist())) == set(zip(x.tolist(), y.tolist()))
 
 
-def exact_edge(x_top, dx, dy, k):
-    """ceil(x_edge - 1/2) at row k of an edge, and its error term, exactly."""
-    xe = Fraction(x_top) + Fraction(2 * k + 1, 2) * Fraction(dx, dy)
-    x = math.ceil(xe - Fraction(1, 2))
-    return x, (x - x_top) * 2 * dy - ((2 * k + 1) * dx - dy)
+def exact_edge(cfg, x_top, y_top, dx, dy, y):
+    """The first pixel on or right of an edge at row ``y``, ceil(x_edge / P
+    - 1/2) at the row's centre, and its error term, floor(e / 2P) of the
+    exact e = 2 P dy x - N (0 <= e < 2 P dy) with N / (2 P dy) the edge's
+    position in pixels less 1/2 (vertex units, P to a pixel)."""
+    one = cfg.subpixel_one
+    numer = dy * (2 * x_top - one) + ((2 * y + 1) * one - 2 * y_top) * dx
+    x = -((-numer) // (2 * one * dy))
+    assert x - Fraction(numer, 2 * one * dy) == math.ceil(
+        (Fraction(x_top) + Fraction((2 * y + 1) * one - 2 * y_top, 2) * Fraction(dx, dy))
+        / one - Fraction(1, 2)) - Fraction(numer, 2 * one * dy)
+    return x, (2 * one * dy * x - numer) // (2 * one)
 
 
-def test_edge_start_exact():
-    cfg = RasterConfig(width=1024, height=1024)
-    rng = np.random.default_rng(9)
+@pytest.mark.parametrize("bits", [0, 1, 4, 8])
+def test_edge_start_exact(bits):
+    """An edge's start state at its first visible row, for edges starting
+    above the viewport (rows skipped) or in it, at every subpixel
+    position."""
+    cfg = RasterConfig(width=1024, height=1024, subpixel_bits=bits)
+    one = cfg.subpixel_one
+    rng = np.random.default_rng(9 + bits)
     for _ in range(3000):
-        dy = int(rng.integers(1, 4096))
-        dx = int(rng.integers(-4095, 4096))
-        k = int(rng.integers(0, min(dy, 2049)))
-        x_top = int(rng.integers(-2048, 2048))
-        e = edge_start(cfg, x_top, -k, dx, dy)
-        assert (e.x, e.err) == exact_edge(x_top, dx, dy, k), (x_top, dx, dy, k)
-        assert (e.step, e.inc, e.den) == (dx // dy, 2 * (dx % dy), 2 * dy)
+        dy = int(rng.integers(1, cfg.span + 1))
+        dx = int(rng.integers(-cfg.span, cfg.span + 1))
+        y_top = int(rng.integers(max(cfg.screen.raw_min, -dy), one * 4))
+        x_top = int(rng.integers(cfg.screen.raw_min, cfg.screen.raw_max + 1))
+        e = edge_start(cfg, x_top, y_top, dx, dy)
+        first = max(pixel_row(cfg, y_top), 0)
+        if first >= min(pixel_row(cfg, y_top + dy), cfg.height):
+            assert e == Edge()
+            continue
+        assert (e.x, e.err) == exact_edge(cfg, x_top, y_top, dx, dy, first), (x_top, y_top, dx, dy)
+        assert (e.step, e.inc, e.den) == (dx // dy, dx % dy, dy)
 
 
 def test_divider_corrections_suffice():
