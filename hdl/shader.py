@@ -24,6 +24,7 @@ rasterizer draws the buffers' window of the frame there, and fragments and
 read-out carry frame coordinates.
 """
 
+from functools import lru_cache
 from types import SimpleNamespace
 
 from amaranth.hdl import Cat, Module, Signal, Mux, unsigned
@@ -34,14 +35,14 @@ from amaranth.lib.wiring import In, Out
 
 from ..formats import FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
 from .depth import DepthCommand, DepthUnit
-from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, TRIANGLE_CMD_LAYOUT
+from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, triangle_cmd_layout
 from .light import CONFIG_LAYOUT, LightUnit
 from .raster import Rasterizer
 from .skid import SkidBuffer
 from .vertex import VertexStage
 
 
-__all__ = ["Op", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL", "fragment_out_layout",
+__all__ = ["Op", "command_layout", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL", "fragment_out_layout",
            "FRAME_OUT_LAYOUT", "ShadingModule"]
 
 #: Cycles per pixel at steady state: the pixel light unit's initiation
@@ -57,12 +58,20 @@ class Op(enum.Enum, shape=2):
     READ_OUT = 3    # stream the buffers out on ``frame`` (and clear them, if the body says)
 
 
-#: A command: ``op`` and its body.
-COMMAND_LAYOUT = StructLayout({
-    "op": Op,
-    "body": UnionLayout({"config": CONFIG_LAYOUT, "triangle": TRIANGLE_CMD_LAYOUT,
-                         "clear": TILE_ORIGIN, "read_out": StructLayout({"clear": 1})}),
-})
+@lru_cache(maxsize=None)
+def command_layout(subpixel_bits=0):
+    """A command: ``op`` and its body, for vertex positions with
+    ``subpixel_bits`` fractional bits."""
+    return StructLayout({
+        "op": Op,
+        "body": UnionLayout({"config": CONFIG_LAYOUT,
+                             "triangle": triangle_cmd_layout(subpixel_bits),
+                             "clear": TILE_ORIGIN, "read_out": StructLayout({"clear": 1})}),
+    })
+
+
+#: The commands of a module with whole-pixel positions (the default).
+COMMAND_LAYOUT = command_layout(0)
 
 #: Counters (32 bits, wrapping) and the busy flag.
 STATUS_LAYOUT = StructLayout({
@@ -116,10 +125,12 @@ class ShadingModule(wiring.Component):
         Renormalize interpolated normals in the pixel light unit (True).
     vertex_fifo : int
         Triangles that may wait in the vertex stage (16).
+    subpixel_bits : int
+        Fractional bits of the vertex positions, 0..8 (0: whole pixels).
 
     Members
     -------
-    cmd : In(stream.Signature(COMMAND_LAYOUT))
+    cmd : In(stream.Signature(command_layout(subpixel_bits)))
     frag : Out(stream.Signature(fragment_out_layout(width, height)))
         Every fragment, in command order, with ``passed`` set if the depth
         test wrote it, ``phong`` if it was lit per pixel, and the id of its
@@ -129,21 +140,24 @@ class ShadingModule(wiring.Component):
         coordinates (the tile's origin added).
     status : Out(STATUS_LAYOUT)
     """
-    def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16):
+    def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0):
         if not isinstance(normalize, bool):
             raise TypeError(f"normalize must be a bool, not {normalize!r}")
         self.raster_cfg = RasterConfig(width=width, height=height,
-                                       tag_width=_raster_tag().size)
+                                       tag_width=_raster_tag().size, subpixel_bits=subpixel_bits)
         self.depth_cfg = DepthConfig(width=width, height=height)
         self.width, self.height, self.normalize = width, height, normalize
-        self.vertex = VertexStage(fifo_depth=vertex_fifo)
-        self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size)
+        self.subpixel_bits = subpixel_bits
+        self.command_layout = command_layout(subpixel_bits)
+        self.vertex = VertexStage(fifo_depth=vertex_fifo, subpixel_bits=subpixel_bits)
+        self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size,
+                                 subpixel_bits=subpixel_bits)
         self.pixel_light = LightUnit(normalize=normalize,
                                      tag_width=_pixel_tag(self.raster_cfg).size)
         self.depth = DepthUnit(width=width, height=height)
         assert self.pixel_light.initiation_interval == PIXEL_INTERVAL
         super().__init__({
-            "cmd": In(stream.Signature(COMMAND_LAYOUT)),
+            "cmd": In(stream.Signature(self.command_layout)),
             "frag": Out(stream.Signature(fragment_out_layout(width, height))),
             "frame": Out(stream.Signature(FRAME_OUT_LAYOUT)),
             "status": Out(STATUS_LAYOUT),

@@ -28,19 +28,25 @@ from amaranth.lib.fifo import SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
 from ..formats import INTENSITY
-from .layouts import Mode, PASSES, TRIANGLE_LAYOUT, passes_of
+from .layouts import Mode, PASSES, passes_of, triangle_layout
 from .light import CONFIG_LAYOUT, LightUnit
 from .pipeline import can_take, payload_register
 
 
-__all__ = ["VertexStage", "VERTEX_OUT_LAYOUT", "FIFO_LATENCY"]
+__all__ = ["VertexStage", "vertex_out_layout", "VERTEX_OUT_LAYOUT", "FIFO_LATENCY"]
 
-#: A triangle with its vertex colours and the Phong/Gouraud decision.
-VERTEX_OUT_LAYOUT = StructLayout({
-    "tri": TRIANGLE_LAYOUT,
-    "rgb": ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
-    "phong": 1,
-})
+
+def vertex_out_layout(subpixel_bits=0):
+    """A triangle with its vertex colours and the Phong/Gouraud decision."""
+    return StructLayout({
+        "tri": triangle_layout(subpixel_bits),
+        "rgb": ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
+        "phong": 1,
+    })
+
+
+#: :func:`vertex_out_layout` of whole-pixel positions.
+VERTEX_OUT_LAYOUT = vertex_out_layout(0)
 
 
 #: Cycles from an entry written into an empty ``SyncFIFOBuffered`` (the
@@ -60,24 +66,27 @@ class VertexStage(wiring.Component):
         unit's latency at one flat triangle per two cycles).
     light_params : dict
         Passed to the vertex :class:`~hshade.hdl.light.LightUnit`.
+    subpixel_bits : int
+        Fractional bits of the vertex positions (carried through).
 
     Members
     -------
-    i : In(stream.Signature(TRIANGLE_LAYOUT))
-    o : Out(stream.Signature(VERTEX_OUT_LAYOUT))
+    i : In(stream.Signature(triangle_layout(subpixel_bits)))
+    o : Out(stream.Signature(vertex_out_layout(subpixel_bits)))
     setup : In(CONFIG_LAYOUT)
         The light unit's configuration (``config`` would be a Verilog keyword).
     busy : Out(1)
         A triangle is in the stage.
     """
-    def __init__(self, *, fifo_depth=16, light_params=None):
+    def __init__(self, *, fifo_depth=16, light_params=None, subpixel_bits=0):
         if isinstance(fifo_depth, bool) or not isinstance(fifo_depth, int) or fifo_depth < 2:
             raise ValueError(f"fifo_depth must be an integer of at least 2, not {fifo_depth!r}")
         self.fifo_depth = fifo_depth
         self.light = LightUnit(**(light_params or {}))
+        self.tri_layout = triangle_layout(subpixel_bits)
         super().__init__({
-            "i": In(stream.Signature(TRIANGLE_LAYOUT)),
-            "o": Out(stream.Signature(VERTEX_OUT_LAYOUT)),
+            "i": In(stream.Signature(self.tri_layout)),
+            "o": Out(stream.Signature(vertex_out_layout(subpixel_bits))),
             "setup": In(CONFIG_LAYOUT),
             "busy": Out(1),
         })
@@ -102,7 +111,7 @@ class VertexStage(wiring.Component):
     def elaborate(self, platform):
         m = Module()
         m.submodules.light = light = self.light
-        m.submodules.fifo = fifo = SyncFIFOBuffered(width=TRIANGLE_LAYOUT.size,
+        m.submodules.fifo = fifo = SyncFIFOBuffered(width=self.tri_layout.size,
                                                     depth=self.fifo_depth)
         m.d.comb += light.setup.eq(self.setup)
         take = self._sequencer(m, light, fifo)
@@ -115,7 +124,7 @@ class VertexStage(wiring.Component):
         """The triangle taken into the FIFO and the sequencer's register,
         whose passes' normals go one by one into the light unit (which
         registers its multipliers' operands itself). Returns the take."""
-        cur = Signal(TRIANGLE_LAYOUT, name="seq_tri", reset_less=True)
+        cur = Signal(self.tri_layout, name="seq_tri", reset_less=True)
         left = Signal(range(4), name="seq_passes_left")
         index = Signal(range(3), name="seq_index")
         take = Signal()
@@ -143,7 +152,7 @@ class VertexStage(wiring.Component):
     def _collector(self, m, light, fifo):
         """The light unit's results for the oldest waiting triangle (the
         FIFO's head): its colours and whether any pass saw a highlight."""
-        head = SimpleNamespace(tri=Signal(TRIANGLE_LAYOUT, name="head_tri"),
+        head = SimpleNamespace(tri=Signal(self.tri_layout, name="head_tri"),
                                got=Signal(range(4), name="head_results"),
                                rgb=Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
                                           name="head_rgb", reset_less=True),

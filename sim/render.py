@@ -9,12 +9,12 @@ and assembled from their read-outs into a :class:`Frame`; the model alone
 can also draw it in one viewport of its size, the reference.
 """
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..model.host import quantize
 from ..model.light import LightSetup
 from ..model.scene import auto_threshold, get_scene
 from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, ShaderParams, frame_commands, shade,
@@ -23,11 +23,16 @@ from ..model.tiles import TileGrid, assemble, bin_triangles, sent_triangles, til
 from ..model.vertex import MODE_NAMES
 
 
-__all__ = ["MODES", "ENGINES", "DEFAULT_TILE", "Frame", "prepare", "prepare_tiles", "tile_grid",
+__all__ = ["MODES", "ENGINES", "SUBPIXEL_ENGINES", "DEFAULT_TILE",
+           "check_subpixel_engine", "Frame", "prepare", "prepare_tiles", "tile_grid",
            "run_frame", "report"]
 
 MODES = {name: number for number, name in MODE_NAMES.items()}
 ENGINES = ("model", "rtl", "verilator")
+#: The engines that draw vertex positions with subpixel bits: the model
+#: takes them from :class:`~hshade.model.shader.ShaderParams`; the
+#: cycle-accurate engines build the module for whole pixels.
+SUBPIXEL_ENGINES = ("model",)
 PAPER_CLOCK_MHZ = 68.9
 
 
@@ -66,25 +71,27 @@ class Frame:
         return len(self.phong) if self.sent is None else len(self.sent)
 
 
-def prepare(scene_spec, mode, size=None):
+def prepare(scene_spec, mode, size=None, *, subpixel_bits=None):
     """The scene, its configuration and the command stream of one frame
     drawn in one viewport. ``scene_spec``: a built-in scene's name, a scene
     file's path, or a :class:`~hshade.model.scene.Scene` (built for its own
     size: a ``size`` other than it raises ``ValueError``); ``size`` is N
-    for N x N or (width, height). :func:`prepare_tiles` gives a tiled
-    frame's stream."""
-    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
+    for N x N or (width, height); ``subpixel_bits``, if not None, replaces
+    the scene's (the fractional bits of the positions sent).
+    :func:`prepare_tiles` gives a tiled frame's stream."""
+    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
     return scene, setup, frame_commands(quantized, MODES[mode], setup)
 
 
-def prepare_tiles(scene_spec, mode, *, size=None, tile=DEFAULT_TILE):
+def prepare_tiles(scene_spec, mode, *, size=None, tile=DEFAULT_TILE, subpixel_bits=None):
     """The scene, its configuration, its :class:`~hshade.model.tiles.TileGrid`
     of ``tile`` (tile_width, tile_height), the scene's triangle of each
     polygon sent and the tiled command stream
-    (:func:`~hshade.model.tiles.tiled_commands`)."""
-    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
+    (:func:`~hshade.model.tiles.tiled_commands`); ``subpixel_bits`` as
+    :func:`prepare` takes it."""
+    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
     grid = tile_grid(scene, tile)
-    bins = bin_triangles(quantized.xy, grid)
+    bins = bin_triangles(quantized.xy, grid, subpixel_bits=quantized.subpixel_bits)
     commands = tiled_commands(quantized, MODES[mode], setup, grid, bins=bins)
     return scene, setup, grid, sent_triangles(bins), commands
 
@@ -99,19 +106,30 @@ def tile_grid(scene, tile):
     return TileGrid(scene.width, scene.height, *tile)
 
 
-def _prepare_geometry(scene_spec, mode, size=None):
-    """:func:`prepare` up to the host's arrays: the scene, its
-    configuration and its :class:`~hshade.model.host.QuantizedGeometry`."""
+def _prepare_geometry(scene_spec, mode, size=None, subpixel_bits=None):
+    """:func:`prepare` up to the host's arrays: the scene (with
+    ``subpixel_bits``, if not None), its configuration and its
+    :class:`~hshade.model.host.QuantizedGeometry`."""
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; choose from {', '.join(MODES)}")
     scene = get_scene(scene_spec, size)
+    if subpixel_bits is not None:
+        scene = dataclasses.replace(scene, subpixel_bits=subpixel_bits)
     setup = LightSetup.from_lighting(scene.lighting, threshold=threshold_of(scene.lighting))
-    return scene, setup, quantize(scene.geometry)
+    return scene, setup, scene.quantize()
 
 
 def threshold_of(lighting):
     """The H-test threshold T: the scene's, or derived from its material."""
     return lighting.threshold if lighting.threshold is not None else auto_threshold(lighting)
+
+
+def check_subpixel_engine(engine, subpixel_bits):
+    """Raise ``ValueError`` if ``engine`` cannot draw positions with
+    ``subpixel_bits`` fractional bits (:data:`SUBPIXEL_ENGINES`)."""
+    if subpixel_bits and engine not in SUBPIXEL_ENGINES:
+        raise ValueError(f"subpixel_bits={subpixel_bits} goes with the engines "
+                         f"{', '.join(SUBPIXEL_ENGINES)}, not {engine}")
 
 
 def _image_of(buffers):
@@ -128,9 +146,10 @@ def _check_engine(engine, tile):
 
 
 def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=None,
-              progress=False, stall=0.0, seed=0):
+              progress=False, stall=0.0, seed=0, subpixel_bits=None):
     """Render one frame of ``scene_spec`` (as :func:`prepare` takes it, at
-    ``size``: N or (width, height)) in ``mode`` with ``engine``.
+    ``size``: N or (width, height), with ``subpixel_bits``) in ``mode``
+    with ``engine``.
 
     The frame is drawn in tiles of ``tile`` (tile_width, tile_height; the
     module's 64 x 64 by default), each a CLEAR at its origin, its
@@ -141,9 +160,11 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
     frame equals pixel for pixel."""
     _check_engine(engine, tile)
     if tile is None:
-        return _whole_frame(scene_spec, mode, size)
-    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile)
-    params = ShaderParams(width=grid.tile_width, height=grid.tile_height)
+        return _whole_frame(scene_spec, mode, size, subpixel_bits)
+    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
+                                                       subpixel_bits=subpixel_bits)
+    check_subpixel_engine(engine, scene.subpixel_bits)
+    params = _tile_params(grid, scene)
     if engine == "model":
         run = shade(commands, params)
         sent_phong, phong_polygons = run.phong, run.phong_polygons
@@ -158,11 +179,17 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
                  commands=commands, tiles=grid, sent=sent)
 
 
-def _whole_frame(scene_spec, mode, size):
+def _tile_params(grid, scene):
+    """The module's parameters for a frame of ``scene`` in tiles of ``grid``."""
+    return ShaderParams(width=grid.tile_width, height=grid.tile_height,
+                        subpixel_bits=scene.subpixel_bits)
+
+
+def _whole_frame(scene_spec, mode, size, subpixel_bits=None):
     """The model's frame in one viewport of the frame's size."""
-    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size)
+    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
     commands = frame_commands(quantized, MODES[mode], setup)
-    params = ShaderParams(width=scene.width, height=scene.height)
+    params = ShaderParams.of(scene)
     result = shade_geometry(quantized, MODES[mode], setup, params)
     return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
                  fragments=result.fragments, phong=result.phong,
@@ -189,10 +216,11 @@ def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
             raise ValueError("--vcd needs the rtl engine")
         from .verilator_shader import run_verilated_shader
         return run_verilated_shader(commands, width=params.width, height=params.height,
-                                    stall=stall, seed=seed)
+                                    subpixel_bits=params.subpixel_bits, stall=stall, seed=seed)
     from ..hdl.shader import ShadingModule
     from .shader_sim import run_shader
-    dut = ShadingModule(width=params.width, height=params.height)
+    dut = ShadingModule(width=params.width, height=params.height,
+                        subpixel_bits=params.subpixel_bits)
     return run_shader(dut, commands, stall=stall, seed=seed, vcd=vcd, progress=progress,
                       name=name, n_fragments=_pixels_estimate(scene))
 
@@ -228,9 +256,10 @@ def _pixels_estimate(scene):
 
 
 def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
-           clock_mhz=PAPER_CLOCK_MHZ, progress=False):
+           clock_mhz=PAPER_CLOCK_MHZ, progress=False, subpixel_bits=None):
     """The per-polygon cycle table and the summary of ``hshade report``: the
-    frame of :func:`run_frame` (in tiles of ``tile``) through a
+    frame of :func:`run_frame` (in tiles of ``tile``, with
+    ``subpixel_bits``) through a
     cycle-accurate engine, its fragments and read-out checked against the
     model's run of the same command stream."""
     if engine == "model":
@@ -242,8 +271,10 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
         raise ValueError(f"clock_mhz must be a positive finite number, not {clock_mhz!r}")
     from ..hdl.shader import PIXEL_INTERVAL
     from .shader_sim import polygon_report
-    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile)
-    params = ShaderParams(width=grid.tile_width, height=grid.tile_height)
+    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
+                                                       subpixel_bits=subpixel_bits)
+    check_subpixel_engine(engine, scene.subpixel_bits)
+    params = _tile_params(grid, scene)
     model = shade(commands, params)
     run = _run_engine(engine, commands, scene, params, progress=progress,
                       name=f"{scene.name}_{mode}")

@@ -23,7 +23,7 @@ import pathlib
 import subprocess
 import tempfile
 
-from ..hdl.shader import COMMAND_LAYOUT, FRAME_OUT_LAYOUT, STATUS_LAYOUT, fragment_out_layout
+from ..hdl.shader import FRAME_OUT_LAYOUT, STATUS_LAYOUT, command_layout, fragment_out_layout
 from .harness import CosimMismatch, pack, unpacker
 from .cpp_driver import CPP_PRELUDE, cpp_hex_writer, cpp_name, cpp_setter, words_of
 from .shader_sim import (ResetPoint, ShaderHang, ShaderRun, Xorshift, hang_message, hang_window,
@@ -236,14 +236,16 @@ def _source_hash():
     return digest.hexdigest()[:16]
 
 
-def verilog_of(width, height):
+def verilog_of(width, height, subpixel_bits=0):
     """The shading module's Verilog, module ``hshade_shader``; cached beside
     the Verilator builds, keyed by the parameters and the sources."""
-    cache = build_root() / f"hshade_shader_{width}x{height}_{_source_hash()}.v"
+    sub = f"_s{subpixel_bits}" if subpixel_bits else ""
+    cache = build_root() / f"hshade_shader_{width}x{height}{sub}_{_source_hash()}.v"
     if cache.exists():
         return cache.read_text()
     from ..hdl.shader import ShadingModule
-    text = to_verilog(ShadingModule(width=width, height=height), name=TOP)
+    text = to_verilog(ShadingModule(width=width, height=height, subpixel_bits=subpixel_bits),
+                      name=TOP)
     cache.parent.mkdir(parents=True, exist_ok=True)
     tmp = cache.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(text)
@@ -251,11 +253,13 @@ def verilog_of(width, height):
     return text
 
 
-def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, stall=0.0,
-                         frame_stall=0.0, seed=0, max_cycles=None, reset=None, name="shader"):
+def run_verilated_shader(commands, *, width=64, height=64, subpixel_bits=0, verilog_text=None,
+                         stall=0.0, frame_stall=0.0, seed=0, max_cycles=None, reset=None,
+                         name="shader"):
     """Run ``commands`` (payloads, or the words of
     :func:`~hshade.sim.words.to_words`) through the compiled module (built
-    from ``verilog_text``, or generated for ``width`` x ``height``).
+    from ``verilog_text``, or generated for ``width`` x ``height`` and
+    ``subpixel_bits``, which the command payloads' positions use).
 
     ``stall``, ``frame_stall``, ``seed``, ``max_cycles`` and ``reset`` (a
     :class:`~hshade.sim.shader_sim.ResetPoint`) mean what they mean to
@@ -270,17 +274,18 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
     if verilog_text is None:
-        verilog_text = verilog_of(width, height)
+        verilog_text = verilog_of(width, height, subpixel_bits)
     port_map = ports(verilog_text, TOP)
     exe = compile_cached(verilog_text, shader_harness(port_map), top=TOP)
     window = hang_window(width, height, stall16=stall16, frame_stall16=frame_stall16)
     args = [str(stall16), str(frame_stall16), str(Xorshift(seed).state),
             str(Xorshift(seed, "frame").state), str(-1 if max_cycles is None else max_cycles),
             str(window)]
-    paths = [_command_file(commands)]
+    layout = command_layout(subpixel_bits)
+    paths = [_command_file(commands, layout)]
     try:
         if reset is not None:
-            paths.append(_command_file(reset.commands))
+            paths.append(_command_file(reset.commands, layout))
             args = [paths[1]] + args + [paths[0], str(reset.fragments), str(reset.jam)]
         else:
             args = [paths[0]] + args
@@ -295,11 +300,12 @@ def run_verilated_shader(commands, *, width=64, height=64, verilog_text=None, st
     return _parse_events(events, port_map, width, height)
 
 
-def _command_file(commands):
-    """A temporary file of ``commands`` in hex, one a line; returns its path."""
+def _command_file(commands, layout):
+    """A temporary file of ``commands`` (packed as ``layout``) in hex, one a
+    line; returns its path."""
     with tempfile.NamedTemporaryFile("w", suffix=".hex", delete=False) as f:
         for c in commands:
-            f.write(f"{pack(COMMAND_LAYOUT, c):x}\n")
+            f.write(f"{pack(layout, c):x}\n")
         return f.name
 
 
