@@ -1,8 +1,9 @@
 """Guard-band clipping: screen-space triangles cut to what the vertex
 formats can hold.
 
-The hardware takes vertex positions in :data:`~hshade.formats.SCREEN`
-(whole pixels, -2048..2047) and depths in
+The hardware takes vertex positions in
+:func:`~hshade.formats.screen_format` (-2048..2048 - 2^-S pixels, with S
+subpixel bits; whole pixels, -2048..2047, with none) and depths in
 :data:`~hshade.formats.SCREEN_DEPTH` (0 nearest, 16 bits). The viewport is
 at most 1024 pixels wide, so x and y have a guard band of at least 1024
 pixels on each side: a triangle reaching beyond it is cut at the edges of the
@@ -22,10 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import SCREEN, SCREEN_DEPTH
+from ..formats import SCREEN_DEPTH, screen_format
 
 
-__all__ = ["ClipBox", "FORMAT_BOX", "clip_geometry"]
+__all__ = ["ClipBox", "FORMAT_BOX", "format_box", "clip_geometry"]
 
 
 @dataclass(frozen=True)
@@ -46,20 +47,28 @@ class ClipBox:
         return np.all((points >= self.lo) & (points <= self.hi), axis=-1)
 
 
-#: The box that the host's rounding, floor(v + 1/2), takes into the vertex
-#: formats. x and y stop at whole pixels, half a pixel inside the limits
-#: -2048.5 and 2047.5 of that rounding: a vertex made on one plane has the
-#: plane's coordinate exactly, but its other coordinate is a float blend of
-#: two in-range values and may overshoot by an ulp, which at a limit of
-#: exactly k + 1/2 would round out of range. The half pixel is never seen (the
-#: planes are 1024 pixels outside the largest viewport). Depth needs no margin:
-#: SCREEN_DEPTH's rounding saturates, so an ulp beyond 0 or the far plane still
-#: gives 0 or the largest depth; and the far plane is the largest depth the
-#: format holds, raw_max / one.
-FORMAT_BOX = ClipBox(
-    lo=(SCREEN.raw_min / SCREEN.one, SCREEN.raw_min / SCREEN.one, 0.0),
-    hi=(SCREEN.raw_max / SCREEN.one, SCREEN.raw_max / SCREEN.one,
-        SCREEN_DEPTH.raw_max / SCREEN_DEPTH.one))
+def format_box(subpixel_bits=0):
+    """The box that the host's rounding, floor(v 2^S + 1/2) / 2^S with S =
+    ``subpixel_bits``, takes into the vertex formats.
+
+    x and y stop at the format's own limits, raw_min / 2^S and raw_max /
+    2^S, half a unit (2^-S / 2 pixels) inside the limits of that rounding:
+    a vertex made on one plane has the plane's coordinate exactly, but its
+    other coordinate is a float blend of two in-range values and may
+    overshoot by an ulp, which at a limit of exactly (k + 1/2) 2^-S would
+    round out of range. The half unit is never seen (the planes are 1024
+    pixels outside the largest viewport). Depth needs no margin:
+    SCREEN_DEPTH's rounding saturates, so an ulp beyond 0 or the far plane
+    still gives 0 or the largest depth; and the far plane is the largest
+    depth the format holds, raw_max / one."""
+    screen = screen_format(subpixel_bits)
+    lo, hi = screen.raw_min / screen.one, screen.raw_max / screen.one
+    return ClipBox(lo=(lo, lo, 0.0), hi=(hi, hi, SCREEN_DEPTH.raw_max / SCREEN_DEPTH.one))
+
+
+#: The box of whole-pixel positions (:func:`format_box` with no subpixel
+#: bits): -2048..2047 pixels.
+FORMAT_BOX = format_box(0)
 
 # Columns of a polygon vertex while it is clipped: the three clipped
 # coordinates (x, y, depth), the interpolated vertex normal, and a flag set

@@ -2,10 +2,13 @@
 
 Everything here is float64 geometry up to :func:`quantize`, which clips it to
 the ranges of the integer formats the hardware takes (:mod:`.clip`) and
-rounds it to them. The fixed-point model and the RTL take the rounded
-triangles, the float64 ideal renderer the clipped float ones they were
-rounded from (:attr:`QuantizedGeometry.geometry`), so the three differ only
-in arithmetic.
+rounds it to them: screen positions to S subpixel bits (fixed point, 2^-S
+pixel; S = 0 rounds them to whole pixels), depths and normals to their
+formats. The fixed-point model and the RTL take the rounded triangles; the
+float64 ideal renderer takes the clipped float ones they were rounded from
+(:attr:`QuantizedGeometry.geometry`), with either the rounded positions (so
+that the three differ only in arithmetic) or the float ones (so that the
+rounding of the positions is measured too).
 
 Conventions: view space looks down −z with the viewer at +∞ (orthographic,
 as the paper's lighting assumes: L and H are constants per frame); screen x
@@ -18,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import NORMAL, SCREEN_DEPTH
-from .clip import clip_geometry
+from ..formats import MAX_SUBPIXEL_BITS, NORMAL, SCREEN_DEPTH, screen_format
+from .clip import clip_geometry, format_box
 
 
-__all__ = ["Camera", "Geometry", "orbit_rotation", "face_and_vertex_normals", "project", "cull_back_faces", "quantize",
-           "QuantizedGeometry"]
+__all__ = ["Camera", "Geometry", "orbit_rotation", "face_and_vertex_normals", "project",
+           "cull_back_faces", "quantize", "check_subpixel_bits", "QuantizedGeometry"]
 
 
 @dataclass(frozen=True)
@@ -122,21 +125,44 @@ def cull_back_faces(geometry):
 @dataclass
 class QuantizedGeometry:
     """The integer triangles the hardware takes (see :func:`quantize`), and
-    the clipped float64 triangles they were rounded from, one for one."""
-    xy: np.ndarray        # (T, 3, 2) int, pixel units
+    the clipped float64 triangles they were rounded from, one for one.
+
+    ``xy`` is raw :func:`~hshade.formats.screen_format` of
+    ``subpixel_bits``: pixels times 2^subpixel_bits."""
+    xy: np.ndarray        # (T, 3, 2) int, 2^-subpixel_bits pixel units
     z: np.ndarray         # (T, 3) SCREEN_DEPTH raw
     normals: np.ndarray   # (T, 3, 3) NORMAL raw
     face: np.ndarray      # (T, 3) NORMAL raw
     geometry: Geometry = None
+    subpixel_bits: int = 0
 
     def __len__(self):
         return len(self.xy)
 
+    @property
+    def pixels(self):
+        """The rounded positions in pixels (float64, exact: at most 20
+        significant bits)."""
+        return np.asarray(self.xy, np.float64) / screen_format(self.subpixel_bits).one
 
-def quantize(geometry):
+
+def check_subpixel_bits(value):
+    """``value`` if it is a number of subpixel bits, 0..MAX_SUBPIXEL_BITS;
+    a one-line ``ValueError`` (``TypeError`` for a non-integer) naming it
+    otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"subpixel_bits must be an integer, not {value!r}")
+    if not 0 <= value <= MAX_SUBPIXEL_BITS:
+        raise ValueError(f"subpixel_bits must be from 0 to {MAX_SUBPIXEL_BITS}, not {value}")
+    return int(value)
+
+
+def quantize(geometry, subpixel_bits=0):
     """Clip the triangles to the range of the vertex formats
-    (:func:`~.clip.clip_geometry`: a triangle that fits is kept as it is),
-    then round screen positions to integer pixels, depth to
+    (:func:`~.clip.clip_geometry` to :func:`~.clip.format_box` of
+    ``subpixel_bits``: a triangle that fits is kept as it is), then round
+    screen positions to ``subpixel_bits`` fractional bits (raw =
+    floor(xy 2^S + 1/2); whole pixels with 0), depth to
     :data:`~hshade.formats.SCREEN_DEPTH` and normals to
     :data:`~hshade.formats.NORMAL`.
 
@@ -146,10 +172,12 @@ def quantize(geometry):
     The clipped float triangles go with the rounded ones, for the ideal
     renderer.
     """
-    clipped, _ = clip_geometry(geometry)
+    bits = check_subpixel_bits(subpixel_bits)
+    clipped, _ = clip_geometry(geometry, format_box(bits))
     return QuantizedGeometry(
-        xy=np.floor(clipped.xy + 0.5).astype(np.int64),
+        xy=screen_format(bits).quantize(clipped.xy),
         z=SCREEN_DEPTH.quantize(clipped.depth),
         normals=NORMAL.quantize(clipped.normals),
         face=NORMAL.quantize(clipped.face),
-        geometry=clipped)
+        geometry=clipped,
+        subpixel_bits=bits)

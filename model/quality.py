@@ -3,8 +3,13 @@ H-test's trade-off between Phong polygons and quality.
 
 Every figure is measured when asked: each scene is rendered by the model
 (:func:`hshade.model.shader.shade_geometry`) and by the ideal renderer
-(:func:`hshade.model.ideal.render_ideal`) from the same geometry, and
-compared over the pixels either covers.
+(:func:`hshade.model.ideal.render_ideal`) from the same triangles, and
+compared over the pixels either covers. The ideal takes the positions the
+model takes (``geometry="rounded"``: the figures are those of the shading
+arithmetic) or the float ones they were rounded from (``"float"``: the
+rounding of the positions to the module's subpixel bits counts too); the
+coverage figures (:func:`coverage_quality`) say how many edge pixels the
+rounding moves.
 
 Each image is rendered once per scene and shininess (:class:`SceneRenders`).
 The threshold sweep does not render the H-test at every T: a polygon is
@@ -22,8 +27,7 @@ import math
 
 import numpy as np
 
-from .host import quantize
-from .ideal import psnr, render_ideal
+from .ideal import GEOMETRIES, ideal_owners, psnr, render_ideal
 from .light import LightSetup
 from .scene import auto_threshold, builtin_scene
 from .shader import ShaderParams, shade_geometry
@@ -31,6 +35,7 @@ from .vertex import HTEST, MODE_NAMES, vertex_stage
 
 
 __all__ = ["QUALITY_SCENES", "SHININESS", "SceneRenders", "render_pair", "scene_quality",
+           "edge_pixels", "coverage_quality",
            "phong_quality", "threshold_sweep", "visible_polygons", "compose_htest",
            "quality_report", "plot_sweeps", "polygon_spread", "spread_threshold",
            "diffuse_error", "htest_experiments", "plot_htest_cases"]
@@ -41,7 +46,7 @@ SHININESS = (8, 32, 128)
 MODES = {name: number for number, name in MODE_NAMES.items()}
 
 
-def _scene(name, size, shininess):
+def _scene(name, size, shininess, subpixel_bits=0):
     if name == "capsule":
         import trimesh
         from .scene import _mesh_scene, Lighting
@@ -51,20 +56,25 @@ def _scene(name, size, shininess):
                             size, Lighting(), Camera(azimuth=30, elevation=60, fill=0.9))
     else:
         scene = builtin_scene(name, size)
-    scene.lighting = dataclasses.replace(scene.lighting, shininess=shininess)
-    return scene
+    return dataclasses.replace(scene, lighting=dataclasses.replace(scene.lighting,
+                                                                   shininess=shininess),
+                               subpixel_bits=subpixel_bits)
 
 
 class SceneRenders:
-    """The model's and the ideal's renders of one scene, each made once.
+    """The model's and the ideal's renders of one scene, each made once:
+    the scene's triangles rounded to its ``subpixel_bits``, the ideal's
+    from their ``geometry`` (:data:`~hshade.model.ideal.GEOMETRIES`).
 
     The threshold only matters to the H-test (the other modes ignore it), so
     it is part of the key of an H-test render only.
     """
 
-    def __init__(self, scene):
-        self.scene = scene
-        self.quantized = quantize(scene.geometry)
+    def __init__(self, scene, geometry="rounded"):
+        if geometry not in GEOMETRIES:
+            raise ValueError(f"geometry must be one of {GEOMETRIES}, not {geometry!r}")
+        self.scene, self.geometry = scene, geometry
+        self.quantized = scene.quantize()
         self._model, self._ideal = {}, {}
 
     def setup(self, threshold):
@@ -77,15 +87,25 @@ class SceneRenders:
             self._model[key] = shade_geometry(
                 self.quantized, MODES[mode], self.setup(threshold),
                 ShaderParams(width=self.scene.width, height=self.scene.height,
-                             normalize=normalize))
+                             normalize=normalize, subpixel_bits=self.scene.subpixel_bits))
         return self._model[key]
 
     def ideal(self, mode, threshold):
         """``(rgb, covered, phong_polygons)`` of the ideal renderer."""
         key = (mode, threshold if mode == "htest" else None)
         if key not in self._ideal:
-            self._ideal[key] = render_ideal(self.scene, self.quantized, mode, threshold=threshold)
+            self._ideal[key] = render_ideal(self.scene, self.quantized, mode, threshold=threshold,
+                                            geometry=self.geometry)
         return self._ideal[key]
+
+    def owners(self):
+        """Per pixel, the triangle the model shows and the one the ideal
+        shows (-1 where none): coverage and depth, the same in every mode."""
+        if "owners" not in self._ideal:
+            model = visible_polygons(self.model("gouraud", 0.0))
+            self._ideal["owners"] = model, ideal_owners(self.scene, self.quantized,
+                                                        geometry=self.geometry)
+        return self._ideal["owners"]
 
     def pair(self, mode, threshold, normalize=True):
         """As :func:`render_pair`."""
@@ -136,6 +156,43 @@ def compose_htest(phong_run, gouraud_run, visible, phong):
     use = (visible >= 0) & phong[np.maximum(visible, 0)]
     return np.where(use[..., None], phong_run.buffers.rgb, gouraud_run.buffers.rgb).astype(
         np.float64)
+
+
+def edge_pixels(owner):
+    """The edge pixels of an owner map (-1 for no triangle): those whose
+    3 x 3 neighbourhood, within the frame, holds more than one value (two
+    triangles, or a triangle and the background)."""
+    # beyond the frame, the nearest pixel: in the neighbourhood already
+    padded = np.pad(owner, 1, mode="edge")
+    height, width = owner.shape
+    edge = np.zeros(owner.shape, bool)
+    for dy in range(3):
+        for dx in range(3):
+            edge |= padded[dy:dy + height, dx:dx + width] != owner
+    return edge
+
+
+def coverage_quality(renders):
+    """How the model's coverage differs from the ideal's at the edges.
+
+    ``edge_pixels``: the edge pixels of the ideal's owner map
+    (:func:`edge_pixels`); ``edge_pixel_diff``: the fraction of them where
+    the model shows another triangle than the ideal, or covers a pixel the
+    ideal does not or the reverse. ``silhouette_pixels`` and
+    ``silhouette_pixel_diff``: the same for the edge pixels next to the
+    background, counting only covered against uncovered. ``covered_model``
+    and ``covered_ideal``: the covered pixels of each."""
+    model, ideal = renders.owners()
+    edge = edge_pixels(ideal)
+    silhouette = edge_pixels(ideal >= 0)
+    differ, uncovered = model != ideal, (model >= 0) != (ideal >= 0)
+    count, outline = int(edge.sum()), int(silhouette.sum())
+    return {"edge_pixels": count,
+            "edge_pixel_diff": round(int((differ & edge).sum()) / count, 4) if count else 0.0,
+            "silhouette_pixels": outline,
+            "silhouette_pixel_diff": (round(int((uncovered & silhouette).sum()) / outline, 4)
+                                      if outline else 0.0),
+            "covered_model": int((model >= 0).sum()), "covered_ideal": int((ideal >= 0).sum())}
 
 
 def _figures(a, b, mask):
@@ -196,14 +253,20 @@ def threshold_sweep(name, size, shininess, thresholds=None, *, renders=None):
     return rows
 
 
-def quality_report(size=64, scenes=QUALITY_SCENES, shininess=SHININESS):
-    """The figures of ``hshade quality --json``."""
-    report = {"size": size, "scenes": {}, "normalize_off": {}, "sweeps": {}}
+def quality_report(size=64, scenes=QUALITY_SCENES, shininess=SHININESS, *,
+                   geometry="rounded", subpixel_bits=0):
+    """The figures of ``hshade quality --json``: the model with
+    ``subpixel_bits`` against the ideal render of ``geometry``."""
+    report = {"size": size, "geometry": geometry, "subpixel_bits": subpixel_bits,
+              "scenes": {}, "normalize_off": {}, "sweeps": {}, "coverage": {}}
     for name in scenes:
         for part in ("scenes", "normalize_off", "sweeps"):
             report[part][name] = {}
         for n in shininess:
-            renders = SceneRenders(_scene(name, size, n))
+            renders = SceneRenders(_scene(name, size, n, subpixel_bits), geometry)
+            if n == shininess[0]:
+                # coverage and depth do not depend on the material
+                report["coverage"][name] = coverage_quality(renders)
             report["scenes"][name][str(n)] = scene_quality(name, size, n, renders=renders)
             report["normalize_off"][name][str(n)] = {
                 "phong": phong_quality(name, size, n, normalize=False, renders=renders)}
@@ -362,14 +425,15 @@ def htest_experiments(name, size, shininess, *, renders=None, budget=1 / 3,
                      "psnr_vs_phong_db": _db(psnr(img, phong_img, mask))}
     # the split of the H-test's error
     dark = SceneRenders(dataclasses.replace(scene, lighting=dataclasses.replace(
-        lighting, specular=(0.0, 0.0, 0.0))))
+        lighting, specular=(0.0, 0.0, 0.0))), renders.geometry)
     dark_phong = dark.model("phong", threshold).buffers.rgb.astype(np.float64)
     dark_img = compose_htest(dark.model("phong", threshold), dark.model("gouraud", threshold),
                              visible, rules["vertices"])
     out["without_specular_db"] = _db(psnr(dark_img, dark_phong, mask))
     shiny = dataclasses.replace(scene, lighting=dataclasses.replace(
         lighting, ambient=(0.0, 0.0, 0.0), diffuse=(0.0, 0.0, 0.0)))
-    specular = render_ideal(shiny, renders.quantized, "phong", threshold=threshold)[0].max(axis=-1)
+    specular = render_ideal(shiny, renders.quantized, "phong", threshold=threshold,
+                            geometry=renders.geometry)[0].max(axis=-1)
     err = np.sum((compose_htest(phong_run, gouraud_run, visible, rules["vertices"])
                   - phong_img) ** 2, axis=-1) * mask
     total = float(err.sum())

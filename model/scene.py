@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..formats import MAX_VIEWPORT
-from .host import Camera, Geometry, cull_back_faces, project
+from .host import Camera, Geometry, check_subpixel_bits, cull_back_faces, project, quantize
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
@@ -79,24 +79,37 @@ class Scene:
     """Screen-space geometry and a lighting, built for a frame of
     ``width`` x ``height`` pixels.
 
-    ``Scene(name, size, geometry, lighting=None)``: ``size`` is ``N`` for
-    N x N or ``(width, height)``; ``width=`` and ``height=`` may be given
-    instead (as :func:`dataclasses.replace` does). :attr:`size` is the side
-    of a square scene."""
+    ``Scene(name, size, geometry, lighting=None, subpixel_bits=0)``:
+    ``size`` is ``N`` for N x N or ``(width, height)``; ``width=`` and
+    ``height=`` may be given instead (as :func:`dataclasses.replace` does).
+    :attr:`size` is the side of a square scene. ``subpixel_bits`` is the
+    fractional bits of the vertex positions the scene is sent with (0..
+    :data:`~hshade.formats.MAX_SUBPIXEL_BITS`, the module's parameter):
+    :meth:`quantize` rounds its geometry to them."""
     name: str
     width: int
     height: int
     geometry: Geometry
     lighting: Lighting
+    subpixel_bits: int = 0
 
     def __init__(self, name, size=None, geometry=None, lighting=None, *, width=None,
-                 height=None):
+                 height=None, subpixel_bits=0):
         if (size is None) == (width is None and height is None):
             raise TypeError("a Scene takes its size or its width and height, not both or neither")
         self.name = name
         self.width, self.height = frame_shape(size) if size is not None else (width, height)
         self.geometry = geometry
         self.lighting = lighting if lighting is not None else Lighting()
+        try:
+            self.subpixel_bits = check_subpixel_bits(subpixel_bits)
+        except (TypeError, ValueError) as exc:
+            raise SceneError(f"scene {name!r}: {exc}") from None
+
+    def quantize(self):
+        """The scene's triangles as the hardware takes them
+        (:func:`~.host.quantize` to its :attr:`subpixel_bits`)."""
+        return quantize(self.geometry, self.subpixel_bits)
 
     @property
     def size(self):

@@ -80,22 +80,25 @@ class TileGrid:
                 for row in range(self.rows) for col in range(self.columns)]
 
 
-def _pixel_boxes(xy, grid):
+def _pixel_boxes(xy, grid, one=1):
     """Per triangle, the first and last pixel column and row inside the
-    frame whose centre its integer bounding box holds: a pixel's centre is
-    at (x + 0.5, y + 0.5) and a vertex on whole pixels, so the columns are
-    min x .. max x - 1 (a centre never lies on the box's edge). Empty
-    (last < first) for a triangle with no pixel of the frame."""
-    lo = np.maximum(xy.min(axis=1), 0)
-    hi = np.minimum(xy.max(axis=1) - 1, [grid.width - 1, grid.height - 1])
+    frame whose centre its bounding box holds, vertices in units of
+    1 / ``one`` pixel: a pixel's centre is at (x + 0.5, y + 0.5), so the
+    columns are ceil(min x / one - 1/2) .. floor(max x / one - 1/2),
+    computed on 2 x - one, in half units (min x .. max x - 1 for whole
+    pixels, where a centre never lies on the box's edge). Empty (last <
+    first) for a triangle with no pixel of the frame."""
+    lo = np.maximum(-((one - 2 * xy.min(axis=1)) // (2 * one)), 0)
+    hi = np.minimum((2 * xy.max(axis=1) - one) // (2 * one), [grid.width - 1, grid.height - 1])
     return lo, hi
 
 
-def _edges_reach(xy, tri, x0, y0, x1, y1):
+def _edges_reach(xy, tri, x0, y0, x1, y1, one=1):
     """Whether triangle ``tri[k]`` can cover a pixel centre of the
     rectangle of pixels x0..x1, y0..y1 (arrays, one per candidate): no edge
     of it has all four corner centres strictly outside. In doubled
-    coordinates (centres at 2x + 1) the edge functions are exact integers.
+    coordinates (centres at (2x + 1) ``one``, vertices in units of 1 /
+    ``one`` pixel) the edge functions are exact integers.
     A centre on an edge counts as reached, whatever the fill rule, and a
     triangle of no area is kept: both only send a triangle that draws
     nothing, never drop one that draws."""
@@ -103,8 +106,8 @@ def _edges_reach(xy, tri, x0, y0, x1, y1):
     area = ((v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1])
             - (v[:, 1, 1] - v[:, 0, 1]) * (v[:, 2, 0] - v[:, 0, 0]))
     sign = np.sign(area)
-    cx = np.stack([2 * x0 + 1, 2 * x1 + 1], axis=1)              # (n, 2)
-    cy = np.stack([2 * y0 + 1, 2 * y1 + 1], axis=1)
+    cx = np.stack([2 * x0 + 1, 2 * x1 + 1], axis=1) * one        # (n, 2)
+    cy = np.stack([2 * y0 + 1, 2 * y1 + 1], axis=1) * one
     reach = np.ones(len(tri), bool)
     for a, b in ((0, 1), (1, 2), (2, 0)):
         dx = (v[:, b, 0] - v[:, a, 0])[:, None, None]
@@ -116,17 +119,19 @@ def _edges_reach(xy, tri, x0, y0, x1, y1):
     return reach | (area == 0)
 
 
-def bin_triangles(xy, grid, *, exact=True):
+def bin_triangles(xy, grid, *, exact=True, subpixel_bits=0):
     """Per tile of ``grid`` (a :class:`TileGrid`, in its order), the
     indices (int64 arrays, ascending) of the triangles of ``xy`` ((T, 3, 2)
-    integer screen positions) that can cover a pixel of the tile inside the
-    frame: their integer bounding box holds one of its pixel centres, and
-    (``exact``) no edge has the tile's pixel centres all strictly outside.
-    A triangle with no pixel in the frame is in no tile."""
+    raw screen positions with ``subpixel_bits`` fractional bits) that can
+    cover a pixel of the tile inside the frame: their bounding box holds one
+    of its pixel centres, and (``exact``) no edge has the tile's pixel
+    centres all strictly outside. A triangle with no pixel in the frame is
+    in no tile."""
     if not isinstance(grid, TileGrid):
         raise TypeError(f"grid must be a TileGrid, not {grid!r}")
     xy = np.asarray(xy, np.int64).reshape(-1, 3, 2)
-    lo, hi = _pixel_boxes(xy, grid)
+    one = 1 << subpixel_bits
+    lo, hi = _pixel_boxes(xy, grid, one)
     size = np.array([grid.tile_width, grid.tile_height])
     first, last = lo // size, hi // size                         # tile column, row
     boxed = np.flatnonzero(np.all(hi >= lo, axis=1))
@@ -144,7 +149,7 @@ def bin_triangles(xy, grid, *, exact=True):
         y0 = np.maximum(row * grid.tile_height, lo[tri, 1])
         x1 = np.minimum((col + 1) * grid.tile_width - 1, hi[tri, 0])
         y1 = np.minimum((row + 1) * grid.tile_height - 1, hi[tri, 1])
-        keep = _edges_reach(xy, tri, x0, y0, x1, y1)
+        keep = _edges_reach(xy, tri, x0, y0, x1, y1, one)
         tri, col, row = tri[keep], col[keep], row[keep]
     tile = row * grid.columns + col
     order = np.argsort(tile, kind="stable")
@@ -175,7 +180,8 @@ def tiled_commands(quantized, mode, setup, grid, *, bins=None):
     as :func:`~.shader.frame_commands` does for a value outside its
     format."""
     if bins is None:
-        bins = bin_triangles(quantized.xy, grid)
+        bins = bin_triangles(quantized.xy, grid,
+                             subpixel_bits=getattr(quantized, "subpixel_bits", 0))
     if len(bins) != len(grid):
         raise ValueError(f"bins has {len(bins)} tiles, the grid {len(grid)}")
     whole = frame_commands(quantized, mode, setup)

@@ -144,6 +144,26 @@ def _check_output(flag, path):
         raise UsageError(f"cannot write {path} ({flag}): folder {folder} is not writable")
 
 
+def _subpixel_bits(items):
+    """``--param subpixel_bits=N`` of a command that renders a scene: N, or
+    None when it is not given. It is the only parameter these commands
+    take: the module's other parameters do not change what the host sends."""
+    from ..formats import MAX_SUBPIXEL_BITS
+    from .units import parse_params
+    params = parse_params(items)
+    other = sorted(set(params) - {"subpixel_bits"})
+    if other:
+        raise UsageError(f"--param {other[0]}: this command takes --param subpixel_bits=N only")
+    if "subpixel_bits" not in params:
+        return None
+    value = params["subpixel_bits"]
+    if isinstance(value, bool) or not isinstance(value, int) or not (
+            0 <= value <= MAX_SUBPIXEL_BITS):
+        raise UsageError(f"--param subpixel_bits must be an integer from 0 to "
+                         f"{MAX_SUBPIXEL_BITS}, not {value!r}")
+    return value
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise UsageError(message)
@@ -343,14 +363,16 @@ def _check_render(args):
                          f"not {args.engine}")
     _check_output("--vcd", args.vcd)
     _check_output("-o", args.output)
+    return _subpixel_bits(args.param)
 
 
 def _cmd_render(args):
     from .images import save_png
     from .render import run_frame
-    _check_render(args)
+    bits = _check_render(args)
     frame = run_frame(args.scene, args.mode, args.engine, size=_frame_size(args.size),
-                      tile=_tile(args.tile, args.engine), vcd=args.vcd, progress=True)
+                      tile=_tile(args.tile, args.engine), vcd=args.vcd, progress=True,
+                      subpixel_bits=bits)
     _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
     height, width = frame.rgb.shape[:2]
     count = 0 if frame.tiles is None else len(frame.tiles)
@@ -414,8 +436,9 @@ def _cmd_report(args):
     size = _frame_size(args.size)
     tile = _tile(args.tile, args.engine)
     _check_mhz("--clock", args.clock)
+    bits = _subpixel_bits(args.param)
     rep = report(args.scene, args.mode, args.engine, size=size, tile=tile,
-                 clock_mhz=args.clock, progress=not args.json)
+                 clock_mhz=args.clock, progress=not args.json, subpixel_bits=bits)
     if args.json:
         print(json.dumps(rep, indent=2, allow_nan=False))
     else:
@@ -478,20 +501,28 @@ def _shown_size(size):
     return f"{width}x{height}"
 
 
+def _square_size(text, command):
+    """``--size N`` of a command that compares with the ideal renderer,
+    which draws square frames."""
+    size = _frame_size(text)
+    if not isinstance(size, int):
+        raise UsageError(f"--size {text}: {command} compares square frames, give --size N")
+    return size
+
+
 def _cmd_quality(args):
     from ..model.quality import quality_report, plot_sweeps
-    size = _frame_size(args.size)
-    if not isinstance(size, int):
-        # the float64 ideal renderer it compares with draws square frames
-        raise UsageError(f"--size {args.size}: quality compares square frames, give --size N")
+    size = _square_size(args.size, "quality")
+    bits = _subpixel_bits(args.param) or 0
     _check_output("--plot", args.plot)
-    rep = quality_report(size=size)
+    rep = quality_report(size=size, geometry=args.geometry, subpixel_bits=bits)
     if args.plot:
         _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p))
     if args.json:
         print(json.dumps(rep, indent=2, allow_nan=False, default=str))
         return
-    print(f"fixed-point model against the float64 ideal, {rep['size']}x{rep['size']} "
+    print(f"fixed-point model ({bits} subpixel bits) against the float64 ideal of the "
+          f"{rep['geometry']} geometry, {rep['size']}x{rep['size']} "
           f"(PSNR dB / max error in 8-bit LSBs)")
     print(f"{'scene':8} {'n':>4}  {'flat':>12} {'gouraud':>12} {'phong':>12} {'htest':>12}"
           f"  {'T':>6} {'Phong':>6} {'vs Phong':>9} {'Phong, no norm':>15}")
@@ -503,8 +534,80 @@ def _cmd_quality(args):
             off = rep["normalize_off"][name][n]["phong"]
             print(f"{name:8} {n:>4} {cells}  {h['threshold']:6.3f} {h['phong_fraction']:6.1%} "
                   f"{h['psnr_vs_phong_db']:7.2f}dB {off['psnr_db']:8.2f}/{off['max_err_lsb']:4.2f}")
+    print("edge pixels whose coverage differs from the ideal's (owning triangle, or covered)")
+    for name, cov in rep["coverage"].items():
+        print(f"{name:8} {cov['edge_pixel_diff']:7.2%} of {cov['edge_pixels']} edge pixels, "
+              f"{cov['silhouette_pixel_diff']:7.2%} of {cov['silhouette_pixels']} on the "
+              f"outline")
     if args.plot:
         print(f"wrote {args.plot}")
+
+
+#: The most frames and the largest step (degrees) of ``hshade rotation``.
+MAX_ROTATION_FRAMES = 360
+MAX_ROTATION_STEP = 45.0
+#: The frames, the side of the window on the outline and the zoom of the
+#: strip image.
+STRIP_FRAMES = 5
+STRIP_SIDE = 24
+STRIP_SCALE = 8
+
+
+def _rotation_bits(items):
+    """The subpixel bits ``hshade rotation`` measures: whole pixels and
+    ``--param subpixel_bits=N``, or the default set."""
+    from ..model.rotation import ROTATION_BITS
+    bits = _subpixel_bits(items)
+    return ROTATION_BITS if bits is None else tuple(sorted({0, bits}))
+
+
+def _cmd_rotation(args):
+    from ..model.rotation import rotation_report, rotation_runs
+    size = _square_size(args.size, "rotation")
+    _check_int("--frames", args.frames, 2, MAX_ROTATION_FRAMES)
+    if not (math.isfinite(args.step) and 0 < args.step <= MAX_ROTATION_STEP):
+        raise UsageError(f"--step must be more than 0 and at most {MAX_ROTATION_STEP:g} "
+                         f"degrees, not {args.step:g}")
+    bits = _rotation_bits(args.param)
+    _check_output("--strip", args.strip)
+    scene = get_scene(args.scene, size)
+    runs = rotation_runs(scene, bits, frames=args.frames, step=args.step, mode=args.mode)
+    rep = rotation_report(scene, size=size, frames=args.frames, step=args.step,
+                          mode=args.mode, runs=runs)
+    if args.strip:
+        _save(args.strip, lambda p: _rotation_strip(runs, args.step, p))
+    if args.json:
+        print(json.dumps(rep, indent=2, allow_nan=False))
+        return
+    print(f"{rep['scene']} {size}x{size}, {rep['mode']}: {rep['frames']} frames "
+          f"{rep['step_deg']:g} degrees apart, turned about the view axis")
+    print(f"{'bits':>5} {'max count step':>15} {'max step err':>13} {'max count err':>14} "
+          f"{'min PSNR dB':>12} {'unchanged':>10}")
+    for key, row in rep["runs"].items():
+        psnr = "-" if row["min_psnr_db"] is None else f"{row['min_psnr_db']:.2f}"
+        print(f"{key:>5} {row['max_count_step']:15} {row.get('max_step_err', '-'):>13} "
+              f"{row.get('max_count_err', '-'):>14} {psnr:>12} {row['unchanged_pairs']:10}")
+    if args.strip:
+        print(f"wrote {args.strip}")
+
+
+def _rotation_strip(runs, step, path):
+    """Zoomed windows on the outline, a few frames apart, one row per
+    subpixel bits: whole pixels, and 4 bits (or the other bits measured)."""
+    from ..model.rotation import edge_crop
+    from .images import grid
+    model = [run for run in runs if run.subpixel_bits is not None]
+    fine = [run for run in model if run.subpixel_bits == 4] or model[1:2]
+    shown = model[:1] + fine[:1]
+    frames = len(shown[0].images)
+    picks = np.unique(np.linspace(0, frames - 1, min(STRIP_FRAMES, frames)).round().astype(int))
+    y0, x0 = edge_crop(shown[0].covered[0], STRIP_SIDE)
+    window = (slice(y0, y0 + STRIP_SIDE), slice(x0, x0 + STRIP_SIDE))
+    rows = [(f"{run.subpixel_bits} subpixel bits",
+             [(f"frame {k}: {k * step:g} deg", run.images[k][window]) for k in picks])
+            for run in shown]
+    grid(rows, path, scale=STRIP_SCALE,
+         title=f"the outline at ({x0}, {y0}), {STRIP_SIDE}x{STRIP_SIDE} pixels")
 
 
 def _scene_args(p, engines):
@@ -518,6 +621,12 @@ def _scene_args(p, engines):
                    help=f"draw the frame in tiles of the module's buffers, TW x TH (1 to "
                         f"{MAX_TILE} a side; default {DEFAULT_TILE[0]}x{DEFAULT_TILE[1]}, the "
                         f"module's), or none: the whole frame in one viewport (--engine model)")
+
+
+def _subpixel_arg(p):
+    p.add_argument("--param", action="append", metavar="subpixel_bits=N",
+                   help="the module's fractional bits of vertex positions, 0 (whole pixels, "
+                        "the default) to 8")
 
 
 def build_parser():
@@ -572,6 +681,7 @@ def build_parser():
     ren.add_argument("--vcd", metavar="FILE", help="waveform of the RTL run (engine rtl)")
     ren.add_argument("--scale", type=int, default=1,
                      help=f"pixels per frame pixel in the PNG (1 to {MAX_SCALE})")
+    _subpixel_arg(ren)
     ren.set_defaults(func=_cmd_render)
 
     fig = sub.add_parser("figure", help="the paper's Figure 1: flat, Gouraud, Phong, H-test")
@@ -588,6 +698,7 @@ def build_parser():
                      help=f"clock for the rates (default 68.9, the paper's; at most "
                           f"{MAX_MHZ:g})")
     rep.add_argument("--json", action="store_true")
+    _subpixel_arg(rep)
     rep.set_defaults(func=_cmd_report)
 
     til = sub.add_parser("tiles", help="what tiling costs: frame cycles in tiles of several "
@@ -625,7 +736,32 @@ def build_parser():
     qua.add_argument("--size", default="64", metavar="N", help="the frame N x N (default 64)")
     qua.add_argument("--json", action="store_true")
     qua.add_argument("--plot", metavar="FILE", help="write the threshold sweep plot (PNG)")
+    qua.add_argument("--geometry", choices=["rounded", "float"], default="rounded",
+                     help="the ideal's vertex positions: those the module takes (rounded, the "
+                          "default: the shading arithmetic alone) or the float ones they were "
+                          "rounded from (float: the rounding of positions counts too)")
+    _subpixel_arg(qua)
     qua.set_defaults(func=_cmd_quality)
+
+    from ..model.rotation import ROTATION_FRAMES, ROTATION_SIZE, ROTATION_STEP
+    rot = sub.add_parser("rotation", help="a mesh turned in small steps: how smoothly its "
+                                          "coverage follows, per subpixel bits")
+    rot.add_argument("--scene", default="torus",
+                     help="square10, fill, sphere, torus, cube, or a .json/.toml scene file "
+                          "(default torus)")
+    rot.add_argument("--size", default=str(ROTATION_SIZE), metavar="N",
+                     help=f"the frame N x N (default {ROTATION_SIZE})")
+    rot.add_argument("--mode", default="phong", choices=modes)
+    rot.add_argument("--frames", type=int, default=ROTATION_FRAMES,
+                     help=f"frames (default {ROTATION_FRAMES}, 2 to {MAX_ROTATION_FRAMES})")
+    rot.add_argument("--step", type=float, default=ROTATION_STEP, metavar="DEGREES",
+                     help=f"the turn between frames (default {ROTATION_STEP:g})")
+    rot.add_argument("--param", action="append", metavar="subpixel_bits=N",
+                     help="measure whole pixels and N subpixel bits (default: 0, 2, 4 and 8)")
+    rot.add_argument("--strip", metavar="FILE",
+                     help="write zoomed windows on the outline, a few frames apart (PNG)")
+    rot.add_argument("--json", action="store_true")
+    rot.set_defaults(func=_cmd_rotation)
 
     acc = sub.add_parser("accuracy", help="measure the arithmetic units against float64")
     acc.add_argument("--json", action="store_true", help="print JSON")

@@ -23,16 +23,11 @@ from ..model.tiles import TileGrid, assemble, bin_triangles, sent_triangles, til
 from ..model.vertex import MODE_NAMES
 
 
-__all__ = ["MODES", "ENGINES", "SUBPIXEL_ENGINES", "DEFAULT_TILE",
-           "check_subpixel_engine", "Frame", "prepare", "prepare_tiles", "tile_grid",
+__all__ = ["MODES", "ENGINES", "DEFAULT_TILE", "Frame", "prepare", "prepare_tiles", "tile_grid",
            "run_frame", "report"]
 
 MODES = {name: number for number, name in MODE_NAMES.items()}
 ENGINES = ("model", "rtl", "verilator")
-#: The engines that draw vertex positions with subpixel bits: the model
-#: takes them from :class:`~hshade.model.shader.ShaderParams`; the
-#: cycle-accurate engines build the module for whole pixels.
-SUBPIXEL_ENGINES = ("model",)
 PAPER_CLOCK_MHZ = 68.9
 
 
@@ -124,14 +119,6 @@ def threshold_of(lighting):
     return lighting.threshold if lighting.threshold is not None else auto_threshold(lighting)
 
 
-def check_subpixel_engine(engine, subpixel_bits):
-    """Raise ``ValueError`` if ``engine`` cannot draw positions with
-    ``subpixel_bits`` fractional bits (:data:`SUBPIXEL_ENGINES`)."""
-    if subpixel_bits and engine not in SUBPIXEL_ENGINES:
-        raise ValueError(f"subpixel_bits={subpixel_bits} goes with the engines "
-                         f"{', '.join(SUBPIXEL_ENGINES)}, not {engine}")
-
-
 def _image_of(buffers):
     return np.asarray(buffers, dtype=np.uint8)
 
@@ -163,7 +150,6 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
         return _whole_frame(scene_spec, mode, size, subpixel_bits)
     scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
                                                        subpixel_bits=subpixel_bits)
-    check_subpixel_engine(engine, scene.subpixel_bits)
     params = _tile_params(grid, scene)
     if engine == "model":
         run = shade(commands, params)
@@ -273,7 +259,6 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
     from .shader_sim import polygon_report
     scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
                                                        subpixel_bits=subpixel_bits)
-    check_subpixel_engine(engine, scene.subpixel_bits)
     params = _tile_params(grid, scene)
     model = shade(commands, params)
     run = _run_engine(engine, commands, scene, params, progress=progress,

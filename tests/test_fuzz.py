@@ -403,7 +403,7 @@ def check_render_flags(data):
             assert os.path.isfile(png)
 
 
-def _fake_report(scene, mode, engine, *, size, tile, clock_mhz, progress):
+def _fake_report(scene, mode, engine, *, size, tile, clock_mhz, progress, subpixel_bits=None):
     hz = clock_mhz * 1e6
     return {"scene": scene, "mode": mode, "engine": engine, "size": size or 64,
             "width": 64, "height": 64, "tile": list(tile), "tiles": 1, "triangles": 12,
