@@ -36,17 +36,20 @@ the last pixel of a read-out (``x = width - 1``, ``y = height - 1``: the
 read-out is in raster order), so one READ_OUT is one packet.
 """
 
+from functools import lru_cache
+
 from amaranth.hdl import Const, Module, Mux, Shape, Signal, Value
 from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.data import StructLayout
 from amaranth.lib.wiring import In, Out
 
 from .pipeline import can_take, payload_register
-from .shader import COMMAND_LAYOUT, FRAME_OUT_LAYOUT, STATUS_LAYOUT, Op, ShadingModule
+from .shader import FRAME_OUT_LAYOUT, STATUS_LAYOUT, Op, ShadingModule, command_layout
 
 
 __all__ = ["WORD_BITS", "TDATA_WIDTHS", "HEADER_MAGIC", "CommandHeader", "DeframeError",
-           "BODY_MEMBER", "BODY_LAYOUT", "BODY_WORDS", "word_layout", "item_layout",
+           "BODY_MEMBER", "body_layouts", "body_words", "BODY_LAYOUT", "BODY_WORDS",
+           "word_layout", "item_layout",
            "words_of", "check_tdata_width", "axis_status_layout", "CommandDeframer",
            "WordSerializer", "AxiStreamShader"]
 
@@ -90,19 +93,32 @@ class DeframeError(enum.Enum, shape=2):
 BODY_MEMBER = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear",
                Op.READ_OUT: "read_out"}
 
-#: The layout of the body of each op (None: no body).
-BODY_LAYOUT = {op: (None if member is None else COMMAND_LAYOUT["body"].shape[member].shape)
-               for op, member in BODY_MEMBER.items()}
-
-
 def words_of(bits, width=WORD_BITS):
     """Words of ``width`` bits that hold ``bits`` bits."""
     return -(-bits // width)
 
 
-#: The body's length in words of each op: its member's size, rounded up.
-BODY_WORDS = {op: 0 if layout is None else words_of(layout.size)
-              for op, layout in BODY_LAYOUT.items()}
+@lru_cache(maxsize=None)
+def body_layouts(subpixel_bits=0):
+    """The layout of the body of each op (None: no body), for a module
+    with ``subpixel_bits``."""
+    body = command_layout(subpixel_bits)["body"].shape
+    return {op: (None if member is None else body[member].shape)
+            for op, member in BODY_MEMBER.items()}
+
+
+@lru_cache(maxsize=None)
+def body_words(subpixel_bits=0):
+    """The body's length in words of each op: its member's size, rounded
+    up (a triangle's grows with the positions' subpixel bits)."""
+    return {op: 0 if layout is None else words_of(layout.size)
+            for op, layout in body_layouts(subpixel_bits).items()}
+
+
+#: :func:`body_layouts` and :func:`body_words` of whole-pixel positions
+#: (the default module's word map, docs/axis.md and the C header).
+BODY_LAYOUT = body_layouts(0)
+BODY_WORDS = body_words(0)
 
 
 def word_layout(width):
@@ -139,7 +155,9 @@ class _State(enum.Enum, shape=2):
 
 
 class CommandDeframer(wiring.Component):
-    """32-bit command words to ``COMMAND_LAYOUT`` commands.
+    """32-bit command words to :func:`~hshade.hdl.shader.command_layout`
+    commands (``subpixel_bits``, keyword-only, of the vertex positions:
+    0 by default).
 
     One word is taken per cycle; a command goes to ``o`` on the cycle after
     its last word. Only a command's last word (a bodiless command's header)
@@ -150,7 +168,7 @@ class CommandDeframer(wiring.Component):
     -------
     i : In(stream.Signature(word_layout(32)))
         The words, with ``last`` (AXI4-Stream ``tlast``).
-    o : Out(stream.Signature(COMMAND_LAYOUT))
+    o : Out(stream.Signature(command_layout(subpixel_bits)))
     errors : Out(32)
         Errors since reset (wraps).
     error : Out(DeframeError)
@@ -159,19 +177,23 @@ class CommandDeframer(wiring.Component):
         A command is partly taken or waits on ``o``, or a packet is being
         dropped.
     """
-    i: In(stream.Signature(word_layout(WORD_BITS)))
-    o: Out(stream.Signature(COMMAND_LAYOUT))
-    errors: Out(32)
-    error: Out(DeframeError)
-    busy: Out(1)
-
-    #: The most body words a command has.
-    max_body_words = max(BODY_WORDS.values())
+    def __init__(self, *, subpixel_bits=0):
+        self.layout = command_layout(subpixel_bits)
+        self.body_words = body_words(subpixel_bits)
+        #: The most body words a command has.
+        self.max_body_words = max(self.body_words.values())
+        super().__init__({
+            "i": In(stream.Signature(word_layout(WORD_BITS))),
+            "o": Out(stream.Signature(self.layout)),
+            "errors": Out(32),
+            "error": Out(DeframeError),
+            "busy": Out(1),
+        })
 
     def elaborate(self, platform):
         m = Module()
         n = self.max_body_words
-        body_bits = COMMAND_LAYOUT["body"].shape.size
+        body_bits = self.layout["body"].shape.size
         word, last = self.i.payload.data, self.i.payload.last
         incoming = CommandHeader(word)
         state = Signal(_State, name="state")
@@ -187,7 +209,7 @@ class CommandDeframer(wiring.Component):
         # case statement without a default that Verilator's CASEINCOMPLETE
         # flags, as in hdl/depth.py)
         expected = Signal(8, name="expected_length")
-        for op, words in BODY_WORDS.items():
+        for op, words in self.body_words.items():
             with m.If(incoming.op == op):
                 m.d.comb += expected.eq(words)
         good = (incoming.magic == HEADER_MAGIC) & (incoming.reserved == 0)
@@ -313,8 +335,9 @@ class AxiStreamShader(wiring.Component):
     tdata_width : int
         Bits of ``m_axis_frag_tdata`` and ``m_axis_frame_tdata``: 32, 64 or
         128 (the command port is 32 bits).
-    normalize, vertex_fifo :
-        As :class:`~hshade.hdl.shader.ShadingModule`.
+    normalize, vertex_fifo, subpixel_bits :
+        As :class:`~hshade.hdl.shader.ShadingModule` (a triangle command's
+        body words follow ``subpixel_bits``: :func:`body_words`).
 
     Members (flat ports, AXI4-Stream names)
     -------
@@ -337,16 +360,17 @@ class AxiStreamShader(wiring.Component):
     status : Out(axis_status_layout())
         A sideband, valid on every cycle (no handshake).
     """
-    def __init__(self, *, width=64, height=64, tdata_width=32, normalize=True, vertex_fifo=16):
+    def __init__(self, *, width=64, height=64, tdata_width=32, normalize=True, vertex_fifo=16,
+                 subpixel_bits=0):
         check_tdata_width(tdata_width)
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"{name} must be an int, not {value!r}")
         self.shader = ShadingModule(width=width, height=height, normalize=normalize,
-                                    vertex_fifo=vertex_fifo)
+                                    vertex_fifo=vertex_fifo, subpixel_bits=subpixel_bits)
         self.width, self.height, self.tdata_width = width, height, tdata_width
         self.normalize = normalize
-        self.deframer = CommandDeframer()
+        self.deframer = CommandDeframer(subpixel_bits=subpixel_bits)
         self.frag_words = WordSerializer(shape=self.shader.frag.payload.shape(),
                                          tdata_width=tdata_width)
         self.frame_words = WordSerializer(shape=FRAME_OUT_LAYOUT,

@@ -273,7 +273,7 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
     reset point, that is a :class:`CosimMismatch`.
     """
     from .words import commands_of
-    commands = commands_of(commands)
+    commands = commands_of(commands, subpixel_bits=dut.subpixel_bits)
     stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")

@@ -269,7 +269,7 @@ def run_verilated_shader(commands, *, width=64, height=64, subpixel_bits=0, veri
     The run has no Phong decisions (``phong`` is empty): the driver sees
     only the ports."""
     from .words import commands_of
-    commands = commands_of(commands)
+    commands = commands_of(commands, subpixel_bits=subpixel_bits)
     stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")

@@ -25,7 +25,7 @@ from amaranth.hdl import Fragment, Shape
 from amaranth.lib import data
 from amaranth.sim import Simulator
 
-from ..hdl.axis import (BODY_LAYOUT, BODY_MEMBER, BODY_WORDS, HEADER_MAGIC, WORD_BITS,
+from ..hdl.axis import (BODY_MEMBER, HEADER_MAGIC, WORD_BITS, body_layouts, body_words,
                         CommandHeader, words_of)
 from ..hdl.pipeline import CheckInvariants
 from ..hdl.shader import Op
@@ -49,40 +49,43 @@ _NO_BODY = {Op.CLEAR: {"x": 0, "y": 0}, Op.READ_OUT: {"clear": 0}}
 TLAST_MODES = ("command", "stream")
 
 
-def header_word(op, length=None, *, magic=HEADER_MAGIC, reserved=0):
-    """The header word of a command of ``op`` (its own body length unless
-    ``length`` is given: a test's bad header)."""
+def header_word(op, length=None, *, magic=HEADER_MAGIC, reserved=0, subpixel_bits=0):
+    """The header word of a command of ``op`` (its own body length, for a
+    module with ``subpixel_bits``, unless ``length`` is given: a test's bad
+    header)."""
     op = Op(op)
-    length = BODY_WORDS[op] if length is None else length
+    length = body_words(subpixel_bits)[op] if length is None else length
     return pack(_HEADER, {"op": op.value, "reserved": reserved, "length": length,
                           "magic": magic})
 
 
-def command_words(command):
-    """The words of one command: its header and its body's words."""
+def command_words(command, *, subpixel_bits=0):
+    """The words of one command: its header and its body's words (positions
+    with ``subpixel_bits``)."""
     op = Op(command["op"])
-    words = [header_word(op)]
+    words = [header_word(op, subpixel_bits=subpixel_bits)]
     member = BODY_MEMBER[op]
     if member is not None:
-        raw = pack(BODY_LAYOUT[op], command["body"].get(member, _NO_BODY.get(op)),
+        raw = pack(body_layouts(subpixel_bits)[op], command["body"].get(member, _NO_BODY.get(op)),
                    path=f"body.{member}")
-        words += [(raw >> (WORD_BITS * k)) & _MASK for k in range(BODY_WORDS[op])]
+        words += [(raw >> (WORD_BITS * k)) & _MASK for k in range(body_words(subpixel_bits)[op])]
     return words
 
 
-def to_words(commands):
+def to_words(commands, *, subpixel_bits=0):
     """The word stream of ``commands``, one after the other."""
-    return [w for command in commands for w in command_words(command)]
+    return [w for command in commands
+            for w in command_words(command, subpixel_bits=subpixel_bits)]
 
 
-def to_beats(commands, *, tlast="command"):
+def to_beats(commands, *, tlast="command", subpixel_bits=0):
     """``(word, last)`` of each word of ``commands``: ``tlast`` on the last
     word of each command (``"command"``) or of the stream (``"stream"``)."""
     if tlast not in TLAST_MODES:
         raise ValueError(f"tlast must be one of {', '.join(TLAST_MODES)}, not {tlast!r}")
     beats = []
     for command in commands:
-        words = command_words(command)
+        words = command_words(command, subpixel_bits=subpixel_bits)
         beats += [(w, int(tlast == "command" and k == len(words) - 1))
                   for k, w in enumerate(words)]
     if beats and tlast == "stream":
@@ -90,31 +93,32 @@ def to_beats(commands, *, tlast="command"):
     return beats
 
 
-def from_words(words):
+def from_words(words, *, subpixel_bits=0):
     """The commands of a well-formed word stream (inverse of
     :func:`to_words`); raises ``ValueError`` at a bad header or a stream
     that ends inside a command, naming the word."""
+    layouts, lengths = body_layouts(subpixel_bits), body_words(subpixel_bits)
     commands, k = [], 0
     while k < len(words):
         head = unpack(_HEADER, words[k])
         if head["magic"] != HEADER_MAGIC or head["reserved"] != 0:
             raise ValueError(f"word {k} ({words[k]:#010x}) is not a command header")
         op = Op(head["op"])
-        if head["length"] != BODY_WORDS[op]:
-            raise ValueError(f"word {k}: a {op.name} has {BODY_WORDS[op]} body words, "
+        if head["length"] != lengths[op]:
+            raise ValueError(f"word {k}: a {op.name} has {lengths[op]} body words, "
                              f"not {head['length']}")
-        body = words[k + 1:k + 1 + BODY_WORDS[op]]
-        if len(body) != BODY_WORDS[op]:
+        body = words[k + 1:k + 1 + lengths[op]]
+        if len(body) != lengths[op]:
             raise ValueError(f"word {k}: the stream ends inside a {op.name}")
         member = BODY_MEMBER[op]
         raw = sum(w << (WORD_BITS * j) for j, w in enumerate(body))
         commands.append({"op": op.value, "body": {} if member is None else
-                         {member: unpack(BODY_LAYOUT[op], raw & ((1 << BODY_LAYOUT[op].size) - 1))}})
-        k += 1 + BODY_WORDS[op]
+                         {member: unpack(layouts[op], raw & ((1 << layouts[op].size) - 1))}})
+        k += 1 + lengths[op]
     return commands
 
 
-def commands_of(stream):
+def commands_of(stream, *, subpixel_bits=0):
     """``stream`` as command payloads: a list of them as it is, or a word
     stream (integers, as :func:`to_words` makes it) decoded by
     :func:`from_words`. Both engines of the whole module take either (the
@@ -122,7 +126,7 @@ def commands_of(stream):
     ``from_words(words)``)."""
     stream = list(stream)
     if stream and all(isinstance(w, numbers.Integral) for w in stream):
-        return from_words([int(w) for w in stream])
+        return from_words([int(w) for w in stream], subpixel_bits=subpixel_bits)
     return stream
 
 

@@ -74,7 +74,8 @@ def test_public_latency_constants_are_the_builder_s():
 
 
 @pytest.mark.parametrize("params", [{}, {"width": 17, "height": 9}, {"tag_width": 12},
-                                    {"attr_frac": 10}, {"width": 1024, "height": 1024}])
+                                    {"attr_frac": 10}, {"width": 1024, "height": 1024},
+                                    {"subpixel_bits": 4}, {"subpixel_bits": 8}])
 def test_setup_stages_are_the_builder_s(params):
     """The set-up's two stages, measured: the triangle steps and the lane
     steps (three before the divider, seven after it), the same for every

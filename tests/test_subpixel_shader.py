@@ -124,3 +124,32 @@ def test_cycles_do_not_change(scene):
                                   subpixel_bits=4)
     assert scaled.status["cycles"] == whole.status["cycles"]
     assert scaled.frag_cycles == whole.frag_cycles and scaled.fragments == whole.fragments
+
+
+def test_axi_stream_top_fractional():
+    """The AXI4-Stream top with 4 subpixel bits: a triangle's body is a
+    word longer, and the frame is the model's."""
+    from hshade.hdl.axis import AxiStreamShader, body_words
+    from hshade.hdl.shader import Op
+    from hshade.sim.words import from_words, run_axis, to_beats, to_words
+    assert body_words(4)[Op.TRIANGLE] == body_words(0)[Op.TRIANGLE] + 1
+    commands = [config_command()] + random_fractional(12, 5, 4, size=16)
+    commands.append({"op": OP_READ_OUT, "body": {}})
+    assert from_words(to_words(commands, subpixel_bits=4), subpixel_bits=4) == [
+        {**c, "body": c["body"] or {"read_out": {"clear": 0}}} for c in commands]
+    model = shade(commands, ShaderParams(width=16, height=16, subpixel_bits=4))
+    run = run_axis(AxiStreamShader(width=16, height=16, subpixel_bits=4),
+                   to_beats(commands, subpixel_bits=4), gap=0.2, stall=0.2, frame_stall=0.2,
+                   seed=3, name="axis_s4")
+    assert run.fragments == model.fragments
+    assert run.frames == [p for frame in model.frames for p in frame]
+
+
+def test_generated_verilog_lint(tmp_path):
+    """The module with 4 subpixel bits, from the CLI, lint-clean."""
+    from hshade.sim.cli import main
+    from hshade.sim.verilog import lint
+    out = tmp_path / "shader.v"
+    assert main(["generate", "-o", str(out), "--param", "subpixel_bits=4"]) == 0
+    ok, messages = lint(out, top="shader")
+    assert ok, messages
