@@ -180,9 +180,10 @@ def _edge_bundles(cfg):
     term = cfg.edge_term.shape
     return SimpleNamespace(
         # an edge has a visible row; the rows it skips above the viewport
-        # and the first row's centre below the top vertex, doubled, T0
+        # and the first row's centre below the top vertex, doubled, T0; it
+        # has more than one row (else it is never stepped: step 0)
         visibility=StructLayout({"vis": 1, "skip": unsigned(cfg.skip_width),
-                                 "t0": unsigned(cfg.subpixel_bits + 1)}),
+                                 "t0": unsigned(cfg.subpixel_bits + 1), "multi": 1}),
         # an edge lane's fields beside the divider: the dividend (signed),
         # dy, the whole pixels of the edge's top x, its visibility
         side=StructLayout({"num": signed(cfg.divider.a_width + 1), "dy": term,
@@ -219,14 +220,15 @@ def _layouts(cfg):
         vals=ArrayLayout(ArrayLayout(chan_s, 3), RASTER_CHANNELS),
         # lane step 0: the edge's operands; lanes 0 and 7's triangle fields; the channel
         op=StructLayout({"xt": xy, "dx": delta, "dy": term, "vis": 1, "skip": skip,
-                         "t0": unsigned(cfg.subpixel_bits + 1), "jump": 1,
+                         "t0": unsigned(cfg.subpixel_bits + 1), "multi": 1, "jump": 1,
                          "area_n": unsigned(cfg.AREA_NORM_BITS)}),
         tri0=tri0, tri7=tri7,
         chan=StructLayout({"a": ArrayLayout(chan_s, 3), "u": delta, "v": delta, "axis": 1,
                            "flip": 1, **anchor}),
         # lane step 1
         op1=StructLayout({"dterm": signed(cfg.delta_width + cfg.subpixel_bits + 1),
-                          "dx": delta, "dy": term, "xi": TILE_XY.shape, "vis": 1, "jump": 1}),
+                          "dx": delta, "dy": term, "xi": TILE_XY.shape, "vis": 1, "multi": 1,
+                          "jump": 1}),
         chan1=StructLayout({"a": ArrayLayout(chan_s, 3), "lt01": 1, "lt02": 1, "lt12": 1,
                             "da1": signed(cfg.channel_delta_width),
                             "da2": signed(cfg.channel_delta_width),
@@ -512,6 +514,7 @@ def _area(stage, cfg, lay, tri):
                 "vis": (rt < rb) & (rb > 0) & (rt < cfg.height),
                 "skip": Mux(rt < 0, -rt, 0),
                 "t0": (one - (yt << 1))[:cfg.subpixel_bits + 1],
+                "multi": rb > rt + 1,
             }, name=f"edge{e}"))
         p1 = stage.product(g.dx1, g.dy2, name="p1")
         p2 = stage.product(g.dx2, g.dy1, name="p2")
@@ -635,7 +638,8 @@ def _issue_lanes(stage, cfg, lay, tri, issuer):
             "xt": by_edge([op[0] for op in edge_ops]), "dx": by_edge([op[1] for op in edge_ops]),
             "dy": by_edge([op[2] for op in edge_ops]), "vis": by_edge([e.vis for e in tri.edges]),
             "skip": by_edge([e.skip for e in tri.edges]),
-            "t0": by_edge([e.t0 for e in tri.edges]), "jump": lane >= 4,
+            "t0": by_edge([e.t0 for e in tri.edges]),
+            "multi": by_edge([e.multi for e in tri.edges]), "jump": lane >= 4,
             "area_n": tri.area_n,
         }, name="op"),
         # lanes 0 and 7 have no edge: their side fields carry the triangle's own
@@ -683,7 +687,7 @@ def _lane_first(stage, cfg, lay, lanes):
             op=_bundle(stage, lay.op1, {
                 "dterm": _dy_term(cfg, e.xt[:bits], e.dy, lay.op1["dterm"].shape.width),
                 "dx": e.dx, "dy": e.dy, "xi": e.xt[bits:].as_signed(), "vis": e.vis,
-                "jump": e.jump,
+                "multi": e.multi, "jump": e.jump,
             }, name="op"),
             mprod=stage.product(Cat(e.t0, e.skip), e.dx, name="mprod"),
             chan=_bundle(stage, lay.chan1, {
@@ -698,10 +702,11 @@ def _divider_operands(stage, cfg, lay, first):
     """Lane steps 2 and 3: the divider's dividend and divisor, and the
     gradient's numerator, registered.
 
-    Step 2: the dividend dx (lanes 1..3), or m = floor((T dx + (2 xf - P)
-    dy - 1) / 2P) (lanes 4..6; 0 for an edge with no visible row, whose
-    skip may reach past it); lanes 0 and 7 carry the triangle's own fields
-    in its place. The numerator's products. Step 3: about 2^23 / area_n (lane
+    Step 2: the dividend dx (lanes 1..3; 0 for an edge of one row, never
+    stepped, whose dx / dy could be beyond the divider's one correction),
+    or m = floor((T dx + (2 xf - P) dy - 1) / 2P) (lanes 4..6; 0 for an
+    edge with no visible row, whose skip may reach past it); lanes 0 and 7
+    carry the triangle's own fields in its place. The numerator's products. Step 3: about 2^23 / area_n (lane
     0, the reciprocal, ``cfg.recip_dividend``), |dx| / dy or |m| / dy
     (lanes 1..6); the numerator."""
     m, div, issued = stage.m, cfg.divider, first.lanes
@@ -719,7 +724,8 @@ def _divider_operands(stage, cfg, lay, first):
                 with m.Default():
                     o = first.op
                     start = (first.mprod + o.dterm) >> (cfg.subpixel_bits + 1)
-                    m.d.sync += [side.edge.num.eq(Mux(o.jump, Mux(o.vis, start, 0), o.dx)),
+                    per_row = Mux(o.multi, o.dx, 0)
+                    m.d.sync += [side.edge.num.eq(Mux(o.jump, Mux(o.vis, start, 0), per_row)),
                                  side.edge.dy.eq(o.dy), side.edge.xi.eq(o.xi),
                                  side.edge.vis.eq(o.vis)]
         stage.made(side, tri0, tri7, number, first.op, first.mprod)
@@ -774,8 +780,9 @@ def _edge_result(stage, cfg, quot, ops):
             qprod = stage.product(approx, stage[side].edge.dy, name="qprod")
             approx = stage.reg(approx, name="approx")
         with stage.step("remainder"):
+            # the quotient is within one of the floor: -dy <= rem < 2 dy
             rem = stage.reg(stage[side].edge.num - qprod, name="rem",
-                            shape=signed(x_width + 1))
+                            shape=signed(cfg.edge_term.width + 2))
             approx = stage.reg(approx, name="approx")
         with stage.step("correct"):
             qq, rr = _fix(approx, rem, stage[side].edge.dy)

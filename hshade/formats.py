@@ -752,20 +752,19 @@ class RasterConfig(_Viewport):
 
     @property
     def edge_step(self):
-        """An edge's whole pixels per row, floor(dx / dy): -span..span (an
-        edge with a dy below a pixel is walked one row at most)."""
-        return Fixed("edge_step", signed=True,
-                     int_bits=signed_width(-self.span, self.span) - 1, frac_bits=0)
+        """An edge's whole pixels per row, floor(dx / dy): -4096..4095. An
+        edge of more than one row has a dy above a pixel, so |dx / dy| <
+        4096 at any subpixel precision; an edge of one row is never
+        stepped within its triangle, and is given step 0."""
+        return Fixed("edge_step", signed=True, int_bits=12, frac_bits=0)
 
     @property
     def edge_x(self):
         """An edge's pixel column: the first covered pixel of a left edge,
         the first uncovered one of a right edge, before clipping to the
-        viewport, in the tile's coordinates: -4096..2048 on the edge's rows,
-        and one step beyond them."""
-        lo = TILE_XY.raw_min - 1 - self.span - 1
-        hi = SCREEN.raw_max + 1 + self.span + 1
-        return Fixed("edge_x", signed=True, int_bits=signed_width(lo, hi) - 1, frac_bits=0)
+        viewport, in the tile's coordinates: -4095..2048 on the edge's rows;
+        the extra bits hold one step beyond them."""
+        return Fixed("edge_x", signed=True, int_bits=13, frac_bits=0)
 
     # -- set-up arithmetic
 
@@ -821,11 +820,11 @@ class RasterConfig(_Viewport):
 
     @property
     def edge_dividend_max(self):
-        """The largest |m| of an edge's start, m = k dx + floor(D / 2P):
-        k < dy / P rows skipped, D = T0 dx + (2 xf - P) dy - 1 with
-        0 <= T0 < 2P, 0 <= xf < P (docs/raster.md)."""
-        skip = (self.span - 1) >> self.subpixel_bits
-        return skip * self.span + self.span + self.span // 2 + 1
+        """The largest |m| of an edge's start, m = floor((T dx + (2 xf - P)
+        dy - 1) / 2P): the first visible row's centre lies on the edge, T
+        < 2 dy (doubled vertex units), and 0 <= xf < P, so |m| < dy |dx| / P
+        + dy / 2 + 1 (docs/raster.md, "Set-up: edges")."""
+        return self.span * self.span // self.subpixel_one + self.span // 2 + 1
 
     @property
     def divider(self):

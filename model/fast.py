@@ -145,7 +145,8 @@ def edge_start_many(cfg, x_top, y_top, dx, dy, valid=True):
     # an edge not divided gets 0 / 1, which the divider takes
     dx, dy = np.where(visible, dx, 0), np.where(visible, dy, 1)
     k = np.where(visible, y_first - row_top, 0)
-    step, rem = exact_floor_many(approx_quotient(cfg, dx, dy), dx, dy)
+    per_row = np.where(pixel_row(cfg, y_top + dy) - row_top >= 2, dx, 0)
+    step, rem = exact_floor_many(approx_quotient(cfg, per_row, dy), per_row, dy)
     first_row = (one - 2 * y_top) & (2 * one - 1)
     frac = x_top & (one - 1)
     m = k * dx + ((first_row * dx + (2 * frac - one) * dy - 1) >> (bits + 1))

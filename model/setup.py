@@ -45,7 +45,8 @@ class Edge:
     ``err`` the error term e = dy - 1 - (m mod dy), 0 <= e < dy, of the
     numerator m with x = floor(x_top / P) + floor(m / dy) + 1, which grows
     by dx a row (:func:`edge_start`). ``step`` = floor(dx / dy), ``inc`` =
-    dx mod dy, ``den`` = dy. All zero for an edge with no visible row."""
+    dx mod dy (both 0 for an edge of one row), ``den`` = dy. All zero for
+    an edge with no visible row."""
     x: int = 0
     err: int = 0
     step: int = 0
@@ -142,8 +143,9 @@ def edge_start(cfg, x_top, y_top, dx, dy):
 
     which grows by exactly dx a row: the DDA's numerator. Two divisions by
     dy, both through the log-space divider and both made exact by a
-    one-step correction: dx / dy gives step and inc, m / dy the start x
-    and, from its remainder s, the error term dy - 1 - s.
+    one-step correction: dx / dy gives step and inc (0 / dy for an edge of
+    one row, which is never stepped), m / dy the start x and, from its
+    remainder s, the error term dy - 1 - s.
     """
     one, bits = cfg.subpixel_one, cfg.subpixel_bits
     row_top = pixel_row(cfg, y_top)
@@ -151,7 +153,10 @@ def edge_start(cfg, x_top, y_top, dx, dy):
     if dy == 0 or y_first >= min(pixel_row(cfg, y_top + dy), cfg.height):
         return Edge()
     k = y_first - row_top
-    step, rem = _exact_floor(cfg, approx_quotient(cfg, dx, dy), dx, dy)
+    # an edge of one row is never stepped within its triangle; its step
+    # would be as large as dx P, beyond the divider's one-step correction
+    per_row = dx if pixel_row(cfg, y_top + dy) - row_top >= 2 else 0
+    step, rem = _exact_floor(cfg, approx_quotient(cfg, per_row, dy), per_row, dy)
     first_row = (one - 2 * y_top) % (2 * one)
     frac = x_top & (one - 1)
     m = k * dx + ((first_row * dx + (2 * frac - one) * dy - 1) >> (bits + 1))

@@ -378,7 +378,8 @@ def test_edge_start_exact(bits):
             assert e == Edge()
             continue
         assert (e.x, e.err) == exact_edge(cfg, x_top, y_top, dx, dy, first), (x_top, y_top, dx, dy)
-        assert (e.step, e.inc, e.den) == (dx // dy, dx % dy, dy)
+        many = pixel_row(cfg, y_top + dy) - pixel_row(cfg, y_top) >= 2
+        assert (e.step, e.inc, e.den) == ((dx // dy, dx % dy) if many else (0, 0)) + (dy,)
 
 
 def test_divider_corrections_suffice():
@@ -398,6 +399,26 @@ def test_divider_corrections_suffice():
     d = rng.integers(1, 4096, 200_000)
     m = rng.integers(-d * 4096, d * 4096)
     assert np.all(np.abs(approx_quotient(cfg, m, d) - m / d) < 1)
+
+
+@pytest.mark.parametrize("bits", [4, 8])
+def test_divider_corrections_suffice_subpixel(bits):
+    """With subpixel bits, the same for the quotients the set-up divides:
+    dx / dy of an edge of more than one row (dy > P, so below 4096 in
+    magnitude) at the largest |dx| for every dy, and m / dy at its largest
+    for every dy."""
+    cfg = RasterConfig(subpixel_bits=bits)
+    one, span = cfg.subpixel_one, cfg.span
+    dy = np.arange(one + 1, span + 1)
+    for dx in (span, -span, span - 1, -span + 1, span // 2, 1, -1):
+        assert np.all(np.abs(approx_quotient(cfg, np.full(dy.shape, dx), dy) - dx / dy) < 1), dx
+    # the first visible row's centre on the edge: T < 2 dy doubled units
+    dy = np.arange(1, span + 1)
+    top = ((2 * dy - 1) * span + (one - 2) * dy - 1) // (2 * one)
+    bottom = (-(2 * dy - 1) * span - one * dy - 1) // (2 * one)
+    for m in (top, bottom, top // 2 + 7):
+        assert np.abs(m).max() <= cfg.edge_dividend_max < 1 << cfg.divider.a_width
+        assert np.all(np.abs(approx_quotient(cfg, m, dy) - m / dy) < 1)
 
 
 def test_divider_corrections_exhaustive():
