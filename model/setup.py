@@ -246,14 +246,27 @@ def setup(tri, cfg=RasterConfig(), origin=(0, 0)):
              edge_start(cfg, x0, y0, dx1, dy1),
              edge_start(cfg, x1, y1, x2 - x1, y2 - y1))
 
+    points = ((x0, y0), (x1, y1), (x2, y2))
+    channels = _channels(cfg, [vertex_channels(v) for v in (v0, v1, v2)], points, area2,
+                         y_start)
+    return SetupRecord(y_start=y_start, y_switch=min(max(rows[1], 0), cfg.height), y_end=y_end,
+                       left_long=area2 > 0, edges=edges, channels=channels,
+                       tag=int(tri["tag"]))
+
+
+def _channels(cfg, vertex_values, points, area2, y_start):
+    """Each channel's :class:`Channel`, of the sorted vertices' channel
+    values and ``points`` (x, y), twice the area ``area2`` (nonzero) and
+    the first visible row."""
     recip, area_shift = reciprocal(cfg, area2)
     shift = cfg.grad_shift_base + area_shift
     width, bits = cfg.interp.width, cfg.subpixel_bits
     mask, mask1 = (1 << width) - 1, (1 << (width + 1 + bits)) - 1
     sign = 1 if area2 > 0 else -1
-    points = ((x0, y0), (x1, y1), (x2, y2))
+    (x0, y0), (x1, y1), (x2, y2) = points
+    dx1, dy1, dx2, dy2 = x1 - x0, y1 - y0, x2 - x0, y2 - y0
     channels = []
-    for values in zip(*(vertex_channels(v) for v in (v0, v1, v2))):
+    for values in zip(*vertex_values):
         a0, a1, a2 = values
         da1, da2 = a1 - a0, a2 - a0
         num_x = sign * (da1 * dy2 - da2 * dy1)
@@ -266,9 +279,7 @@ def setup(tri, cfg=RasterConfig(), origin=(0, 0)):
         channels.append(Channel(start=start, dx=grad_x & mask, dy=grad_y & mask,
                                 lo=min(values), hi=max(values)))
     assert len(channels) == RASTER_CHANNELS
-    return SetupRecord(y_start=y_start, y_switch=min(max(rows[1], 0), cfg.height), y_end=y_end,
-                       left_long=area2 > 0, edges=edges, channels=tuple(channels),
-                       tag=int(tri["tag"]))
+    return tuple(channels)
 
 
 def off_columns(cfg, xs):

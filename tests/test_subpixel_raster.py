@@ -326,3 +326,19 @@ def test_rasterizer_fractional_watertight():
     run = check_rasterizer(tris, cfg, name="raster_subpixel_grid", seed=6)
     xy = np.array([[o["x"], o["y"]] for o in run.outputs], np.int64)
     assert np.all(counts(xy) == 1)
+
+
+@pytest.mark.parametrize("bits", [1, 4, 8])
+def test_fast_model_is_the_model(bits):
+    """The vectorized set-up and walker (model/fast.py) against the
+    per-triangle model, with fractional vertices: records and fragments."""
+    from hshade.model.fast import records, rasterize_many, setup_many
+    cfg = config(bits)
+    tris = [t for ts in named_cases(bits).values() for t in ts]
+    for kind, seed in (("small", 90), ("thin", 91), ("offscreen", 92), ("anywhere", 93)):
+        tris += random_fractional(60, seed + bits, bits, kind)
+    for origin in ((0, 0), (40, 17)):
+        assert records(setup_many(tris, cfg, origin)) == [setup(t, cfg, origin) for t in tris]
+        frags, source = rasterize_many(tris, cfg, origin)
+        want, want_source = rasterize(tris, cfg, origin)
+        assert np.array_equal(frags, want) and np.array_equal(source, want_source)
