@@ -273,10 +273,10 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
     reset point, that is a :class:`CosimMismatch`.
     """
     from .words import commands_of
-    commands = commands_of(commands, subpixel_bits=dut.subpixel_bits)
     stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
+    commands = commands_of(commands, subpixel_bits=dut.subpixel_bits)
     window = hang_window(dut.width, dut.height, stall16=stall16, frame_stall16=frame_stall16,
                          vertex_fifo=dut.vertex.fifo_depth, normalize=dut.normalize)
     frags = _StalledOutput(dut.frag, Xorshift(seed), stall16, "fragment")

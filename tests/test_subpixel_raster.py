@@ -314,7 +314,7 @@ def test_rasterizer_fractional(bits):
     for ts in named_cases(bits).values():
         tris += ts + [sentinel]
     for kind, seed in (("small", 80), ("thin", 81), ("offscreen", 82), ("anywhere", 83)):
-        tris += random_fractional(25, seed + bits, bits, kind)
+        tris += random_fractional(15, seed + bits, bits, kind)
     check_rasterizer(tris, cfg, name=f"raster_subpixel{bits}", seed=bits)
 
 

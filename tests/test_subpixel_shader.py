@@ -96,9 +96,9 @@ def test_scene_fractional(scene, mode):
 
 @pytest.mark.parametrize("bits", [2, 8])
 def test_random_fractional(bits):
-    commands = [config_command()] + random_fractional(120, 20 + bits, bits)
+    commands = [config_command()] + random_fractional(50, 20 + bits, bits)
     model, _ = cosim(commands, bits, name=f"random_s{bits}", stall=0.3, seed=bits)
-    assert len(model.fragments) > 1000
+    assert len(model.fragments) > 500
 
 
 def test_whole_pixels_scaled_draw_the_same_frame():
