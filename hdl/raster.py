@@ -383,11 +383,13 @@ class Rasterizer(wiring.Component):
     tag_width : bits of the tag copied from a triangle to its fragments
     attr_frac : fractional bits of the interpolators (16)
     table_size, log_frac, mant_frac : the set-up dividers' precision
+    subpixel_bits : fractional bits of the vertex positions, 0..8 (0)
 
     Members
     -------
     i : In(stream.Signature(triangle_layout(cfg)))
-        ``v[3]`` of ``x``, ``y`` (SCREEN, -2048..2047), ``z`` (SCREEN_DEPTH),
+        ``v[3]`` of ``x``, ``y`` (``cfg.screen``: -2048..2047 pixels, with
+        ``subpixel_bits`` fractional bits), ``z`` (SCREEN_DEPTH),
         ``attr[3]`` (ATTR); ``tag``.
     o : Out(stream.Signature(fragment_layout(cfg)))
         ``x`` (0..width-1), ``y`` (0..height-1), ``z``, ``attr[3]``, ``tag``,

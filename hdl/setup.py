@@ -327,7 +327,8 @@ class TriangleSetup(wiring.Component):
     ----------
     cfg : RasterConfig, or its parameters as keywords (the viewport
         ``width``, ``height``; ``tag_width``; ``attr_frac``; the divider's
-        ``table_size``, ``log_frac``, ``mant_frac``)
+        ``table_size``, ``log_frac``, ``mant_frac``; ``subpixel_bits``, the
+        positions' fractional bits)
     ready_ahead : bool
         The consumer tells ``o.ready`` a cycle ahead, on ``o_ready_next``
         (the walker's record buffer can, :class:`~hshade.hdl.raster.SpanWalker`):
