@@ -214,7 +214,7 @@ def _layouts(cfg):
     return SimpleNamespace(
         # triangle step 2: the sorted vertices' geometry, and channel values
         geo=StructLayout({
-            **{k: xy for k in ("x0", "y0", "x1", "y1", "y2")},
+            **{k: xy for k in ("x0", "y0", "x1", "y1")},
             **{k: delta for k in ("dx1", "dy1", "dx2", "dy2", "dx12", "dy12")},
             **{k: TILE_XY.shape for k in ("r0", "r1", "r2")}, "off_x": 1}),
         vals=ArrayLayout(ArrayLayout(chan_s, 3), RASTER_CHANNELS),
@@ -472,12 +472,13 @@ def _differences(stage, cfg, lay, tri):
     the attributes)."""
     v0, v1, v2 = tri.v
     x0, y0, x1, y1, x2, y2 = v0.x, v0.y, v1.x, v1.y, v2.x, v2.y
-    # the bounding box misses the viewport's pixel centres, or has one on
-    # its left side only (see :func:`hshade.model.setup.off_columns`)
+    # every vertex at or left of column 0's centre, or right of the last
+    # column's: no centre inside, nor on a left edge
+    # (:func:`hshade.model.setup.off_columns`)
     left, right = cfg.subpixel_one >> 1, ((2 * cfg.width - 1) * cfg.subpixel_one) >> 1
     with stage.step("differences"):
         geo = _bundle(stage, lay.geo, {
-            "x0": x0, "y0": y0, "x1": x1, "y1": y1, "y2": y2,
+            "x0": x0, "y0": y0, "x1": x1, "y1": y1,
             "dx1": x1 - x0, "dy1": y1 - y0, "dx2": x2 - x0, "dy2": y2 - y0,
             "dx12": x2 - x1, "dy12": y2 - y1,
             "r0": pixel_row(cfg, y0), "r1": pixel_row(cfg, y1), "r2": pixel_row(cfg, y2),
@@ -665,8 +666,8 @@ def _issue_lanes(stage, cfg, lay, tri, issuer):
 
 def _dy_term(cfg, xf, dy, width):
     """(2 xf - P) dy - 1 modulo 2^width, the start's term in dy, in logic:
-    (xf dy) << 1 plus ~(dy << S), which is -(dy << S) - 1 (with no subpixel
-    bits, xf is 0 and the term is ~dy)."""
+    (xf dy) << 1, S partial products, plus -(dy << S) - 1 (with no subpixel
+    bits, xf is 0 and the term is -dy - 1)."""
     bits = cfg.subpixel_bits
     # -(dy << S) - 1 in signed arithmetic (wider than ``width``), then cut
     terms = [(-1 - (dy << bits))[:width]]
@@ -707,9 +708,10 @@ def _divider_operands(stage, cfg, lay, first):
     stepped, whose dx / dy could be beyond the divider's one correction),
     or m = floor((T dx + (2 xf - P) dy - 1) / 2P) (lanes 4..6; 0 for an
     edge with no visible row, whose skip may reach past it); lanes 0 and 7
-    carry the triangle's own fields in its place. The numerator's products. Step 3: about 2^23 / area_n (lane
-    0, the reciprocal, ``cfg.recip_dividend``), |dx| / dy or |m| / dy
-    (lanes 1..6); the numerator."""
+    carry the triangle's own fields in its place. The numerator's
+    products. Step 3: about 2^23 / area_n (lane 0, the reciprocal,
+    ``cfg.recip_dividend``), |dx| / dy or |m| / dy (lanes 1..6); the
+    numerator."""
     m, div, issued = stage.m, cfg.divider, first.lanes
     lane = issued.lane
     with stage.step("dividend"):

@@ -42,7 +42,8 @@ from .skid import SkidBuffer
 from .vertex import VertexStage
 
 
-__all__ = ["Op", "command_layout", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL", "fragment_out_layout",
+__all__ = ["Op", "command_layout", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL",
+           "fragment_out_layout",
            "FRAME_OUT_LAYOUT", "ShadingModule"]
 
 #: Cycles per pixel at steady state: the pixel light unit's initiation

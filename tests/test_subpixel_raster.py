@@ -114,7 +114,8 @@ def named_cases(bits):
         # an edge under a pixel high across the whole range, through one
         # row's centres: dx / dy far beyond a step of 4096, never stepped
         "one_row_edge_across": [tri((-2048 * one, 10 * one + one // 2 - 1),
-                                    (2048 * one - 1, 10 * one + one // 2 + 1), (3 * one, 30 * one))],
+                                    (2048 * one - 1, 10 * one + one // 2 + 1),
+                                    (3 * one, 30 * one))],
         "zero_area_fractional": [tri((one + 1, one + 1), (3 * one + 3, 3 * one + 3),
                                      (5 * one + 5, 5 * one + 5))],
     }

@@ -9,7 +9,8 @@ import pytest
 
 from hshade.formats import NORMAL, SCREEN_DEPTH, screen_format
 from hshade.hdl.shader import ShadingModule
-from hshade.model.shader import OP_CONFIG, OP_READ_OUT, OP_TRIANGLE, ShaderParams, shade, triangle_command
+from hshade.model.shader import (OP_CONFIG, OP_READ_OUT, OP_TRIANGLE, ShaderParams, shade,
+                                 triangle_command)
 from hshade.sim.render import prepare
 from hshade.sim.shader_sim import run_shader
 from hshade.sim.verilator_shader import run_verilated_shader
@@ -37,7 +38,8 @@ def moved(commands, bits, *, jitter=True):
     for c in commands:
         if c["op"] == OP_TRIANGLE:
             tri = c["body"]["triangle"]
-            c = {"op": OP_TRIANGLE, "body": {"triangle": {**tri, "v": [move(v) for v in tri["v"]]}}}
+            tri = {**tri, "v": [move(v) for v in tri["v"]]}
+            c = {"op": OP_TRIANGLE, "body": {"triangle": tri}}
         out.append(c)
     return out
 
