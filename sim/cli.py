@@ -190,9 +190,10 @@ def _cmd_generate(args):
         if path is not None:
             _check_output(flag, path)
     params = parse_params(args.param)
-    other = sorted(set(params) - {"width", "height"})
+    other = sorted(set(params) - set(HEADER_PARAMS))
     if args.output is None and other:
-        raise UsageError(f"--header alone takes --param width and height only, not {other[0]}")
+        raise UsageError(f"--header alone takes --param width, height and subpixel_bits only, "
+                         f"not {other[0]}")
     if args.output is not None:
         _generate_verilog(args, params)
     if args.header is not None:
@@ -215,13 +216,17 @@ def _generate_verilog(args, params):
                                                         if latency is not None else ")"))
 
 
+#: The module parameters the C header depends on.
+HEADER_PARAMS = ("width", "height", "subpixel_bits")
+
+
 def _generate_header(args, params):
     from .header import c_header
     from .units import construct
-    # the fragment and frame fields depend on the viewport; the command
-    # words do not
-    size = {k: params[k] for k in ("width", "height") if k in params}
-    _write_text("--header", args.header, construct(c_header, size, what="header"))
+    # the fragment and frame fields depend on the viewport, the command
+    # words on the positions' subpixel bits
+    kept = {k: params[k] for k in HEADER_PARAMS if k in params}
+    _write_text("--header", args.header, construct(c_header, kept, what="header"))
     print(f"wrote {args.header} (C header of the command words)")
 
 

@@ -13,7 +13,7 @@ import subprocess
 import pytest
 from amaranth.lib import data
 
-from hshade.hdl.axis import BODY_LAYOUT, BODY_WORDS, CommandHeader
+from hshade.hdl.axis import BODY_LAYOUT, CommandHeader, body_layouts, body_words
 from hshade.hdl.shader import FRAME_OUT_LAYOUT, Op, fragment_out_layout
 from hshade.model.shader import OP_CLEAR, OP_CONFIG, OP_READ_OUT, triangle_command
 from hshade.sim.header import DOC, c_header, doc_block_pattern, doc_tables, leaves
@@ -38,13 +38,14 @@ def commands_of_each_kind():
     return [config, tri, clear, {"op": OP_READ_OUT, "body": {"read_out": {"clear": 1}}}]
 
 
-def _args(op, command):
-    """The C arguments of ``hshade_pack_<op>`` for ``command``: its leaves'
-    values, in the header's order."""
+def _args(op, command, bits=0):
+    """The C arguments of ``hshade_pack_<op>`` for ``command`` (positions
+    with ``bits`` subpixel bits): its leaves' values, in the header's
+    order."""
     member = {Op.CONFIG: "config", Op.TRIANGLE: "triangle", Op.CLEAR: "clear",
               Op.READ_OUT: "read_out"}.get(op)
     values = []
-    for leaf in leaves(BODY_LAYOUT[op]) if member else []:
+    for leaf in leaves(body_layouts(bits)[op]) if member else []:
         value = command["body"][member]
         for part in leaf.parts:
             value = value[part]
@@ -52,8 +53,8 @@ def _args(op, command):
     return values
 
 
-def _compile_and_run(tmp_path, main):
-    (tmp_path / "hshade.h").write_text(c_header())
+def _compile_and_run(tmp_path, main, bits=0):
+    (tmp_path / "hshade.h").write_text(c_header(subpixel_bits=bits))
     (tmp_path / "main.c").write_text('#include <stdio.h>\n#include "hshade.h"\n' + main)
     exe = tmp_path / "main"
     subprocess.run([CC, *FLAGS, "-o", str(exe), str(tmp_path / "main.c")], check=True,
@@ -72,18 +73,22 @@ def test_header_compiles(tmp_path, size):
 
 
 @needs_cc
-def test_c_packing_is_to_words_byte_for_byte(tmp_path):
+@pytest.mark.parametrize("bits", [0, 4])
+def test_c_packing_is_to_words_byte_for_byte(tmp_path, bits):
+    """The header's packers write :func:`to_words`' words, for the default
+    module and for one with 4 subpixel bits (a triangle a word longer)."""
     commands = commands_of_each_kind()
     body = ["int main(void)", "{", "    uint32_t words[HSHADE_MAX_WORDS];", "    unsigned n;"]
     for command in commands:
         op = Op(command["op"])
-        args = ", ".join(["words"] + _args(op, command))
+        args = ", ".join(["words"] + _args(op, command, bits))
         body += [f"    n = hshade_pack_{op.name.lower()}({args});",
                  "    fwrite(words, sizeof words[0], n, stdout);"]
     body += ["    return 0;", "}", ""]
-    out = _compile_and_run(tmp_path, "\n".join(body))
-    assert out == struct.pack(f"<{len(to_words(commands))}I", *to_words(commands))
-    assert len(out) == 4 * sum(BODY_WORDS[Op(c["op"])] + 1 for c in commands)
+    out = _compile_and_run(tmp_path, "\n".join(body), bits)
+    words = to_words(commands, subpixel_bits=bits)
+    assert out == struct.pack(f"<{len(words)}I", *words)
+    assert len(out) == 4 * sum(body_words(bits)[Op(c["op"])] + 1 for c in commands)
 
 
 @needs_cc

@@ -48,12 +48,17 @@ def test_generate_header(tmp_path):
     out = tmp_path / "shader.h"
     assert main(["generate", "--header", str(out)]) == 0
     assert out.read_text() == c_header()
+    # the command words of a module with subpixel bits
+    assert main(["generate", "--header", str(out), "--param", "subpixel_bits=4"]) == 0
+    assert out.read_text() == c_header(subpixel_bits=4)
+    assert "HSHADE_TRIANGLE_BODY_WORDS" in out.read_text() and "11u" in out.read_text()
 
 
 @pytest.mark.parametrize("argv,message", [
     (["generate"], "-o FILE (Verilog), --header FILE"),
     (["generate", "--bus", "axi-stream", "--unit", "log2", "-o", "x.v"], "not --unit log2"),
     (["generate", "--header", "x.h", "--param", "normalize=false"], "not normalize"),
+    (["generate", "--header", "x.h", "--param", "subpixel_bits=9"], "subpixel_bits"),
 ])
 def test_generate_refuses(argv, message, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
