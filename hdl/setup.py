@@ -475,7 +475,7 @@ def _differences(stage, cfg, lay, tri):
     # every vertex at or left of column 0's centre, or right of the last
     # column's: no centre inside, nor on a left edge
     # (:func:`hshade.model.setup.off_columns`)
-    left, right = cfg.subpixel_one >> 1, ((2 * cfg.width - 1) * cfg.subpixel_one) >> 1
+    left, right = cfg.centre_columns
     with stage.step("differences"):
         geo = _bundle(stage, lay.geo, {
             "x0": x0, "y0": y0, "x1": x1, "y1": y1,

@@ -735,6 +735,17 @@ class RasterConfig(_Viewport):
         return 1 << self.subpixel_bits
 
     @property
+    def centre_columns(self):
+        """``(first, last)``: the x of the centres of columns 0 and
+        width - 1 in vertex units, floored (P/2 and (2 width - 1) P / 2;
+        0 and width - 1 with whole pixels, where x <= 0 and x > width - 1
+        are the same tests). A triangle whose vertices are all at or left of
+        the first, or all right of the last, has no centre inside nor on a
+        left edge."""
+        one = self.subpixel_one
+        return one >> 1, ((2 * self.width - 1) * one) >> 1
+
+    @property
     def span(self):
         """The largest |dx| or |dy| of an edge, in vertex units."""
         return self.screen.raw_max - self.screen.raw_min

@@ -249,9 +249,9 @@ def setup_many(triangles, cfg=RasterConfig(), origin=(0, 0)):
     area2 = dx1 * dy2 - dx2 * dy1
     rows = pixel_row(cfg, y)
     y_start, y_end = np.maximum(rows[:, 0], 0), np.minimum(rows[:, 2], cfg.height)
-    one = cfg.subpixel_one
-    keep = ((area2 != 0) & (y_start < y_end) & (x.max(axis=1) > one >> 1)
-            & (x.min(axis=1) <= ((2 * cfg.width - 1) * one) >> 1))
+    first, last = cfg.centre_columns          # setup.off_columns
+    keep = ((area2 != 0) & (y_start < y_end) & (x.max(axis=1) > first)
+            & (x.min(axis=1) <= last))
     # the edges long v0-v2, short v0-v1, short v1-v2 along axis 1
     top = np.array([0, 0, 1])
     bottom = np.array([2, 1, 2])

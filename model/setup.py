@@ -286,8 +286,8 @@ def off_columns(cfg, xs):
     """The vertices' x (vertex units) all lie left of, or at, the centre
     of column 0, or all right of the last column's: no centre can be
     inside, nor on a left edge."""
-    one = cfg.subpixel_one
-    return max(xs) <= one >> 1 or min(xs) > ((2 * cfg.width - 1) * one) >> 1
+    first, last = cfg.centre_columns
+    return max(xs) <= first or min(xs) > last
 
 
 def record_payload(rec):
