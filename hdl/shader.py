@@ -33,7 +33,8 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig
+from ..formats import (FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig,
+                       check_build)
 from .depth import DepthCommand, DepthUnit
 from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, triangle_cmd_layout
 from .light import CONFIG_LAYOUT, LightUnit
@@ -43,11 +44,12 @@ from .vertex import VertexStage
 
 
 __all__ = ["Op", "command_layout", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INTERVAL",
+
            "fragment_out_layout",
            "FRAME_OUT_LAYOUT", "ShadingModule"]
 
-#: Cycles per pixel at steady state: the pixel light unit's initiation
-#: interval (six multipliers shared over two cycles).
+#: Cycles per pixel at steady state by default: the pixel light unit's
+#: initiation interval (six multipliers shared over two cycles).
 PIXEL_INTERVAL = 2
 
 
@@ -128,6 +130,16 @@ class ShadingModule(wiring.Component):
         Triangles that may wait in the vertex stage (16).
     subpixel_bits : int
         Fractional bits of the vertex positions, 0..8 (0: whole pixels).
+    pixel_interval : int
+        Cycles per pixel at steady state, 2 (the pixel light unit's six
+        multipliers shared over two cycles) or 1 (its twelve-multiplier
+        form). The same fragments and frames either way.
+    light_units : int
+        2: the vertex stage and the pixels each have a light unit. 1: one
+        light unit, time-shared (the paper's form): the vertex stage's
+        passes go first and pixels take the unit's other slots. That unit
+        normalizes when ``normalize`` is set, so the vertex colours are
+        its (the model's ``ShaderParams.vertex_light``).
 
     Members
     -------
@@ -141,22 +153,26 @@ class ShadingModule(wiring.Component):
         coordinates (the tile's origin added).
     status : Out(STATUS_LAYOUT)
     """
-    def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0):
+    def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0,
+                 pixel_interval=PIXEL_INTERVAL, light_units=2):
         if not isinstance(normalize, bool):
             raise TypeError(f"normalize must be a bool, not {normalize!r}")
+        check_build(pixel_interval, light_units)
         self.raster_cfg = RasterConfig(width=width, height=height,
                                        tag_width=_raster_tag().size, subpixel_bits=subpixel_bits)
         self.depth_cfg = DepthConfig(width=width, height=height)
         self.width, self.height, self.normalize = width, height, normalize
-        self.subpixel_bits = subpixel_bits
+        self.subpixel_bits, self.light_units = subpixel_bits, light_units
         self.command_layout = command_layout(subpixel_bits)
-        self.vertex = VertexStage(fifo_depth=vertex_fifo, subpixel_bits=subpixel_bits)
+        # one light unit: its tag has a bit more, set on the vertex passes
+        self.pixel_light = LightUnit(normalize=normalize, per_cycle=pixel_interval == 1,
+                                     tag_width=_pixel_tag(self.raster_cfg).size
+                                     + (light_units == 1))
+        self.vertex = VertexStage(fifo_depth=vertex_fifo, subpixel_bits=subpixel_bits,
+                                  shared_light=self.pixel_light if light_units == 1 else None)
         self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size,
                                  subpixel_bits=subpixel_bits)
-        self.pixel_light = LightUnit(normalize=normalize,
-                                     tag_width=_pixel_tag(self.raster_cfg).size)
         self.depth = DepthUnit(width=width, height=height)
-        assert self.pixel_light.initiation_interval == PIXEL_INTERVAL
         super().__init__({
             "cmd": In(stream.Signature(self.command_layout)),
             "frag": Out(stream.Signature(fragment_out_layout(width, height))),
@@ -169,6 +185,13 @@ class ShadingModule(wiring.Component):
         """Cycles per pixel at steady state: the pixel light unit's rate."""
         return self.pixel_light.initiation_interval
 
+    @property
+    def multipliers(self):
+        """The light units' multipliers: six per unit shared over two
+        cycles, twelve per unit of one normal a cycle."""
+        units = [self.pixel_light] + ([self.vertex.light] if self.vertex.own_light else [])
+        return sum(12 if unit.cfg.per_cycle else 6 for unit in units)
+
     def elaborate(self, platform):
         m = Module()
         parts = self._blocks(m)
@@ -180,7 +203,11 @@ class ShadingModule(wiring.Component):
         self._decoder(m, parts, config, busy)
         self._tile(m, origin, busy)
         self._vertex_to_raster(m, parts)
-        self._raster_to_light(m, parts)
+        pixel = self._raster_to_light(m, parts)
+        if self.light_units == 1:
+            self._share_light(m, parts, pixel)
+        else:
+            wiring.connect(m, pixel, parts.light.i)
         self._light_to_depth(m, parts)
         self._outputs(m, parts, origin)
         return m
@@ -200,7 +227,8 @@ class ShadingModule(wiring.Component):
         m.submodules.raster_skid = raster_skid = SkidBuffer(shape=raster.o.payload.shape())
         m.submodules.lit_skid = lit_skid = SkidBuffer(shape=light.o.payload.shape())
         wiring.connect(m, raster.o, raster_skid.i)
-        wiring.connect(m, light.o, lit_skid.i)
+        if self.light_units == 2:
+            wiring.connect(m, light.o, lit_skid.i)
         # the polygon ids and Phong bits of the fragments inside the depth
         # unit (it keeps their order and emits one result per fragment)
         m.submodules.poly_fifo = poly_fifo = SyncFIFO(width=1 + POLY_ID_WIDTH, depth=4)
@@ -301,12 +329,14 @@ class ShadingModule(wiring.Component):
             m.d.sync += self.status.phong_polygons.eq(self.status.phong_polygons + 1)
 
     def _raster_to_light(self, m, parts):
-        """Fragments to the pixel light unit: a Phong fragment's normal to be
-        lit, every fragment's position, depth and colour in the tag."""
+        """Fragments as the pixel light unit's input: a Phong fragment's
+        normal to be lit, every fragment's position, depth and colour in
+        the tag. Returns that stream (in the light unit's input layout)."""
         raster_skid, light = parts.raster_skid, parts.light
         frag = raster_skid.o.payload
         frag_tag = Signal(_raster_tag(), name="frag_tag")
         pixel = Signal(_pixel_tag(self.raster_cfg), name="pixel_tag")
+        to_light = stream.Signature(light.i.payload.shape()).create(path=("pixel_in",))
         m.d.comb += [frag_tag.as_value().eq(frag.tag),
                      pixel.x.eq(frag.x), pixel.y.eq(frag.y), pixel.z.eq(frag.z),
                      pixel.phong.eq(frag_tag.phong), pixel.poly.eq(frag_tag.poly)]
@@ -315,10 +345,40 @@ class ShadingModule(wiring.Component):
             # the rasterizer keeps an interpolated value within its vertices'
             # range: a colour stays in 0..255
             m.d.comb += [pixel.rgb[c].eq(a[:INTENSITY.width]),
-                         light.i.payload.normal[c].eq(Mux(frag_tag.phong, a, 0))]
-        m.d.comb += [light.i.payload.tag.eq(pixel.as_value()),
-                     light.i.valid.eq(raster_skid.o.valid),
-                     raster_skid.o.ready.eq(light.i.ready)]
+                         to_light.payload.normal[c].eq(Mux(frag_tag.phong, a, 0))]
+        m.d.comb += [to_light.payload.tag.eq(pixel.as_value()),
+                     to_light.valid.eq(raster_skid.o.valid),
+                     raster_skid.o.ready.eq(to_light.ready)]
+        return to_light
+
+    def _share_light(self, m, parts, pixel):
+        """One light unit for the vertex stage's passes and the pixels.
+
+        A pass goes in first when both wait: a polygon's passes then run
+        ahead of its pixels, and the pixels of the polygons before it fill
+        the unit's other slots. The tag's top bit marks a pass, whose
+        result goes back to the vertex stage (which has room for it); a
+        pixel's goes on to the depth unit."""
+        vertex, light, lit_skid = parts.vertex, parts.light, parts.lit_skid
+        req, res = vertex.light_req, vertex.light_res
+        pass_bit = len(light.i.payload.tag) - 1
+        m.d.comb += [
+            light.i.valid.eq(req.valid | pixel.valid),
+            light.i.payload.normal.eq(Mux(req.valid, req.payload.normal.as_value(),
+                                          pixel.payload.normal.as_value())),
+            light.i.payload.tag.eq(Cat(pixel.payload.tag[:pass_bit], req.valid)),
+            req.ready.eq(light.i.ready),
+            pixel.ready.eq(light.i.ready & ~req.valid),
+        ]
+        out = light.o
+        is_pass = out.payload.tag[pass_bit]
+        m.d.comb += [
+            res.valid.eq(out.valid & is_pass),
+            res.payload.rgb.eq(out.payload.rgb), res.payload.highlight.eq(out.payload.highlight),
+            lit_skid.i.valid.eq(out.valid & ~is_pass),
+            lit_skid.i.payload.eq(out.payload),
+            out.ready.eq(Mux(is_pass, res.ready, lit_skid.i.ready)),
+        ]
 
     def _light_to_depth(self, m, parts):
         """Shaded pixels to the depth unit (the lit colour for Phong, the
@@ -327,7 +387,7 @@ class ShadingModule(wiring.Component):
         lit_skid, depth, poly_fifo = parts.lit_skid, parts.depth, parts.poly_fifo
         lit = lit_skid.o.payload
         done_px = Signal(_pixel_tag(self.raster_cfg), name="lit_tag")
-        m.d.comb += done_px.as_value().eq(lit.tag)
+        m.d.comb += done_px.as_value().eq(lit.tag[:done_px.shape().size])
         m.d.comb += [depth.i.payload.x.eq(done_px.x), depth.i.payload.y.eq(done_px.y),
                      depth.i.payload.z.eq(done_px.z)]
         for c in range(3):

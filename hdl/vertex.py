@@ -24,10 +24,10 @@ from types import SimpleNamespace
 from amaranth.hdl import Module, Signal, Mux
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import ArrayLayout, StructLayout
-from amaranth.lib.fifo import SyncFIFOBuffered
+from amaranth.lib.fifo import SyncFIFO, SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
-from ..formats import INTENSITY
+from ..formats import INTENSITY, LightConfig
 from .layouts import Mode, PASSES, passes_of, triangle_layout
 from .light import CONFIG_LAYOUT, LightUnit
 from .pipeline import can_take, payload_register
@@ -55,6 +55,10 @@ VERTEX_OUT_LAYOUT = vertex_out_layout(0)
 #: later (Amaranth's documentation of the class).
 FIFO_LATENCY = 2
 
+#: The same for the plain ``SyncFIFO`` that a shared light unit's results
+#: wait in.
+RESULT_FIFO_LATENCY = 1
+
 
 class VertexStage(wiring.Component):
     """Light passes and the H-test, per triangle.
@@ -68,6 +72,11 @@ class VertexStage(wiring.Component):
         Passed to the vertex :class:`~hshade.hdl.light.LightUnit`.
     subpixel_bits : int
         Fractional bits of the vertex positions (carried through).
+    shared_light : LightUnit or None
+        None: the stage builds its own light unit. A unit: the stage lights
+        its passes through that unit, which its owner builds and shares
+        (``ShadingModule(light_units=1)``), over ``light_req`` and
+        ``light_res``, with at most :attr:`result_slots` passes out at once.
 
     Members
     -------
@@ -77,19 +86,48 @@ class VertexStage(wiring.Component):
         The light unit's configuration (``config`` would be a Verilog keyword).
     busy : Out(1)
         A triangle is in the stage.
+    light_req : Out(stream.Signature(LightUnit.in_layout(LightConfig()))), with shared_light
+        The passes' normals, to the shared unit.
+    light_res : In(stream.Signature(LightUnit.out_layout(LightConfig()))), with shared_light
+        Their results (colour, highlight), in order. Always ready: a pass
+        is asked for only with room for its result.
     """
-    def __init__(self, *, fifo_depth=16, light_params=None, subpixel_bits=0):
+    def __init__(self, *, fifo_depth=16, light_params=None, subpixel_bits=0, shared_light=None):
         if isinstance(fifo_depth, bool) or not isinstance(fifo_depth, int) or fifo_depth < 2:
             raise ValueError(f"fifo_depth must be an integer of at least 2, not {fifo_depth!r}")
+        if shared_light is not None and not isinstance(shared_light, LightUnit):
+            raise TypeError(f"shared_light must be a LightUnit or None, not {shared_light!r}")
+        if shared_light is not None and light_params:
+            raise ValueError("light_params configure the stage's own light unit; "
+                             "a stage with shared_light has none")
         self.fifo_depth = fifo_depth
-        self.light = LightUnit(**(light_params or {}))
+        self.own_light = shared_light is None
+        # the unit that lights the passes: the stage's own, or one that its
+        # owner builds and shares (the stage reads only its timing)
+        self.light = LightUnit(**(light_params or {})) if shared_light is None else shared_light
         self.tri_layout = triangle_layout(subpixel_bits)
-        super().__init__({
+        members = {
             "i": In(stream.Signature(self.tri_layout)),
             "o": Out(stream.Signature(vertex_out_layout(subpixel_bits))),
             "setup": In(CONFIG_LAYOUT),
             "busy": Out(1),
-        })
+        }
+        if not self.own_light:
+            members["light_req"] = Out(stream.Signature(LightUnit.in_layout(LightConfig())))
+            members["light_res"] = In(stream.Signature(LightUnit.out_layout(LightConfig())))
+        super().__init__(members)
+
+    @property
+    def result_slots(self):
+        """With ``shared_light``: the passes that may be in the shared light
+        unit or waiting in the result FIFO at once. A pass is asked for only
+        with a slot free, so a result is never refused, and the shared unit
+        never stalls on the vertex stage (its pixels would wait behind a
+        result that waits for the rasterizer, which waits for the pixels).
+        Enough slots for passes one per initiation interval through the
+        whole latency, and the two cycles a result takes to free its slot."""
+        light = self.light
+        return -(-light.latency // light.initiation_interval) + 2
 
     def latency_of(self, mode):
         """Cycles from a triangle of ``mode`` (a :class:`Mode` or its value)
@@ -102,28 +140,54 @@ class VertexStage(wiring.Component):
         passes: the triangle into the sequencer's register, which offers the
         first pass to the light unit the cycle after; the other passes one
         per initiation interval; the light unit's latency; the collector
-        counts the last result; the output register."""
+        counts the last result (with a shared light unit, from the result
+        FIFO, a cycle later); the output register."""
         n = PASSES[Mode(mode)]
         light = self.light
-        passes = 1 + (n - 1) * light.initiation_interval + light.latency + 1 if n else 0
+        results = light.latency + (0 if self.own_light else RESULT_FIFO_LATENCY)
+        passes = 1 + (n - 1) * light.initiation_interval + results + 1 if n else 0
         return max(FIFO_LATENCY, passes) + 1
 
     def elaborate(self, platform):
         m = Module()
-        m.submodules.light = light = self.light
         m.submodules.fifo = fifo = SyncFIFOBuffered(width=self.tri_layout.size,
                                                     depth=self.fifo_depth)
-        m.d.comb += light.setup.eq(self.setup)
-        take = self._sequencer(m, light, fifo)
-        head = self._collector(m, light, fifo)
+        if self.own_light:
+            m.submodules.light = light = self.light
+            m.d.comb += light.setup.eq(self.setup)
+            requests, results, slot_free = light.i, light.o, 1
+        else:
+            requests = self.light_req
+            results, slot_free = self._result_fifo(m)
+        take = self._sequencer(m, requests, slot_free, fifo)
+        head = self._collector(m, results, fifo)
         self._output(m, fifo, head)
         self._busy(m, take)
         return m
 
-    def _sequencer(self, m, light, fifo):
+    def _result_fifo(self, m):
+        """With a shared light unit: the FIFO its results wait in, and the
+        count of slots taken (passes asked for, not yet read out of it).
+        Returns the FIFO's read side as a stream and whether a slot is
+        free."""
+        layout = LightUnit.out_layout(LightConfig())
+        slots = self.result_slots
+        m.submodules.result_fifo = fifo = SyncFIFO(width=layout.size, depth=slots)
+        results = stream.Signature(layout).flip().create(path=("results",))
+        taken = Signal(range(slots + 1), name="slots_taken")
+        asked = self.light_req.valid & self.light_req.ready
+        m.d.comb += [fifo.w_en.eq(self.light_res.valid), fifo.w_data.eq(self.light_res.payload),
+                     self.light_res.ready.eq(fifo.w_rdy),
+                     results.valid.eq(fifo.r_rdy), results.payload.eq(fifo.r_data),
+                     fifo.r_en.eq(results.ready)]
+        m.d.sync += taken.eq(taken + asked - (results.valid & results.ready))
+        return results, taken != slots
+
+    def _sequencer(self, m, to_light, slot_free, fifo):
         """The triangle taken into the FIFO and the sequencer's register,
-        whose passes' normals go one by one into the light unit (which
-        registers its multipliers' operands itself). Returns the take."""
+        whose passes' normals go one by one to the light unit on
+        ``to_light`` (which registers its multipliers' operands itself), a
+        pass while ``slot_free``. Returns the take."""
         cur = Signal(self.tri_layout, name="seq_tri", reset_less=True)
         left = Signal(range(4), name="seq_passes_left")
         index = Signal(range(3), name="seq_index")
@@ -138,9 +202,9 @@ class VertexStage(wiring.Component):
             m.d.sync += [cur.eq(self.i.payload), left.eq(passes_of(self.i.payload.mode)),
                          index.eq(0)]
         flat = cur.mode == Mode.FLAT
-        to_light = light.i
-        push = (left != 0) & to_light.ready
-        m.d.comb += to_light.valid.eq(left != 0)
+        asking = (left != 0) & slot_free
+        push = asking & to_light.ready
+        m.d.comb += to_light.valid.eq(asking)
         for k in range(3):
             vertex_normal = Mux(index == 0, cur.v[0].normal[k],
                                 Mux(index == 1, cur.v[1].normal[k], cur.v[2].normal[k]))
@@ -149,8 +213,8 @@ class VertexStage(wiring.Component):
             m.d.sync += [left.eq(left - 1), index.eq(index + 1)]
         return take
 
-    def _collector(self, m, light, fifo):
-        """The light unit's results for the oldest waiting triangle (the
+    def _collector(self, m, results, fifo):
+        """The light unit's ``results`` for the oldest waiting triangle (the
         FIFO's head): its colours and whether any pass saw a highlight."""
         head = SimpleNamespace(tri=Signal(self.tri_layout, name="head_tri"),
                                got=Signal(range(4), name="head_results"),
@@ -160,16 +224,16 @@ class VertexStage(wiring.Component):
         m.d.comb += head.tri.as_value().eq(fifo.r_data)
         need = passes_of(head.tri.mode)
         head.complete = fifo.r_rdy & (head.got == need)
-        m.d.comb += light.o.ready.eq(fifo.r_rdy & (head.got != need))
-        with m.If(light.o.valid & light.o.ready):
+        m.d.comb += results.ready.eq(fifo.r_rdy & (head.got != need))
+        with m.If(results.valid & results.ready):
             m.d.sync += head.got.eq(head.got + 1)
-            with m.If(light.o.payload.highlight):
+            with m.If(results.payload.highlight):
                 m.d.sync += head.highlight.eq(1)
             for k in range(3):
                 # (an If per index rather than a Switch, whose Verilog case
                 # without a default Verilator flags as incomplete)
                 with m.If(head.got == k):
-                    m.d.sync += head.rgb[k].eq(light.o.payload.rgb)
+                    m.d.sync += head.rgb[k].eq(results.payload.rgb)
         return head
 
     def _output(self, m, fifo, head):

@@ -931,3 +931,27 @@ OP_CODES = {"config": 0, "triangle": 1, "clear": 2, "read_out": 3}
 POLY_ID_WIDTH = 16
 
 __all__ += ["OP_CODES", "POLY_ID_WIDTH"]
+
+
+# -- the module's rate and area -------------------------------------------------
+
+#: ``pixel_interval``: cycles per pixel at steady state, the pixel light
+#: unit's initiation interval (2: six multipliers shared over two cycles;
+#: 1: twelve, one normal a cycle).
+PIXEL_INTERVALS = (1, 2)
+
+#: ``light_units``: 2, one for the vertex stage and one for the pixels;
+#: 1, one time-shared by both (the paper's form).
+LIGHT_UNITS = (1, 2)
+
+
+def check_build(pixel_interval, light_units):
+    """Raise a one-line ``ValueError`` naming a ``pixel_interval`` or
+    ``light_units`` that no build has."""
+    for name, value, choices in (("pixel_interval", pixel_interval, PIXEL_INTERVALS),
+                                 ("light_units", light_units, LIGHT_UNITS)):
+        if isinstance(value, bool) or value not in choices:
+            raise ValueError(f"{name} must be {' or '.join(map(str, choices))}, not {value!r}")
+
+
+__all__ += ["PIXEL_INTERVALS", "LIGHT_UNITS", "check_build"]

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, DepthConfig,
-                       screen_format,
+                       screen_format, check_build,
                        LightConfig, RasterConfig)
 from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
 from .fast import TriangleArrays, rasterize_many
@@ -31,6 +31,11 @@ class ShaderParams:
     height: int = 64
     normalize: bool = True
     subpixel_bits: int = 0
+    pixel_interval: int = 2
+    light_units: int = 2
+
+    def __post_init__(self):
+        check_build(self.pixel_interval, self.light_units)
 
     @property
     def raster(self):
@@ -49,6 +54,13 @@ class ShaderParams:
     @property
     def pixel_light(self):
         return LightConfig(normalize=self.normalize)
+
+    @property
+    def vertex_light(self):
+        """The light unit of the vertex passes: the vertex stage's own, which
+        does not normalize (vertex normals are unit length), or with one
+        light unit the pixels' (``light_units=1``)."""
+        return self.pixel_light if self.light_units == 1 else LightConfig()
 
     @classmethod
     def of(cls, params):
@@ -169,7 +181,7 @@ def _shade_reference(tris, first_poly, setup, params, run):
     normals = np.array([[v["normal"] for v in t["v"]] for t in tris], np.int64)
     face = np.array([t["face"] for t in tris], np.int64)
     mode = np.array([t["mode"] for t in tris], np.int64)
-    rgb, phong = vertex_stage(normals, face, mode, setup, LightConfig())
+    rgb, phong = vertex_stage(normals, face, mode, setup, params.vertex_light)
     mask = (1 << POLY_ID_WIDTH) - 1
     raster_tris = []
     for k, t in enumerate(tris):
@@ -206,7 +218,7 @@ def _shade_arrays(xy, z, normals, face, mode, first_poly, setup, params, run):
     intensities, so they are in the depth unit's field ranges and go to
     :func:`~.depth.depth_test_arrays` without the per-fragment check of
     :func:`~.depth.depth_test`."""
-    rgb, phong = vertex_stage(normals, face, mode, setup, LightConfig())
+    rgb, phong = vertex_stage(normals, face, mode, setup, params.vertex_light)
     count = len(mode)
     poly = (first_poly + np.arange(count, dtype=np.int64)) & ((1 << POLY_ID_WIDTH) - 1)
     attrs = np.where(phong[:, None, None], normals, rgb)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..formats import check_build
 from ..model.light import LightSetup
 from ..model.scene import auto_threshold, get_scene
 from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, ShaderParams, frame_commands, shade,
@@ -133,10 +134,10 @@ def _check_engine(engine, tile):
 
 
 def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=None,
-              progress=False, stall=0.0, seed=0, subpixel_bits=None):
+              progress=False, stall=0.0, seed=0, subpixel_bits=None, build=None):
     """Render one frame of ``scene_spec`` (as :func:`prepare` takes it, at
     ``size``: N or (width, height), with ``subpixel_bits``) in ``mode``
-    with ``engine``.
+    with ``engine``, on the module's ``build`` (:func:`build_params`).
 
     The frame is drawn in tiles of ``tile`` (tile_width, tile_height; the
     module's 64 x 64 by default), each a CLEAR at its origin, its
@@ -146,11 +147,12 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
     (:func:`~hshade.model.shader.shade_geometry`): the reference the tiled
     frame equals pixel for pixel."""
     _check_engine(engine, tile)
+    build = build_params(build)
     if tile is None:
-        return _whole_frame(scene_spec, mode, size, subpixel_bits)
+        return _whole_frame(scene_spec, mode, size, subpixel_bits, build)
     scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
                                                        subpixel_bits=subpixel_bits)
-    params = _tile_params(grid, scene)
+    params = _tile_params(grid, scene, build)
     if engine == "model":
         run = shade(commands, params)
         sent_phong, phong_polygons = run.phong, run.phong_polygons
@@ -165,17 +167,37 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
                  commands=commands, tiles=grid, sent=sent)
 
 
-def _tile_params(grid, scene):
-    """The module's parameters for a frame of ``scene`` in tiles of ``grid``."""
+#: The module's parameters that set its rate and area, not what the host
+#: sends: the same command stream runs on every build.
+BUILD_PARAMS = ("pixel_interval", "light_units")
+
+
+def build_params(build):
+    """``build`` (a dict of :data:`BUILD_PARAMS`, or None: the default
+    build) checked: a ``ValueError`` names an unknown key or a value no
+    build has."""
+    build = dict(build or {})
+    unknown = sorted(set(build) - set(BUILD_PARAMS))
+    if unknown:
+        raise ValueError(f"unknown build parameter {unknown[0]!r}; choose from "
+                         f"{', '.join(BUILD_PARAMS)}")
+    defaults = ShaderParams()
+    check_build(*(build.get(key, getattr(defaults, key)) for key in BUILD_PARAMS))
+    return build
+
+
+def _tile_params(grid, scene, build):
+    """The module's parameters for a frame of ``scene`` in tiles of
+    ``grid``, on ``build``."""
     return ShaderParams(width=grid.tile_width, height=grid.tile_height,
-                        subpixel_bits=scene.subpixel_bits)
+                        subpixel_bits=scene.subpixel_bits, **build)
 
 
-def _whole_frame(scene_spec, mode, size, subpixel_bits=None):
+def _whole_frame(scene_spec, mode, size, subpixel_bits, build):
     """The model's frame in one viewport of the frame's size."""
     scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
     commands = frame_commands(quantized, MODES[mode], setup)
-    params = ShaderParams.of(scene)
+    params = dataclasses.replace(ShaderParams.of(scene), **build)
     result = shade_geometry(quantized, MODES[mode], setup, params)
     return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
                  fragments=result.fragments, phong=result.phong,
@@ -194,6 +216,12 @@ def _per_triangle(sent_phong, sent, count):
     return phong
 
 
+def module_build(params):
+    """The :data:`BUILD_PARAMS` of :class:`~hshade.model.shader.ShaderParams`
+    ``params``, as ``ShadingModule`` takes them."""
+    return {key: getattr(params, key) for key in BUILD_PARAMS}
+
+
 def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
                 progress=False, name="frame"):
     """The command stream through a cycle-accurate engine: a ShaderRun."""
@@ -202,11 +230,12 @@ def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
             raise ValueError("--vcd needs the rtl engine")
         from .verilator_shader import run_verilated_shader
         return run_verilated_shader(commands, width=params.width, height=params.height,
-                                    subpixel_bits=params.subpixel_bits, stall=stall, seed=seed)
+                                    subpixel_bits=params.subpixel_bits, stall=stall, seed=seed,
+                                    build=module_build(params))
     from ..hdl.shader import ShadingModule
     from .shader_sim import run_shader
     dut = ShadingModule(width=params.width, height=params.height,
-                        subpixel_bits=params.subpixel_bits)
+                        subpixel_bits=params.subpixel_bits, **module_build(params))
     return run_shader(dut, commands, stall=stall, seed=seed, vcd=vcd, progress=progress,
                       name=name, n_fragments=_pixels_estimate(scene))
 
@@ -242,12 +271,12 @@ def _pixels_estimate(scene):
 
 
 def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
-           clock_mhz=PAPER_CLOCK_MHZ, progress=False, subpixel_bits=None):
+           clock_mhz=PAPER_CLOCK_MHZ, progress=False, subpixel_bits=None, build=None):
     """The per-polygon cycle table and the summary of ``hshade report``: the
     frame of :func:`run_frame` (in tiles of ``tile``, with
-    ``subpixel_bits``) through a
-    cycle-accurate engine, its fragments and read-out checked against the
-    model's run of the same command stream."""
+    ``subpixel_bits``) through a cycle-accurate engine on the module's
+    ``build`` (:func:`build_params`), its fragments and read-out checked
+    against the model's run of the same command stream."""
     if engine == "model":
         raise ValueError("report needs a cycle-accurate engine: --engine rtl")
     _check_engine(engine, tile)
@@ -255,11 +284,11 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
             or not (math.isfinite(clock_mhz) and clock_mhz > 0)):
         # the rates scale with it: a NaN would reach the JSON, which has none
         raise ValueError(f"clock_mhz must be a positive finite number, not {clock_mhz!r}")
-    from ..hdl.shader import PIXEL_INTERVAL
     from .shader_sim import polygon_report
+    build = build_params(build)
     scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
                                                        subpixel_bits=subpixel_bits)
-    params = _tile_params(grid, scene)
+    params = _tile_params(grid, scene, build)
     model = shade(commands, params)
     run = _run_engine(engine, commands, scene, params, progress=progress,
                       name=f"{scene.name}_{mode}")
@@ -270,10 +299,22 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
     decisions = _decisions(run, commands)
     modes = [None if p is None else "phong" if p else "flat" if mode == "flat" else "gouraud"
              for p in decisions]
-    rows = polygon_report(commands, run, modes, interval=PIXEL_INTERVAL)
+    rows = polygon_report(commands, run, modes, interval=params.pixel_interval)
     for row, triangle in zip(rows, sent.tolist()):
         row["triangle"] = triangle
-    return _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz)
+    summary = _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz)
+    summary["build"] = module_build(params)
+    return summary
+
+
+def steady_cycles_per_pixel(rows):
+    """The steady state of a :func:`~hshade.sim.shader_sim.polygon_report`:
+    the cycles of every polygon after the first, divided by their pixels
+    (None without a pixel there). The first polygon's cycles are the
+    pipeline's latency, which the others' overlap."""
+    later = rows[1:]
+    pixels = sum(row["pixels"] for row in later)
+    return sum(row["cycles"] for row in later) / pixels if pixels else None
 
 
 def _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz):
@@ -298,6 +339,7 @@ def _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz):
         "readout_cycles": _readout_cycles(run.frame_cycles, grid),
         "pixels": pixels,
         "cycles_per_pixel": total / pixels if pixels else None,
+        "steady_cycles_per_pixel": steady_cycles_per_pixel(rows),
         "phong_polygons": run.status["phong_polygons"],
         "clock_mhz": clock_mhz,
         "polygons_per_s": len(rows) * hz / total if total else None,

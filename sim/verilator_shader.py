@@ -236,16 +236,20 @@ def _source_hash():
     return digest.hexdigest()[:16]
 
 
-def verilog_of(width, height, subpixel_bits=0):
-    """The shading module's Verilog, module ``hshade_shader``; cached beside
-    the Verilator builds, keyed by the parameters and the sources."""
+def verilog_of(width, height, subpixel_bits=0, build=None):
+    """The shading module's Verilog, module ``hshade_shader``, of
+    ``ShadingModule(width=, height=, subpixel_bits=, **build)``; cached
+    beside the Verilator builds, keyed by the parameters and the
+    sources."""
+    build = dict(sorted((build or {}).items()))
     sub = f"_s{subpixel_bits}" if subpixel_bits else ""
+    sub += "".join(f"_{key}{value}" for key, value in build.items())
     cache = build_root() / f"hshade_shader_{width}x{height}{sub}_{_source_hash()}.v"
     if cache.exists():
         return cache.read_text()
     from ..hdl.shader import ShadingModule
-    text = to_verilog(ShadingModule(width=width, height=height, subpixel_bits=subpixel_bits),
-                      name=TOP)
+    text = to_verilog(ShadingModule(width=width, height=height, subpixel_bits=subpixel_bits,
+                                    **build), name=TOP)
     cache.parent.mkdir(parents=True, exist_ok=True)
     tmp = cache.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_text(text)
@@ -253,13 +257,14 @@ def verilog_of(width, height, subpixel_bits=0):
     return text
 
 
-def run_verilated_shader(commands, *, width=64, height=64, subpixel_bits=0, verilog_text=None,
-                         stall=0.0, frame_stall=0.0, seed=0, max_cycles=None, reset=None,
-                         name="shader"):
+def run_verilated_shader(commands, *, width=64, height=64, subpixel_bits=0, build=None,
+                         verilog_text=None, stall=0.0, frame_stall=0.0, seed=0, max_cycles=None,
+                         reset=None, name="shader"):
     """Run ``commands`` (payloads, or the words of
     :func:`~hshade.sim.words.to_words`) through the compiled module (built
-    from ``verilog_text``, or generated for ``width`` x ``height`` and
-    ``subpixel_bits``, which the command payloads' positions use).
+    from ``verilog_text``, or generated for ``width`` x ``height``,
+    ``subpixel_bits``, which the command payloads' positions use, and the
+    ``build`` parameters, :data:`~hshade.sim.render.BUILD_PARAMS`).
 
     ``stall``, ``frame_stall``, ``seed``, ``max_cycles`` and ``reset`` (a
     :class:`~hshade.sim.shader_sim.ResetPoint`) mean what they mean to
@@ -274,7 +279,7 @@ def run_verilated_shader(commands, *, width=64, height=64, subpixel_bits=0, veri
     if reset is not None and not isinstance(reset, ResetPoint):
         raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
     if verilog_text is None:
-        verilog_text = verilog_of(width, height, subpixel_bits)
+        verilog_text = verilog_of(width, height, subpixel_bits, build)
     port_map = ports(verilog_text, TOP)
     exe = compile_cached(verilog_text, shader_harness(port_map), top=TOP)
     window = hang_window(width, height, stall16=stall16, frame_stall16=frame_stall16)
