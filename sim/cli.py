@@ -318,7 +318,7 @@ def _check_synth(args):
     if not (math.isfinite(args.timeout) and args.timeout >= 0):
         raise UsageError(f"--timeout must be 0 or more minutes, not {args.timeout:g} "
                          f"(0: no limit)")
-    has_dsp = DEVICES[args.device][-1]
+    has_dsp = DEVICES[args.device].has_dsp
     if args.dsp_registers is not None and not has_dsp:
         raise UsageError(f"--dsp-registers places registers in ECP5's MULT18X18D; "
                          f"{args.device} has no such block (Yosys infers its DSPs)")
@@ -338,7 +338,7 @@ def _cmd_synth(args):
         figures = synthesize(unit, device=args.device, freq_mhz=args.freq, seed=args.seed,
                              lut_mul_width=args.lut_mul_width,
                              dsp_registers=args.dsp_registers or "input", keep=args.keep,
-                             timeout_min=args.timeout or None)
+                             timeout_min=args.timeout or None, name=args.unit)
     except SynthError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
     figures["unit"] = args.unit
@@ -346,7 +346,8 @@ def _cmd_synth(args):
         print(json.dumps(figures, indent=2))
     else:
         print(f"{args.unit} on {figures['device']}: Fmax {figures['fmax_mhz']:.1f} MHz, "
-              f"{figures['lut4']} LUT4, {figures['ff']} FF, {figures['dsp']} DSP, "
+              f"{figures['lut4']} LUT4, {figures['ff']} FF, "
+              f"{figures['dsp']} of {figures['dsp_available']} DSP, "
               f"{figures['bram']} BRAM; {figures['lut_multipliers']} multipliers in logic "
               f"(registered I/O, seed {args.seed})")
 
@@ -655,11 +656,10 @@ def build_parser():
     gen.add_argument("--name", help="Verilog module name (default: the output file's stem)")
     gen.set_defaults(func=_cmd_generate)
 
-    from .synth import DSP_REGISTERS, LUT_MUL_WIDTH
+    from .synth import DEVICES, DSP_REGISTERS, LUT_MUL_WIDTH
     syn = sub.add_parser("synth", help="synthesize, place and route: Fmax and resources")
     syn.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME")
-    syn.add_argument("--device", default="ecp5-25k", choices=["ecp5-25k", "ecp5-45k",
-                                                              "ice40-up5k"])
+    syn.add_argument("--device", default="ecp5-25k", choices=list(DEVICES))
     syn.add_argument("--param", action="append", metavar="KEY=VALUE")
     syn.add_argument("--freq", type=float, default=100.0,
                      help=f"target MHz (default 100, at most {MAX_MHZ:g})")
