@@ -335,9 +335,12 @@ class AxiStreamShader(wiring.Component):
     tdata_width : int
         Bits of ``m_axis_frag_tdata`` and ``m_axis_frame_tdata``: 32, 64 or
         128 (the command port is 32 bits).
-    normalize, vertex_fifo, subpixel_bits :
+    normalize, vertex_fifo, subpixel_bits, pixel_interval, light_units :
         As :class:`~hshade.hdl.shader.ShadingModule` (a triangle command's
-        body words follow ``subpixel_bits``: :func:`body_words`).
+        body words follow ``subpixel_bits``: :func:`body_words`). A
+        fragment is one ``m_axis_frag`` word only at 128 bits, so
+        ``pixel_interval=1`` keeps its rate there; at 32 or 64 bits the
+        port takes a fragment every 3 or 2 cycles.
 
     Members (flat ports, AXI4-Stream names)
     -------
@@ -361,13 +364,14 @@ class AxiStreamShader(wiring.Component):
         A sideband, valid on every cycle (no handshake).
     """
     def __init__(self, *, width=64, height=64, tdata_width=32, normalize=True, vertex_fifo=16,
-                 subpixel_bits=0):
+                 subpixel_bits=0, pixel_interval=2, light_units=2):
         check_tdata_width(tdata_width)
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"{name} must be an int, not {value!r}")
         self.shader = ShadingModule(width=width, height=height, normalize=normalize,
-                                    vertex_fifo=vertex_fifo, subpixel_bits=subpixel_bits)
+                                    vertex_fifo=vertex_fifo, subpixel_bits=subpixel_bits,
+                                    pixel_interval=pixel_interval, light_units=light_units)
         self.width, self.height, self.tdata_width = width, height, tdata_width
         self.normalize = normalize
         self.deframer = CommandDeframer(subpixel_bits=subpixel_bits)

@@ -145,15 +145,42 @@ def _check_output(flag, path):
 
 
 def _subpixel_bits(items):
-    """``--param subpixel_bits=N`` of a command that renders a scene: N, or
-    None when it is not given. It is the only parameter these commands
-    take: the module's other parameters do not change what the host sends."""
-    from ..formats import MAX_SUBPIXEL_BITS
+    """``--param subpixel_bits=N`` of a command that measures the host's
+    rounding: N, or None when it is not given. It is the only parameter
+    these commands take."""
     from .units import parse_params
     params = parse_params(items)
     other = sorted(set(params) - {"subpixel_bits"})
     if other:
         raise UsageError(f"--param {other[0]}: this command takes --param subpixel_bits=N only")
+    return _subpixel_value(params)
+
+
+def _frame_params(items):
+    """``--param`` of a command that draws a frame on the module
+    (``render``, ``report``): ``(subpixel_bits, build)``, the positions'
+    fractional bits (None when not given) and the build's parameters
+    (:data:`~hshade.sim.render.BUILD_PARAMS`: what the module does per
+    cycle, not what the host sends). Other module parameters (its tile)
+    have flags of their own."""
+    from .render import BUILD_PARAMS, build_params
+    from .units import parse_params
+    params = parse_params(items)
+    other = sorted(set(params) - {"subpixel_bits", *BUILD_PARAMS})
+    if other:
+        raise UsageError(f"--param {other[0]}: this command takes --param subpixel_bits, "
+                         f"{', '.join(BUILD_PARAMS)} (the tile: --tile)")
+    build = {key: params[key] for key in BUILD_PARAMS if key in params}
+    try:
+        build_params(build)
+    except ValueError as exc:
+        raise UsageError(f"--param {exc}") from None
+    return _subpixel_value(params), build
+
+
+def _subpixel_value(params):
+    """``params``' subpixel_bits, checked, or None."""
+    from ..formats import MAX_SUBPIXEL_BITS
     if "subpixel_bits" not in params:
         return None
     value = params["subpixel_bits"]
@@ -334,14 +361,15 @@ def _cmd_synth(args):
     try:
         # before the unit is built: one built and not elaborated warns
         check_tools(args.device)
-        unit = build_unit(args.unit, parse_params(args.param))
+        params = parse_params(args.param)
+        unit = build_unit(args.unit, params)
         figures = synthesize(unit, device=args.device, freq_mhz=args.freq, seed=args.seed,
                              lut_mul_width=args.lut_mul_width,
                              dsp_registers=args.dsp_registers or "input", keep=args.keep,
                              timeout_min=args.timeout or None, name=args.unit)
     except SynthError as exc:
         raise UsageError(str(exc).splitlines()[0]) from None
-    figures["unit"] = args.unit
+    figures.update(unit=args.unit, params=params, seed=args.seed)
     if args.json:
         print(json.dumps(figures, indent=2))
     else:
@@ -369,16 +397,16 @@ def _check_render(args):
                          f"not {args.engine}")
     _check_output("--vcd", args.vcd)
     _check_output("-o", args.output)
-    return _subpixel_bits(args.param)
+    return _frame_params(args.param)
 
 
 def _cmd_render(args):
     from .images import save_png
     from .render import run_frame
-    bits = _check_render(args)
+    bits, build = _check_render(args)
     frame = run_frame(args.scene, args.mode, args.engine, size=_frame_size(args.size),
                       tile=_tile(args.tile, args.engine), vcd=args.vcd, progress=True,
-                      subpixel_bits=bits)
+                      subpixel_bits=bits, build=build)
     _save(args.output, lambda p: save_png(frame.rgb, p, scale=args.scale))
     height, width = frame.rgb.shape[:2]
     count = 0 if frame.tiles is None else len(frame.tiles)
@@ -418,13 +446,15 @@ def _format_report(rep):
     lines += [
         "",
         f"scene {rep['scene']} ({rep['width']}x{rep['height']}), mode {rep['mode']}, "
-        f"engine {rep['engine']}",
+        f"engine {rep['engine']}, build "
+        + ", ".join(f"{key}={value}" for key, value in rep["build"].items()),
         f"tiles             {rep['tiles']} of {rep['tile'][0]}x{rep['tile'][1]}",
         f"triangles         {rep['triangles']} ({rep['triangles_sent']} sent to the tiles)",
         f"total cycles      {rep['total_cycles']}",
         f"frame cycles      {rep['frame_cycles']} (read-out {rep['readout_cycles']})",
         f"pixels            {rep['pixels']}",
         f"cycles per pixel  {cpp:.3f}" if cpp else "cycles per pixel  -",
+        _steady_line(rep["steady_cycles_per_pixel"]),
         f"Phong polygons    {rep['phong_polygons']} of {len(rep['polygons'])}",
     ]
     if "cycles_per_square" in rep:
@@ -437,18 +467,56 @@ def _format_report(rep):
     return "\n".join(lines)
 
 
+def _steady_line(steady):
+    if steady is None:
+        return "steady state      - (one polygon)"
+    return f"steady state      {steady:.3f} cycles per pixel (the polygons after the first)"
+
+
 def _cmd_report(args):
     from .render import report
     size = _frame_size(args.size)
     tile = _tile(args.tile, args.engine)
     _check_mhz("--clock", args.clock)
-    bits = _subpixel_bits(args.param)
+    bits, build = _frame_params(args.param)
     rep = report(args.scene, args.mode, args.engine, size=size, tile=tile,
-                 clock_mhz=args.clock, progress=not args.json, subpixel_bits=bits)
+                 clock_mhz=args.clock, progress=not args.json, subpixel_bits=bits, build=build)
     if args.json:
         print(json.dumps(rep, indent=2, allow_nan=False))
     else:
         print(_format_report(rep))
+
+
+def _cmd_builds(args):
+    from .builds import BUILDS, build_cycles, efficiency_rows, format_cycles, format_rows, \
+        synth_results
+    devices = args.device or ["ecp5-25k", "ecp5-85k"]
+    if args.synth_dir is not None and not os.path.isdir(args.synth_dir):
+        raise UsageError(f"--synth-dir {args.synth_dir!r}: no such folder")
+    if args.synth_dir is None and args.device:
+        raise UsageError("--device goes with --synth-dir (the area figures)")
+    if args.synth_dir is not None and not args.no_synth:
+        from .synth import SynthError, check_tools
+        try:
+            for device in devices:
+                check_tools(device)
+        except SynthError as exc:
+            raise UsageError(str(exc)) from None
+    cycles = {build: build_cycles(build, engine=args.engine) for build in BUILDS}
+    out = {"cycles": cycles}
+    if args.synth_dir is not None:
+        log = (lambda text: None) if args.json else (lambda text: print(text, file=sys.stderr))
+        synth = {(build, device): synth_results(args.synth_dir, build, device,
+                                                run_missing=not args.no_synth, progress=log)
+                 for build in BUILDS for device in devices}
+        out["rows"] = efficiency_rows(cycles, synth)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return
+    print(format_cycles(cycles))
+    if "rows" in out:
+        print()
+        print(format_rows(out["rows"]))
 
 
 def _cmd_tiles(args):
@@ -635,6 +703,13 @@ def _subpixel_arg(p):
                         "the default) to 8")
 
 
+def _frame_param_arg(p):
+    p.add_argument("--param", action="append", metavar="KEY=VALUE",
+                   help="the module's subpixel_bits (0, whole pixels, the default, to 8), "
+                        "pixel_interval (cycles per pixel: 2, the default, or 1) and "
+                        "light_units (2, the default, or 1: one time-shared)")
+
+
 def build_parser():
     parser = _Parser(prog="hshade", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -686,7 +761,7 @@ def build_parser():
     ren.add_argument("--vcd", metavar="FILE", help="waveform of the RTL run (engine rtl)")
     ren.add_argument("--scale", type=int, default=1,
                      help=f"pixels per frame pixel in the PNG (1 to {MAX_SCALE})")
-    _subpixel_arg(ren)
+    _frame_param_arg(ren)
     ren.set_defaults(func=_cmd_render)
 
     fig = sub.add_parser("figure", help="the paper's Figure 1: flat, Gouraud, Phong, H-test")
@@ -703,7 +778,7 @@ def build_parser():
                      help=f"clock for the rates (default 68.9, the paper's; at most "
                           f"{MAX_MHZ:g})")
     rep.add_argument("--json", action="store_true")
-    _subpixel_arg(rep)
+    _frame_param_arg(rep)
     rep.set_defaults(func=_cmd_report)
 
     til = sub.add_parser("tiles", help="what tiling costs: frame cycles in tiles of several "
@@ -718,6 +793,20 @@ def build_parser():
     til.add_argument("--engine", default="verilator", choices=["verilator", "rtl"])
     til.add_argument("--json", action="store_true")
     til.set_defaults(func=_cmd_tiles)
+
+    bld = sub.add_parser("builds", help="the rate and area builds side by side: cycles, "
+                                        "resources, Mpixel/s per 1,000 LUT4 and per DSP")
+    bld.add_argument("--engine", default="verilator", choices=["verilator", "rtl"])
+    bld.add_argument("--synth-dir", metavar="DIR",
+                     help="the folder of the builds' synth --json results (read, and any "
+                          "missing one synthesized into it: tens of minutes each)")
+    from .synth import DEVICES
+    bld.add_argument("--device", action="append", choices=list(DEVICES),
+                     help="with --synth-dir: a device (repeat it; default ecp5-25k, ecp5-85k)")
+    bld.add_argument("--no-synth", action="store_true",
+                     help="with --synth-dir: use the results there, synthesize none")
+    bld.add_argument("--json", action="store_true")
+    bld.set_defaults(func=_cmd_builds)
 
     ben = sub.add_parser("bench", help="speed of the engines (sim) or of the model (model)")
     ben.add_argument("what", choices=["sim", "model"],

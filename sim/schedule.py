@@ -179,6 +179,13 @@ def shader_schedule(unit):
         "every cycle from reset: a normal that reaches one on an odd cycle waits a cycle, "
         "which these figures leave out (a TRIANGLE taken at cycle 1 after reset, right after "
         "a CONFIG, waits for none)"]
+    if unit.light_units == 1:
+        notes.append("one light unit (light_units=1): the vertex stage's passes go through "
+                     "the pixels' unit, and their results wait in the vertex stage's result "
+                     f"FIFO ({vertex.result_slots} slots, a cycle); a pixel waits while a pass "
+                     "goes in, and the first pixel of a polygon with passes reaches the unit an "
+                     "odd number of cycles after them and waits a cycle for its phase (even "
+                     "at cycle 1 after reset)")
     return {"unit": type(unit).__name__, "latency": at, "steps": rows, "delays": [],
             "held": [], "latency_by_mode": by_mode, "notes": notes}
 

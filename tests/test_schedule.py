@@ -219,9 +219,10 @@ def test_setup_schedule_latency_is_the_rtl_latency(params):
     assert max(d["to"] for d in sched["delays"]) == triangle_steps + 1 + lane_steps
 
 
-def _shader_run(mode, configs):
-    """A 4 x 4 module, ``configs`` CONFIG commands and a triangle of
-    ``mode``: the cycles from the triangle taken to its first fragment."""
+def _shader_run(mode, configs, build=None):
+    """A 4 x 4 module (of ``build``, tests/test_builds.py), ``configs``
+    CONFIG commands and a triangle of ``mode``: the cycles from the
+    triangle taken to its first fragment."""
     from hshade.hdl.shader import ShadingModule
     from hshade.model.light import LightSetup
     from hshade.model.scene import builtin_scene
@@ -235,7 +236,8 @@ def _shader_run(mode, configs):
     mode_number = {name: number for number, name in MODE_NAMES.items()}[mode]
     commands = ([{"op": OP_CONFIG, "body": {"config": light.port_value()}}] * configs
                 + [triangle_command(CORNER, [100] * 3, [up] * 3, up, mode_number)])
-    run = run_shader(ShadingModule(width=4, height=4), commands, name=f"latency_{mode}")
+    run = run_shader(ShadingModule(width=4, height=4, **(build or {})), commands,
+                     name=f"latency_{mode}")
     assert len(run.cmd_cycles) == len(commands) and run.frag_cycles
     return run.frag_cycles[0] - run.cmd_cycles[-1], run
 
