@@ -22,7 +22,8 @@ from .render import report
 
 
 __all__ = ["BUILDS", "SEEDS", "REFERENCES", "synth_file_name", "build_cycles", "synth_results",
-           "efficiency_rows", "format_rows"]
+           "efficiency_rows", "format_rows", "format_cycles", "shared_light_difference",
+           "format_difference"]
 
 #: name -> (build parameters, description)
 BUILDS = {
@@ -48,6 +49,40 @@ REFERENCES = {
 SCENE_MODES = (("square10", ("flat", "gouraud", "phong", "htest")),
                ("fill", ("gouraud", "phong")), ("sphere", ("gouraud", "phong")),
                ("torus", ("gouraud", "phong")))
+
+
+#: (scenes, modes, size) of :func:`shared_light_difference`: the modes with
+#: vertex passes, on meshes coarse and fine.
+DIFFERENCE_FRAMES = (("sphere", "torus", "cube", "scenes/icosphere5.toml"),
+                     ("flat", "gouraud", "htest"), 128)
+
+
+def shared_light_difference(scenes, modes, size):
+    """How far the one-unit build's frames are from the default's: its
+    vertex passes are lit by the pixels' unit, which normalizes. Per scene
+    and mode (the model's frames, which the RTL equals): the largest
+    difference of a channel, in LSB, and the fraction of pixels that
+    differ."""
+    import numpy as np
+    from .render import run_frame
+    out = {}
+    for scene in scenes:
+        for mode in modes:
+            two = run_frame(scene, mode, "model", size=size).rgb.astype(np.int64)
+            one = run_frame(scene, mode, "model", size=size,
+                            build=BUILDS["light_units=1"][0]).rgb.astype(np.int64)
+            diff = np.abs(one - two).max(axis=2)
+            out[f"{scene}/{mode}"] = {"max_lsb": int(diff.max()),
+                                      "pixels_differing": float((diff > 0).mean())}
+    return out
+
+
+def format_difference(diff, size):
+    lines = [f"light_units=1 against the default, model frames {size}x{size}: largest "
+             f"channel difference (LSB), pixels that differ"]
+    lines += [f"  {key:32} {row['max_lsb']}  {row['pixels_differing']:.2%}"
+              for key, row in diff.items()]
+    return "\n".join(lines)
 
 
 def synth_file_name(build, device, seed):

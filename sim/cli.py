@@ -488,8 +488,7 @@ def _cmd_report(args):
 
 
 def _cmd_builds(args):
-    from .builds import BUILDS, build_cycles, efficiency_rows, format_cycles, format_rows, \
-        synth_results
+    from . import builds as b
     devices = args.device or ["ecp5-25k", "ecp5-85k"]
     if args.synth_dir is not None and not os.path.isdir(args.synth_dir):
         raise UsageError(f"--synth-dir {args.synth_dir!r}: no such folder")
@@ -502,21 +501,25 @@ def _cmd_builds(args):
                 check_tools(device)
         except SynthError as exc:
             raise UsageError(str(exc)) from None
-    cycles = {build: build_cycles(build, engine=args.engine) for build in BUILDS}
-    out = {"cycles": cycles}
+    cycles = {build: b.build_cycles(build, engine=args.engine) for build in b.BUILDS}
+    scenes, modes, size = b.DIFFERENCE_FRAMES
+    out = {"cycles": cycles, "shared_light_difference": b.shared_light_difference(scenes, modes,
+                                                                                 size)}
     if args.synth_dir is not None:
         log = (lambda text: None) if args.json else (lambda text: print(text, file=sys.stderr))
-        synth = {(build, device): synth_results(args.synth_dir, build, device,
-                                                run_missing=not args.no_synth, progress=log)
-                 for build in BUILDS for device in devices}
-        out["rows"] = efficiency_rows(cycles, synth)
+        synth = {(build, device): b.synth_results(args.synth_dir, build, device,
+                                                  run_missing=not args.no_synth, progress=log)
+                 for build in b.BUILDS for device in devices}
+        out["rows"] = b.efficiency_rows(cycles, synth)
     if args.json:
         print(json.dumps(out, indent=2))
         return
-    print(format_cycles(cycles))
+    print(b.format_cycles(cycles))
+    print()
+    print(b.format_difference(out["shared_light_difference"], size))
     if "rows" in out:
         print()
-        print(format_rows(out["rows"]))
+        print(b.format_rows(out["rows"]))
 
 
 def _cmd_tiles(args):

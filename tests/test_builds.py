@@ -261,6 +261,7 @@ def test_builds_cli(tmp_path, monkeypatch, capsys):
         {"default": 2.0, "pixel_interval=1": 1.0, "light_units=1": 2.043}[build]))
     monkeypatch.setattr(builds, "SCENE_MODES", (("square10", ("flat", "gouraud", "phong",
                                                               "htest")),))
+    monkeypatch.setattr(builds, "DIFFERENCE_FRAMES", (("cube",), ("gouraud",), 16))
     base = {"device": "ecp5-25k", "lut4": 19000, "ff": 15000, "dsp": 26, "bram": 19}
     for seed, fmax in ((1, 100.0), (2, 97.0)):
         _write(tmp_path, "default", "ecp5-25k", seed, {**base, "fmax_mhz": fmax})
@@ -272,3 +273,35 @@ def test_builds_cli(tmp_path, monkeypatch, capsys):
     assert "not synthesized" in out
     assert main(["builds", "--synth-dir", str(tmp_path / "none")]) == 2
     assert "--synth-dir" in capsys.readouterr().err
+
+
+def test_one_light_unit_is_within_one_lsb_of_the_default():
+    """The one-unit build's vertex passes go through the normalizing unit:
+    its frames are within 1 LSB of the default build's."""
+    from hshade.sim.builds import shared_light_difference
+    diff = shared_light_difference(("sphere",), ("flat", "gouraud"), 64)
+    assert max(row["max_lsb"] for row in diff.values()) <= 1
+
+
+# -- the Verilog ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv", [
+    ["--param", "pixel_interval=1"], ["--param", "light_units=1"],
+    ["--bus", "axi-stream", "--param", "pixel_interval=1", "--param", "tdata_width=128",
+     "--param", "light_units=1"],
+])
+def test_generate_each_build_and_lint(argv, tmp_path):
+    from hshade.sim.cli import main
+    from hshade.sim.verilog import lint
+    out = tmp_path / "hshade_build.v"
+    assert main(["generate", "-o", str(out), "--param", "width=16", "--param", "height=16",
+                 *argv]) == 0
+    ok, messages = lint(out, top="hshade_build")
+    assert ok, messages
+
+
+def test_generate_refuses_a_build_that_does_not_exist(tmp_path, capsys):
+    from hshade.sim.cli import main
+    assert main(["generate", "-o", str(tmp_path / "x.v"), "--param", "light_units=3"]) == 2
+    err = capsys.readouterr().err
+    assert "light_units must be 1 or 2, not 3" in err and len(err.strip().splitlines()) == 1
