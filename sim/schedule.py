@@ -132,7 +132,7 @@ def shader_schedule(unit):
     :meth:`~hshade.hdl.vertex.VertexStage.latency_of`). ``latency_by_mode``:
     that latency for each mode; flat, Gouraud and H-test triangles take the
     vertex stage's light passes first."""
-    from ..hdl.layouts import Mode, PASSES
+    from ..hdl.layouts import Mode
     from ..hdl.skid import SkidBuffer
     from ..hdl.vertex import FIFO_LATENCY
     from ..model.vertex import MODE_NAMES
@@ -167,13 +167,24 @@ def shader_schedule(unit):
         f"polygon id from the FIFO beside the depth unit)")
     by_mode = {name: at - phong + vertex.latency_of(mode)
                for mode, name in sorted(MODE_NAMES.items())}
+    notes = _shader_notes(unit, by_mode, at - phong)
+    return {"unit": type(unit).__name__, "latency": at, "steps": rows, "delays": [],
+            "held": [], "latency_by_mode": by_mode, "notes": notes}
+
+
+def _shader_notes(unit, by_mode, after_vertex):
+    """The notes of :func:`shader_schedule`: the modes' latencies
+    (``by_mode``) with their light passes, ``after_vertex`` the cycles
+    after the vertex stage; the light units' phase; the shared unit."""
+    from ..hdl.layouts import Mode, PASSES
+    from ..model.vertex import MODE_NAMES
     others = {}
     for mode, name in sorted(MODE_NAMES.items()):
         if mode != Mode.PHONG.value:
             others.setdefault((by_mode[name], PASSES[Mode(mode)]), []).append(name)
     notes = ["the latency is a Phong triangle's; " + "; ".join(
         f"{' and '.join(names)}: {cycles}, the vertex stage's "
-        f"{cycles - at + phong} with {passes} light pass{'es' if passes > 1 else ''} first"
+        f"{cycles - after_vertex} with {passes} light pass{'es' if passes > 1 else ''} first"
         for (cycles, passes), names in sorted(others.items())),
         "a light unit takes a normal only on even cycles of its phase, which toggles on "
         "every cycle from reset: a normal that reaches one on an odd cycle waits a cycle, "
@@ -182,12 +193,11 @@ def shader_schedule(unit):
     if unit.light_units == 1:
         notes.append("one light unit (light_units=1): the vertex stage's passes go through "
                      "the pixels' unit, and their results wait in the vertex stage's result "
-                     f"FIFO ({vertex.result_slots} slots, a cycle); a pixel waits while a pass "
-                     "goes in, and the first pixel of a polygon with passes reaches the unit an "
-                     "odd number of cycles after them and waits a cycle for its phase (even "
-                     "at cycle 1 after reset)")
-    return {"unit": type(unit).__name__, "latency": at, "steps": rows, "delays": [],
-            "held": [], "latency_by_mode": by_mode, "notes": notes}
+                     f"FIFO ({unit.vertex.result_slots} slots, a cycle); a pixel waits while "
+                     "a pass goes in, and the first pixel of a polygon with passes reaches the "
+                     "unit an odd number of cycles after them and waits a cycle for its phase "
+                     "(even at cycle 1 after reset)")
+    return notes
 
 
 #: The units whose schedule is put together here, not read from one stage.
