@@ -16,7 +16,7 @@ import numpy as np
 
 
 __all__ = [
-    "Fixed", "NORMAL", "DOT", "INTENSITY", "SCREEN_DEPTH",
+    "Fixed", "NORMAL", "DOT", "INTENSITY", "SCREEN_DEPTH", "quantize_unit",
     "Log2Config", "Exp2Config", "DividerConfig", "PowerConfig",
     "InterpTable", "log2_table", "exp2_table", "signed_width",
 ]
@@ -97,6 +97,41 @@ DOT = Fixed("dot", signed=False, int_bits=1, frac_bits=15)
 INTENSITY = Fixed("intensity", signed=False, int_bits=0, frac_bits=8)
 #: Screen depth from the host, [0, 1): 0 is nearest.
 SCREEN_DEPTH = Fixed("screen_depth", signed=False, int_bits=0, frac_bits=16)
+
+
+def quantize_unit(v):
+    """Round unit vectors ``v`` (3,) or (..., 3) to :data:`NORMAL`, keeping
+    each one's length as close to 1 as the format allows.
+
+    Rounding each component to nearest (:meth:`Fixed.quantize`) leaves a
+    unit vector's length off 1 by up to a few 10^-5 (the default light's L
+    comes out 0.9999727 long), and the light unit does not normalize L or
+    H: (N.H)^n multiplies H's relative length error by n, so at n = 255 each
+    10^-5 of it costs 0.65 LSB of 8 bits on a full-scale highlight. Of the
+    eight vectors
+    whose components are each the floor or the ceiling of v's (within the
+    NORMAL range), this picks the one whose length is closest to 1; ties go
+    to the one nearest v, then to the larger component (as half-up rounding
+    would). The vertex normals are rounded per component: the pixel unit
+    normalizes them. Returns raw int64 of v's shape.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    if v.shape[-1:] != (3,):
+        raise ValueError(f"unit vectors must have 3 components, not shape {v.shape}")
+    scaled = v * NORMAL.one
+    low = np.clip(np.floor(scaled), NORMAL.raw_min, NORMAL.raw_max)
+    high = np.clip(np.ceil(scaled), NORMAL.raw_min, NORMAL.raw_max)
+    # candidate k takes the ceiling of component i where bit i of k is set;
+    # k = 7 (every ceiling) first, so that a full tie keeps the larger ones
+    picks = (np.arange(7, -1, -1)[:, None] >> np.arange(3)) & 1            # (8, 3)
+    cand = np.where(picks.astype(bool), high[..., None, :], low[..., None, :])  # (..., 8, 3)
+    off_length = np.abs(np.sqrt(np.sum(cand * cand, axis=-1)) - NORMAL.one)
+    off_vector = np.sum((cand - scaled[..., None, :]) ** 2, axis=-1)
+    # lexicographic minimum: the length first, then the distance to v
+    order = np.lexsort((off_vector, off_length), axis=-1)[..., :1]
+    best = np.take_along_axis(cand, order[..., None], axis=-2)[..., 0, :]
+    return best.astype(np.int64)
+
 
 
 # -- interpolated function tables -------------------------------------------

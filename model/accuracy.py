@@ -15,7 +15,7 @@ from .power import power, power_ideal
 
 
 __all__ = ["DIVIDER_SAMPLES", "log2_accuracy", "exp2_accuracy", "divider_accuracy",
-           "power_accuracy", "arithmetic_accuracy"]
+           "power_accuracy", "light_float_figures", "arithmetic_accuracy"]
 
 DIVIDER_SAMPLES = 1_000_000
 #: Relative errors of exp2 and power are taken where the result is at least
@@ -80,6 +80,19 @@ def power_accuracy(cfg=PowerConfig(), exponents=None):
     return worst
 
 
+def light_float_figures():
+    """``light_float`` of ``hshade accuracy --json``: the light unit end to
+    end from the float lighting, for every n in 1..255, normalized and
+    plain (:func:`hshade.model.light.light_float_accuracy`)."""
+    from .light import light_float_accuracy
+    figures = {}
+    for name, normalize in (("normalize", True), ("plain", False)):
+        fig = light_float_accuracy(normalize)
+        fig.pop("normalize")
+        figures[name] = fig | {"unit": "8-bit LSB"}
+    return figures
+
+
 def arithmetic_accuracy():
     """The figures of ``hshade accuracy --json``."""
     from .light import light_accuracy
@@ -87,6 +100,7 @@ def arithmetic_accuracy():
     return {
         "light": {k: light[k] for k in ("max_abs_err", "max_rel_err", "samples")}
                  | {"unit": "8-bit LSB", "normalize": True},
+        "light_float": light_float_figures(),
         "log2": log2_accuracy(),
         "exp2": exp2_accuracy(),
         "divider": divider_accuracy(),

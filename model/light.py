@@ -17,21 +17,22 @@ Corner cases (the same in the RTL, the model and the ideal):
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ..formats import (NORMAL, DOT, COEF, DOT_SUM, NORM_DOT, COLOR_SUM, INTENSITY,
-                       LIGHT_MAX_EXPONENT, LightConfig)
+                       LIGHT_MAX_EXPONENT, LightConfig, quantize_unit)
 from .arith import as_int, floor_at_min, round_shift_right
 from .exp2 import exp2
 from .log2 import log2
 from .power import power, scale_log
 
 
-__all__ = ["LightSetup", "dot_sums", "light_terms", "light", "light_ideal",
-           "corner_normals", "setup_corner_normals", "normal_set", "setup_set",
-           "setup_normals", "REL_FLOOR_LSB", "light_accuracy"]
+__all__ = ["LightSetup", "dot_sums", "light_terms", "light", "light_ideal", "eq1",
+           "corner_normals", "setup_corner_normals", "normal_set", "lighting_set", "setup_set",
+           "setup_normals", "REL_FLOOR_LSB", "accuracy_domain", "light_accuracy",
+           "FLOAT_EXPONENTS", "float_lightings", "light_float_accuracy"]
 
 
 def _check_raw(name, values, fmt, count):
@@ -79,12 +80,14 @@ class LightSetup:
         colour already folded in), ``shininess`` and ``threshold`` (or the
         ``threshold`` argument), like :class:`hshade.model.scene.Lighting`.
         Without either, T is derived from the material
-        (:func:`hshade.model.scene.auto_threshold`), as the scenes do."""
+        (:func:`hshade.model.scene.auto_threshold`), as the scenes do. L
+        and H are rounded by :func:`hshade.formats.quantize_unit`, their
+        lengths kept closest to 1: the unit takes them as unit vectors."""
         t = lighting.threshold if threshold is None else threshold
         if t is None:
             from .scene import auto_threshold
             t = auto_threshold(lighting)
-        return cls(light=NORMAL.quantize(lighting.L), half=NORMAL.quantize(lighting.H),
+        return cls(light=quantize_unit(lighting.L), half=quantize_unit(lighting.H),
                    ambient=COEF.quantize(lighting.ambient),
                    diffuse=COEF.quantize(lighting.diffuse),
                    specular=COEF.quantize(lighting.specular),
@@ -180,23 +183,43 @@ def light(normals, setup, cfg=LightConfig()):
     return total.T, t["highlight"]
 
 
-def light_ideal(normals, setup, *, normalize):
-    """float64 Eq. 1 of the same quantized normals and configuration, in
-    INTENSITY LSBs (0..255, saturated), and the H-test flag. With
-    ``normalize`` each normal is first divided by its exact length."""
+def eq1(ln, nh, ambient, diffuse, specular, exponent, *, gate=True):
+    """float64 Eq. 1 from the dot products ``ln`` and ``nh`` (M,) and the
+    per-channel coefficients, in INTENSITY LSBs (0..255, saturated as the
+    unit saturates), (M, 3)::
+
+        I_c = ambient_c + diffuse_c max(L.N, 0) + specular_c max(N.H, 0)^n
+
+    With ``gate`` (the unit's rule) a normal with L.N <= 0 gets neither the
+    diffuse nor the specular term; without it, Eq. 1 as the paper prints
+    it, where a back-lit normal still has a highlight if N.H > 0."""
+    lit = ln > 0 if gate else np.ones(np.shape(ln), bool)
+    diffuse_t = np.maximum(ln, 0.0)
+    specular_t = np.where(lit & (nh > 0), np.maximum(nh, 0.0) ** exponent, 0.0)
+    total = (np.asarray(ambient, np.float64) + diffuse_t[:, None] * np.asarray(diffuse, np.float64)
+             + specular_t[:, None] * np.asarray(specular, np.float64))
+    return np.clip(total * INTENSITY.one, 0.0, INTENSITY.raw_max)
+
+
+def _float_normals(normals, normalize):
+    """Raw normals as float64, each divided by its exact length with
+    ``normalize`` (a zero normal stays zero)."""
     n = _normals(normals) / NORMAL.one
     if normalize:
         length = np.linalg.norm(n, axis=1, keepdims=True)
         n = np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+    return n
+
+
+def light_ideal(normals, setup, *, normalize):
+    """float64 Eq. 1 of the same quantized normals and configuration, in
+    INTENSITY LSBs (0..255, saturated), and the H-test flag. With
+    ``normalize`` each normal is first divided by its exact length."""
+    n = _float_normals(normals, normalize)
     L, H = (np.asarray(getattr(setup, k), np.float64) / NORMAL.one for k in ("light", "half"))
     amb, kd, ks = (np.asarray(getattr(setup, k), np.float64) / COEF.one
                    for k in ("ambient", "diffuse", "specular"))
-    ln, nh = n @ L, n @ H
-    front = ln > 0
-    diffuse = np.where(front, ln, 0.0)
-    specular = np.where(front & (nh > 0), np.maximum(nh, 0.0) ** setup.exponent, 0.0)
-    total = amb + diffuse[:, None] * kd + specular[:, None] * ks
-    rgb = np.clip(total * INTENSITY.one, 0.0, INTENSITY.raw_max)
+    rgb = eq1(n @ L, n @ H, amb, kd, ks, setup.exponent)
     raw_nh = (_normals(normals) / NORMAL.one) @ H
     return rgb, raw_nh > setup.threshold / DOT.one
 
@@ -283,19 +306,15 @@ def normal_set(seed=3):
     return np.concatenate([unit, corner_normals()])
 
 
-def setup_set(count=8, seed=4):
-    """``count`` random configurations plus three named ones.
-
-    Random: a light anywhere on the sphere, a viewer in the upper
-    hemisphere, H = unit(L + V); ambient 0..0.3, diffuse 0..1.2, specular
-    0..1.2 per channel (above 1 the sum saturates); n log-uniform in 1..128
-    with the first two n = 1 and n = 128; T in 0.5..1.
-    Named: light at the viewer on an axis (L = H = +z) with n = 1; an
-    over-bright material that saturates (all coefficients near 2, n = 128);
-    a black material (all coefficients 0).
-    """
+def lighting_set(count=8, seed=4):
+    """``count`` random float lightings (:class:`hshade.model.scene.Lighting`):
+    a light anywhere on the sphere, a viewer in the upper hemisphere, H =
+    unit(L + V); ambient 0..0.3, diffuse 0..1.2, specular 0..1.2 per
+    channel (above 1 the sum saturates); n log-uniform in 1..128 with the
+    first two n = 1 and n = 128; T in 0.5..1."""
+    from .scene import Lighting
     rng = np.random.default_rng(seed)
-    setups = []
+    lightings = []
     for k in range(count):
         while True:
             L, V = _random_units(rng, 1)[0], _random_units(rng, 1)[0]
@@ -303,17 +322,26 @@ def setup_set(count=8, seed=4):
             if np.linalg.norm(L + V) > 0.1:
                 break
         n = (1, 128)[k] if k < 2 else int(round(2 ** rng.uniform(0, 7)))
-        setups.append(LightSetup(
-            light=NORMAL.quantize(L), half=NORMAL.quantize(_unit(L + V)),
-            ambient=COEF.quantize(rng.uniform(0, 0.3, 3)),
-            diffuse=COEF.quantize(rng.uniform(0, 1.2, 3)),
-            specular=COEF.quantize(rng.uniform(0, 1.2, 3)),
-            exponent=n, threshold=int(DOT.quantize(rng.uniform(0.5, 1.0)))))
+        ambient, diffuse, specular = (tuple(rng.uniform(0, top, 3)) for top in (0.3, 1.2, 1.2))
+        lightings.append(Lighting(light=tuple(L), viewer=tuple(V), ambient=ambient,
+                                  diffuse=diffuse, specular=specular, shininess=n,
+                                  threshold=float(rng.uniform(0.5, 1.0))))
+    return lightings
+
+
+def setup_set(count=8, seed=4):
+    """``count`` random configurations (:func:`lighting_set`, quantized by
+    :meth:`LightSetup.from_lighting`) plus three named ones: light at the
+    viewer on an axis (L = H = +z) with n = 1; an over-bright material that
+    saturates (all coefficients near 2, n = 128); a black material (all
+    coefficients 0).
+    """
+    setups = [LightSetup.from_lighting(lighting) for lighting in lighting_set(count, seed)]
     z = (0, 0, NORMAL.one)
     setups.append(LightSetup(light=z, half=z, ambient=[3277] * 3, diffuse=[22938] * 3,
                              specular=[16384] * 3, exponent=1, threshold=16384))
-    tilt = NORMAL.quantize(_unit(np.array([0.3, -0.2, 1.0])))
-    setups.append(LightSetup(light=tilt, half=NORMAL.quantize(_unit(tilt / NORMAL.one + [0, 0, 1])),
+    tilt = quantize_unit(_unit(np.array([0.3, -0.2, 1.0])))
+    setups.append(LightSetup(light=tilt, half=quantize_unit(_unit(tilt / NORMAL.one + [0, 0, 1])),
                              ambient=[COEF.raw_max] * 3, diffuse=[COEF.raw_max] * 3,
                              specular=[COEF.raw_max] * 3, exponent=128,
                              threshold=DOT.raw_max))
@@ -332,6 +360,16 @@ def setup_normals(normals, setup):
 
 #: Relative errors are taken where the ideal is at least this many LSBs.
 REL_FLOOR_LSB = 16
+
+
+def accuracy_domain(normals):
+    """The normals the accuracy figures are taken on: length 1/16 to 1
+    (1 + 2^-13, for the rounding of a unit normal). Outside it the unit is
+    specified by its corner cases, not by a bound: the zero normal, tiny
+    ones whose direction NORMAL cannot hold, and long ones that saturate
+    DOT."""
+    length = np.linalg.norm(normals / NORMAL.one, axis=1)
+    return normals[(length >= 1 / 16) & (length <= 1 + 2 ** -13)]
 
 
 def light_accuracy(normalize=True, cfg=None, *, setups=None, normals=None):
@@ -353,10 +391,7 @@ def light_accuracy(normalize=True, cfg=None, *, setups=None, normals=None):
              "normalize": bool(cfg.normalize), "worst": None}
     total_err = 0.0
     for k, setup in enumerate(setups):
-        normals_k = setup_normals(base, setup)
-        length = np.linalg.norm(normals_k / NORMAL.one, axis=1)
-        keep = (length >= 1 / 16) & (length <= 1 + 2 ** -13)
-        normals_k = normals_k[keep]
+        normals_k = accuracy_domain(setup_normals(base, setup))
         got, _ = light(normals_k, setup, cfg)
         ideal, _ = light_ideal(normals_k, setup, normalize=cfg.normalize)
         err = np.abs(got - ideal)
@@ -374,3 +409,87 @@ def light_accuracy(normalize=True, cfg=None, *, setups=None, normals=None):
             worst["max_rel_err"] = max(worst["max_rel_err"], float(rel.max()))
     worst["mean_abs_err"] = float(total_err / worst["samples"])
     return worst
+
+
+# -- end to end, against the float lighting -----------------------------------
+
+#: Every exponent the ``exponent`` field allows but 0: (N.H)^0 is no
+#: specular law.
+FLOAT_EXPONENTS = range(1, 256)
+
+
+def float_lightings():
+    """The float lightings of :func:`light_float_accuracy`: the built-in
+    scenes' default (:class:`hshade.model.scene.Lighting`) and the random
+    ones of :func:`lighting_set`."""
+    from .scene import Lighting
+    return [Lighting(), *lighting_set()]
+
+
+def _float_eq1_by_n(normals, lighting, exponents, normalize):
+    """float64 Eq. 1 of the raw ``normals`` under the float ``lighting`` (its
+    unit L and H and its coefficients before any quantization), one (M, 3)
+    array per exponent, and the float L.N."""
+    n = _float_normals(normals, normalize)
+    ln, nh = n @ np.asarray(lighting.L), n @ np.asarray(lighting.H)
+    return [eq1(ln, nh, lighting.ambient, lighting.diffuse, lighting.specular, e)
+            for e in exponents], ln
+
+
+def _same_gate(normals, setup, float_ln):
+    """The normals lit (L.N > 0) by the float L exactly where they are by
+    the quantized one. On the terminator Eq. 1 with the gate is
+    discontinuous (the specular term drops from ks (N.H)^n to 0): a normal
+    whose L.N is within the rounding of L of 0 can fall on either side, a
+    step of up to the whole specular term that no precision of the datapath
+    removes, so it is counted apart, not as error."""
+    ln, _, _ = dot_sums(normals, setup)
+    return (ln > 0) == (float_ln > 0)
+
+
+def light_float_accuracy(normalize=True, cfg=None, *, exponents=FLOAT_EXPONENTS,
+                         lightings=None, normals=None):
+    """The unit end to end from the host's float lighting: each lighting
+    quantized by :meth:`LightSetup.from_lighting` with n replaced by each
+    of ``exponents``, the model on the test normals (with the lighting's
+    corner cases, in :func:`accuracy_domain`) against float64 Eq. 1 of the
+    same normals with the float L, H and coefficients, in 8-bit LSBs.
+
+    Unlike :func:`light_accuracy`, whose ideal takes the quantized L, H and
+    coefficients, this counts their rounding as error. Normals on the
+    terminator whose gate the rounding of L flips are left out and counted
+    (``gate_flips``, normals per lighting summed; :func:`_same_gate`).
+    Returns ``{"max_abs_err", "worst_n", "max_abs_err_by_n", "exponents",
+    "samples", "gate_flips", "normalize", "worst"}``, ``max_abs_err_by_n``
+    the largest error over every lighting, normal and channel at each
+    exponent; ``samples`` counts channel values over every exponent."""
+    cfg = LightConfig(normalize=normalize) if cfg is None else cfg
+    lightings = float_lightings() if lightings is None else lightings
+    base = normal_set() if normals is None else normals
+    exponents = list(exponents)
+    by_n = np.zeros(len(exponents))
+    worst, samples, flipped = None, 0, 0
+    for k, lighting in enumerate(lightings):
+        setup = LightSetup.from_lighting(lighting)
+        normals_k = accuracy_domain(setup_normals(base, setup))
+        _, float_ln = _float_eq1_by_n(normals_k, lighting, [], cfg.normalize)
+        same = _same_gate(normals_k, setup, float_ln)
+        flipped += int((~same).sum())
+        normals_k = normals_k[same]
+        ideals, _ = _float_eq1_by_n(normals_k, lighting, exponents, cfg.normalize)
+        for i, (e, ideal) in enumerate(zip(exponents, ideals)):
+            got, _ = light(normals_k, replace(setup, exponent=e), cfg)
+            err = np.abs(got - ideal)
+            samples += err.size
+            if err.max() > by_n[i]:
+                by_n[i] = err.max()
+            if worst is None or err.max() > worst["err"]:
+                m, c = np.unravel_index(np.argmax(err), err.shape)
+                worst = {"err": float(err.max()), "lighting": k, "exponent": e,
+                         "normal": [int(v) for v in normals_k[m]], "channel": int(c),
+                         "got": int(got[m, c]), "ideal": float(ideal[m, c])}
+    top = int(np.argmax(by_n))
+    return {"max_abs_err": float(by_n[top]), "worst_n": exponents[top],
+            "max_abs_err_by_n": [float(v) for v in by_n], "exponents": exponents,
+            "samples": samples, "gate_flips": flipped, "normalize": bool(cfg.normalize),
+            "worst": worst}

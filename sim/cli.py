@@ -302,8 +302,27 @@ def _format_accuracy(figures):
         add(f"mitchell {name}", fig)
     add("light (LSB)", figures["light"])
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
-                               for i, (c, w) in enumerate(zip(r, widths))) for r in rows)
+    table = "\n".join("  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                                for i, (c, w) in enumerate(zip(r, widths))) for r in rows)
+
+    def light_float_table(figures):
+        """``light_float`` as text: the largest error per range of n, the worst
+        n, and the exponents above 1 LSB."""
+        ranges = ((1, 32), (33, 64), (65, 128), (129, 192), (193, 255))
+        lines = ["light unit end to end from the float lighting (L, H rounded to unit length), "
+                 "against float64 Eq. 1, largest error in 8-bit LSB by n:",
+                 f"{'build':10} " + " ".join(f"{f'n {lo}-{hi}':>10}" for lo, hi in ranges)
+                 + f" {'worst n':>8}  above 1 LSB"]
+        for name, fig in figures.items():
+            by_n = dict(zip(fig["exponents"], fig["max_abs_err_by_n"]))
+            cells = [max(v for n, v in by_n.items() if lo <= n <= hi) for lo, hi in ranges]
+            above = [n for n, v in by_n.items() if v > 1]
+            lines.append(f"{name:10} " + " ".join(f"{c:10.3f}" for c in cells)
+                         + f" {fig['worst_n']:>8}  "
+                         + (f"{len(above)} n, from n = {above[0]}" if above else "none"))
+        return "\n".join(lines)
+
+    return table + "\n" + light_float_table(figures["light_float"])
 
 
 def _cmd_accuracy(args):

@@ -458,3 +458,143 @@ def test_terms_are_the_paper_s_stages():
     assert np.array_equal(t["back"], t["ln"] <= 0)
     assert np.all((t["diffuse_term"] >= 0) & (t["diffuse_term"] <= DOT.raw_max))
     assert np.all(t["specular_term"][t["back"]] == 0)
+
+
+# -- L and H rounded to unit length; end to end against the float lighting ----
+
+def _length_off(raw):
+    """| |v| - 1 | of raw NORMAL vectors, in exact decimal arithmetic."""
+    from decimal import Decimal, getcontext
+    getcontext().prec = 40
+    one = Decimal(NORMAL.one)
+    return [abs((Decimal(int(x) ** 2 + int(y) ** 2 + int(z) ** 2)).sqrt() / one - 1)
+            for x, y, z in np.atleast_2d(raw)]
+
+
+def _named_unit_vectors():
+    """The axes, the built-in scenes' L and H and the test lightings', and
+    vectors with a component exactly on a rounding tie (k + 1/2 LSB)."""
+    from hshade.model.light import float_lightings
+    axes = np.concatenate([np.eye(3), -np.eye(3)])
+    lights = [v for lighting in float_lightings() for v in (lighting.L, lighting.H)]
+    half = 0.5 / NORMAL.one
+    ties = []
+    for k in (0, 1, 2, 4095, 11585):
+        x = k / NORMAL.one + half
+        for y in (0.0, half, 0.3):
+            ties.append([x, y, np.sqrt(max(0.0, 1 - x * x - y * y))])
+    return np.concatenate([axes, np.array(lights), np.array(ties)])
+
+
+def test_unit_rounding_keeps_length_closest_to_one():
+    """Among the eight floor/ceiling choices, the one whose length is
+    closest to 1 (checked in 40-digit decimal arithmetic), in range, never
+    farther than one LSB per component; of the candidates of equal length,
+    the one nearest the float vector."""
+    from itertools import product
+    from hshade.formats import quantize_unit
+    rng = np.random.default_rng(23)
+    random = rng.normal(size=(3000, 3))
+    vectors = np.concatenate([random / np.linalg.norm(random, axis=1, keepdims=True),
+                              _named_unit_vectors()])
+    got = quantize_unit(vectors)
+    assert got.shape == vectors.shape and got.dtype == np.int64
+    assert got.min() >= NORMAL.raw_min and got.max() <= NORMAL.raw_max
+    scaled = vectors * NORMAL.one
+    assert np.all(np.abs(got - scaled) < 1)
+    for v, g in zip(scaled, got):
+        cands = {tuple(int(np.clip(f(c), NORMAL.raw_min, NORMAL.raw_max)) for f, c in zip(fs, v))
+                 for fs in product((np.floor, np.ceil), repeat=3)}
+        offs = dict(zip(cands, _length_off(list(cands))))
+        best = min(offs.values())
+        assert offs[tuple(g)] == best
+        ties = [c for c in cands if offs[c] == best]
+        nearest = min(np.sum((np.array(c) - v) ** 2) for c in ties)
+        assert np.sum((g - v) ** 2) == nearest
+
+
+def test_unit_rounding_of_the_named_vectors():
+    """Axes stay exact; a component on a tie goes the way that keeps the
+    length; the default light's L comes out closer to unit length than
+    per-component rounding leaves it, and no vector is farther from it."""
+    from hshade.formats import quantize_unit
+    from hshade.model.scene import Lighting
+    assert quantize_unit(np.eye(3)).tolist() == (np.eye(3, dtype=int) * NORMAL.one).tolist()
+    assert quantize_unit(-np.eye(3)).tolist() == (-np.eye(3, dtype=int) * NORMAL.one).tolist()
+    assert quantize_unit([0.0, 0.5 / NORMAL.one, 1.0]).tolist() == [0, 0, NORMAL.one]
+    L = Lighting().L
+    assert quantize_unit(L).tolist() == [5742, 7383, 13452]
+    assert _length_off(quantize_unit(L))[0] < 2e-7 < _length_off(NORMAL.quantize(L))[0]
+    named = _named_unit_vectors()
+    assert all(a <= b for a, b in zip(_length_off(quantize_unit(named)),
+                                      _length_off(NORMAL.quantize(named))))
+    with pytest.raises(ValueError, match="3 components"):
+        quantize_unit([1.0, 0.0])
+
+
+def test_from_lighting_rounds_l_and_h_to_unit_length():
+    """The host's one rounding of L and H: ``from_lighting`` and the test
+    configurations take it."""
+    from hshade.formats import quantize_unit
+    from hshade.model.light import float_lightings, lighting_set
+    for lighting in float_lightings():
+        setup = LightSetup.from_lighting(lighting)
+        assert list(setup.light) == quantize_unit(lighting.L).tolist()
+        assert list(setup.half) == quantize_unit(lighting.H).tolist()
+    for lighting, setup in zip(lighting_set(), setup_set()):
+        assert setup == LightSetup.from_lighting(lighting)
+
+
+#: The largest error end to end (every test lighting and normal, n = 1..255)
+#: as measured, and the largest n within 1 LSB (docs/light.md, "Accuracy").
+FLOAT_BOUND = {True: (1.15, 204), False: (1.51, 94)}
+
+
+@pytest.mark.parametrize("normalize", [True, False], ids=["normalize", "plain"])
+def test_float_eq1_every_exponent(normalize):
+    """The unit from the host's float lighting against float64 Eq. 1, for
+    every n in 1..255: within the measured bound, and within 1 LSB up to
+    the measured n (normalized: n <= 204, past the specified 128)."""
+    from hshade.model.light import light_float_accuracy
+    figures = light_float_accuracy(normalize)
+    bound, within_to = FLOAT_BOUND[normalize]
+    by_n = dict(zip(figures["exponents"], figures["max_abs_err_by_n"]))
+    assert sorted(by_n) == list(range(1, 256))
+    assert figures["max_abs_err"] <= bound
+    assert max(v for n, v in by_n.items() if n <= within_to) <= 1.0
+    assert by_n[within_to + 1] > 1.0           # the figure is measured, not a slack bound
+    assert figures["gate_flips"] <= 2          # terminator normals whose gate L's rounding flips
+    assert figures["samples"] >= 255 * 9 * 3 * 10_000
+    json.dumps(figures)
+
+
+def test_back_lit_gets_neither_term():
+    """The gate of Eq. 1 as implemented: L.N <= 0 gets the ambient term
+    only, even where N.H > 0, in the model, in its float reference, and
+    not in Eq. 1 as printed (``gate=False``), which differs from it there
+    by the specular term: ks (N.H)^n, up to 45 LSB for the default light at
+    n = 1 (N in the terminator plane nearest H: N.H = sqrt(1 - (L.H)^2))."""
+    from dataclasses import replace
+    from hshade.model.light import eq1
+    from hshade.model.scene import Lighting
+    lighting = Lighting()
+    L, H = np.asarray(lighting.L), np.asarray(lighting.H)
+    # in the terminator plane, tilted towards H, just past it
+    n = H - (H @ L) * L
+    n = n / np.linalg.norm(n) - 1e-3 * L
+    n = n / np.linalg.norm(n)
+    normal = NORMAL.quantize(n)[None]
+    setup = replace(LightSetup.from_lighting(lighting), exponent=1)
+    t = light_terms(normal, setup, LightConfig(normalize=True))
+    assert t["back"][0] and t["nh"][0] > 0
+    assert t["specular_term"][0] == 0
+    got, _ = light(normal, setup, LightConfig(normalize=True))
+    ambient = [round(a * INTENSITY.one) for a in COEF.to_float(setup.ambient)]
+    assert np.abs(got[0] - ambient).max() <= 1
+    ln, nh = np.array([n @ L]), np.array([n @ H])
+    gated = eq1(ln, nh, lighting.ambient, lighting.diffuse, lighting.specular, 1)
+    printed = eq1(ln, nh, lighting.ambient, lighting.diffuse, lighting.specular, 1, gate=False)
+    assert np.abs(got[0] - gated[0]).max() <= 1
+    assert np.allclose(printed[0] - gated[0], np.array(lighting.specular) * nh * INTENSITY.one)
+    assert abs(nh[0] - np.sqrt(1 - (L @ H) ** 2)) < 1e-3
+    assert 45 < (printed - gated).max() < 46
