@@ -43,6 +43,7 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.data import StructLayout
 from amaranth.lib.wiring import In, Out
 
+from ..formats import DIFFUSE_LIMIT
 from .pipeline import can_take, payload_register
 from .shader import FRAME_OUT_LAYOUT, STATUS_LAYOUT, Op, ShadingModule, command_layout
 
@@ -335,7 +336,7 @@ class AxiStreamShader(wiring.Component):
     tdata_width : int
         Bits of ``m_axis_frag_tdata`` and ``m_axis_frame_tdata``: 32, 64 or
         128 (the command port is 32 bits).
-    normalize, vertex_fifo, subpixel_bits, pixel_interval, light_units :
+    normalize, vertex_fifo, subpixel_bits, pixel_interval, light_units, diffuse_limit :
         As :class:`~hshade.hdl.shader.ShadingModule` (a triangle command's
         body words follow ``subpixel_bits``: :func:`body_words`). A
         fragment is one ``m_axis_frag`` word only at 128 bits, so
@@ -364,14 +365,15 @@ class AxiStreamShader(wiring.Component):
         A sideband, valid on every cycle (no handshake).
     """
     def __init__(self, *, width=64, height=64, tdata_width=32, normalize=True, vertex_fifo=16,
-                 subpixel_bits=0, pixel_interval=2, light_units=2):
+                 subpixel_bits=0, pixel_interval=2, light_units=2, diffuse_limit=DIFFUSE_LIMIT):
         check_tdata_width(tdata_width)
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TypeError(f"{name} must be an int, not {value!r}")
         self.shader = ShadingModule(width=width, height=height, normalize=normalize,
                                     vertex_fifo=vertex_fifo, subpixel_bits=subpixel_bits,
-                                    pixel_interval=pixel_interval, light_units=light_units)
+                                    pixel_interval=pixel_interval, light_units=light_units,
+                                    diffuse_limit=diffuse_limit)
         self.width, self.height, self.tdata_width = width, height, tdata_width
         self.normalize = normalize
         self.deframer = CommandDeframer(subpixel_bits=subpixel_bits)

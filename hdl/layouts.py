@@ -15,13 +15,14 @@ __all__ = ["Mode", "TILE_ORIGIN", "vertex_layout", "triangle_cmd_layout", "trian
 
 
 
-class Mode(enum.Enum, shape=2):
+class Mode(enum.Enum, shape=3):
     """The shading mode of a polygon (numbered as
     :data:`hshade.formats.MODE_NAMES`)."""
     FLAT = 0
     GOURAUD = 1
     PHONG = 2
     HTEST = 3
+    ADAPTIVE = 4
 
 
 #: The frame pixel at a tile's top-left corner, as a CLEAR command carries
@@ -43,8 +44,8 @@ def vertex_layout(subpixel_bits=0):
 
 @lru_cache(maxsize=None)
 def triangle_cmd_layout(subpixel_bits=0):
-    """A triangle command: three vertices, the face normal (flat mode), the
-    mode."""
+    """A triangle command: three vertices, the face normal (flat mode; the
+    centroid normal in adaptive mode), the mode."""
     return StructLayout({
         "v": ArrayLayout(vertex_layout(subpixel_bits), 3),
         "face": ArrayLayout(NORMAL.shape, 3),
@@ -74,4 +75,5 @@ PASSES = {mode: MODE_PASSES[mode.value] for mode in Mode}
 def passes_of(mode):
     """:data:`PASSES` of ``mode``, a value of the :class:`Mode` shape."""
     return Mux(mode == Mode.FLAT, PASSES[Mode.FLAT],
-               Mux(mode == Mode.PHONG, PASSES[Mode.PHONG], PASSES[Mode.GOURAUD]))
+               Mux(mode == Mode.PHONG, PASSES[Mode.PHONG],
+                   Mux(mode == Mode.ADAPTIVE, PASSES[Mode.ADAPTIVE], PASSES[Mode.GOURAUD])))

@@ -33,8 +33,8 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig,
-                       check_build)
+from ..formats import (DIFFUSE_LIMIT, FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS,
+                       RasterConfig, DepthConfig, check_build)
 from .depth import DepthCommand, DepthUnit
 from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, triangle_cmd_layout
 from .light import CONFIG_LAYOUT, LightUnit
@@ -140,6 +140,8 @@ class ShadingModule(wiring.Component):
         passes go first and pixels take the unit's other slots. That unit
         normalizes when ``normalize`` is set, so the vertex colours are
         its (the model's ``ShaderParams.vertex_light``).
+    diffuse_limit : int
+        The adaptive test's E, 0..255 LSB (:data:`hshade.formats.DIFFUSE_LIMIT`).
 
     Members
     -------
@@ -154,7 +156,7 @@ class ShadingModule(wiring.Component):
     status : Out(STATUS_LAYOUT)
     """
     def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0,
-                 pixel_interval=PIXEL_INTERVAL, light_units=2):
+                 pixel_interval=PIXEL_INTERVAL, light_units=2, diffuse_limit=DIFFUSE_LIMIT):
         if not isinstance(normalize, bool):
             raise TypeError(f"normalize must be a bool, not {normalize!r}")
         check_build(pixel_interval, light_units)
@@ -169,7 +171,8 @@ class ShadingModule(wiring.Component):
                                      tag_width=_pixel_tag(self.raster_cfg).size
                                      + (light_units == 1))
         self.vertex = VertexStage(fifo_depth=vertex_fifo, subpixel_bits=subpixel_bits,
-                                  shared_light=self.pixel_light if light_units == 1 else None)
+                                  shared_light=self.pixel_light if light_units == 1 else None,
+                                  diffuse_limit=diffuse_limit)
         self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size,
                                  subpixel_bits=subpixel_bits)
         self.depth = DepthUnit(width=width, height=height)

@@ -11,10 +11,19 @@ gouraud    3 (vertex normals)      the three vertex colours
 phong      0                       the vertex normals, lit per pixel
 htest      3 (vertex normals)      Phong if any vertex has N.H > T (Eq. 2),
                                    else Gouraud with the colours just lit
+adaptive   4 (vertex normals, the  Phong as htest, or if the centroid's colour
+           centroid normal)        differs from the mean of the vertices' by
+                                   more than ``diffuse_limit`` in a channel;
+                                   else Gouraud with the vertex colours
 =========  ======================  =========================================
 
 so an H-test polygon that stays Gouraud reuses its test passes as its vertex
-intensities, as in the paper, at no extra pass. Triangles wait in a FIFO
+intensities, as in the paper, at no extra pass. The adaptive test adds the
+pass the H-test cannot make: Gouraud shades the centroid with the mean of
+the vertex colours, and a fourth pass lights the centroid's normal (the
+command's ``face`` field carries it, normalized by the host), so their
+difference is Gouraud's error there, diffuse and specular
+(docs/quality.md, "The adaptive test"). Triangles wait in a FIFO
 while their passes are in the light unit; the collector pairs each result
 with the oldest waiting triangle.
 """
@@ -27,7 +36,7 @@ from amaranth.lib.data import ArrayLayout, StructLayout
 from amaranth.lib.fifo import SyncFIFO, SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
-from ..formats import INTENSITY, LightConfig
+from ..formats import DIFFUSE_LIMIT, INTENSITY, LightConfig, check_diffuse_limit
 from .layouts import Mode, PASSES, passes_of, triangle_layout
 from .light import CONFIG_LAYOUT, LightUnit
 from .pipeline import can_take, payload_register
@@ -54,6 +63,11 @@ VERTEX_OUT_LAYOUT = vertex_out_layout(0)
 #: next cycle, and the buffered one, whose read port is a register, a cycle
 #: later (Amaranth's documentation of the class).
 FIFO_LATENCY = 2
+
+#: The most light passes of a polygon, and the index of the adaptive test's
+#: centroid pass (after the three vertex passes).
+MAX_PASSES = max(PASSES.values())
+CENTROID_PASS = 3
 
 #: The same for the plain ``SyncFIFO`` that a shared light unit's results
 #: wait in.
@@ -92,9 +106,12 @@ class VertexStage(wiring.Component):
         Their results (colour, highlight), in order. Always ready: a pass
         is asked for only with room for its result.
     """
-    def __init__(self, *, fifo_depth=16, light_params=None, subpixel_bits=0, shared_light=None):
+    def __init__(self, *, fifo_depth=16, light_params=None, subpixel_bits=0, shared_light=None,
+                 diffuse_limit=DIFFUSE_LIMIT):
         if isinstance(fifo_depth, bool) or not isinstance(fifo_depth, int) or fifo_depth < 2:
             raise ValueError(f"fifo_depth must be an integer of at least 2, not {fifo_depth!r}")
+        check_diffuse_limit(diffuse_limit)
+        self.diffuse_limit = diffuse_limit
         if shared_light is not None and not isinstance(shared_light, LightUnit):
             raise TypeError(f"shared_light must be a LightUnit or None, not {shared_light!r}")
         if shared_light is not None and light_params:
@@ -189,8 +206,8 @@ class VertexStage(wiring.Component):
         ``to_light`` (which registers its multipliers' operands itself), a
         pass while ``slot_free``. Returns the take."""
         cur = Signal(self.tri_layout, name="seq_tri", reset_less=True)
-        left = Signal(range(4), name="seq_passes_left")
-        index = Signal(range(3), name="seq_index")
+        left = Signal(range(MAX_PASSES + 1), name="seq_passes_left")
+        index = Signal(range(MAX_PASSES), name="seq_index")
         take = Signal()
         m.d.comb += [
             take.eq(self.i.valid & (left == 0) & fifo.w_rdy),
@@ -201,40 +218,57 @@ class VertexStage(wiring.Component):
         with m.If(take):
             m.d.sync += [cur.eq(self.i.payload), left.eq(passes_of(self.i.payload.mode)),
                          index.eq(0)]
-        flat = cur.mode == Mode.FLAT
+        # the face field's normal: flat's only pass, adaptive's last
+        face_pass = (cur.mode == Mode.FLAT) | (index == CENTROID_PASS)
         asking = (left != 0) & slot_free
         push = asking & to_light.ready
         m.d.comb += to_light.valid.eq(asking)
         for k in range(3):
             vertex_normal = Mux(index == 0, cur.v[0].normal[k],
                                 Mux(index == 1, cur.v[1].normal[k], cur.v[2].normal[k]))
-            m.d.comb += to_light.payload.normal[k].eq(Mux(flat, cur.face[k], vertex_normal))
+            m.d.comb += to_light.payload.normal[k].eq(Mux(face_pass, cur.face[k], vertex_normal))
         with m.If(push):
             m.d.sync += [left.eq(left - 1), index.eq(index + 1)]
         return take
 
     def _collector(self, m, results, fifo):
         """The light unit's ``results`` for the oldest waiting triangle (the
-        FIFO's head): its colours and whether any pass saw a highlight."""
+        FIFO's head): its colours, whether a vertex pass saw a highlight,
+        and whether the centroid pass's colour is far from the vertices'
+        mean (:meth:`_far_from_mean`)."""
         head = SimpleNamespace(tri=Signal(self.tri_layout, name="head_tri"),
-                               got=Signal(range(4), name="head_results"),
+                               got=Signal(range(MAX_PASSES + 1), name="head_results"),
                                rgb=Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
                                           name="head_rgb", reset_less=True),
-                               highlight=Signal(name="head_highlight"))
+                               highlight=Signal(name="head_highlight"),
+                               far=Signal(name="head_far"))
         m.d.comb += head.tri.as_value().eq(fifo.r_data)
         need = passes_of(head.tri.mode)
         head.complete = fifo.r_rdy & (head.got == need)
         m.d.comb += results.ready.eq(fifo.r_rdy & (head.got != need))
         with m.If(results.valid & results.ready):
             m.d.sync += head.got.eq(head.got + 1)
-            with m.If(results.payload.highlight):
+            with m.If(results.payload.highlight & (head.got != CENTROID_PASS)):
                 m.d.sync += head.highlight.eq(1)
+            with m.If(head.got == CENTROID_PASS):
+                m.d.sync += head.far.eq(self._far_from_mean(results.payload.rgb, head.rgb))
             for k in range(3):
                 # (an If per index rather than a Switch, whose Verilog case
                 # without a default Verilator flags as incomplete)
                 with m.If(head.got == k):
                     m.d.sync += head.rgb[k].eq(results.payload.rgb)
         return head
+
+    def _far_from_mean(self, centroid, rgb):
+        """Whether ``centroid`` (a colour) differs from the mean of the three
+        colours ``rgb`` by more than ``diffuse_limit`` in a channel: exact,
+        in thirds of an LSB, |3 c - (c0 + c1 + c2)| > 3 E, with no division."""
+        limit = 3 * self.diffuse_limit
+        far = []
+        for c in range(3):
+            diff = (centroid[c] + (centroid[c] << 1)) - (rgb[0][c] + rgb[1][c] + rgb[2][c])
+            far.append((diff > limit) | (diff < -limit))
+        return far[0] | far[1] | far[2]
 
     def _output(self, m, fifo, head):
         """The complete head triangle into the output register, with its
@@ -246,13 +280,16 @@ class VertexStage(wiring.Component):
             m.d.sync += self.o.valid.eq(0)
         with m.If(emit):
             mode = head.tri.mode
-            phong = (mode == Mode.PHONG) | ((mode == Mode.HTEST) & head.highlight)
+            tested = (mode == Mode.HTEST) | (mode == Mode.ADAPTIVE)
+            phong = ((mode == Mode.PHONG) | (tested & head.highlight)
+                     | ((mode == Mode.ADAPTIVE) & head.far))
             m.d.sync += [
                 self.o.valid.eq(1),
                 out.tri.eq(head.tri),
                 out.phong.eq(phong),
                 head.got.eq(0),
                 head.highlight.eq(0),
+                head.far.eq(0),
             ]
             for k in range(3):
                 m.d.sync += out.rgb[k].eq(Mux(mode == Mode.FLAT, head.rgb[0], head.rgb[k]))

@@ -945,14 +945,44 @@ class DepthConfig(_Viewport):
 #: The shading modes by number (a triangle command's ``mode`` field), as the
 #: CLI spells them: :class:`hshade.hdl.layouts.Mode` and
 #: :mod:`hshade.model.vertex` are numbered from it.
-MODE_NAMES = {0: "flat", 1: "gouraud", 2: "phong", 3: "htest"}
+MODE_NAMES = {0: "flat", 1: "gouraud", 2: "phong", 3: "htest", 4: "adaptive"}
+
+#: The same, by name.
+MODE_NUMBERS = {name: number for number, name in MODE_NAMES.items()}
 
 #: Light passes a polygon of each mode needs in the vertex stage: the face
 #: normal (flat), none (Phong), the three vertex normals (Gouraud, and the
-#: H-test, whose passes are also its Gouraud intensities).
-MODE_PASSES = {0: 1, 1: 3, 2: 0, 3: 3}
+#: H-test, whose passes are also its Gouraud intensities), and for the
+#: adaptive test those three and the centroid normal, which a triangle
+#: command of that mode carries in its ``face`` field.
+MODE_PASSES = {0: 1, 1: 3, 2: 0, 3: 3, 4: 4}
 
-__all__ += ["MODE_NAMES", "MODE_PASSES"]
+#: The adaptive test's E: a polygon goes Phong when its centroid's lit
+#: colour differs from the mean of its vertices' (what Gouraud shades there)
+#: by more than this many LSB in a channel (docs/quality.md, "The adaptive
+#: test"). The bound from the quality target alone is 2: a Gouraud polygon
+#: whose error peaks at its centroid at E has an RMS error of about 0.775 E
+#: over its pixels, and 42 dB against all-Phong is an RMS error of 2.02 LSB,
+#: so E = floor(2.02 / 0.775) = 2 holds it with every polygon at its limit;
+#: measured, that sends up to 75 % of the polygons to Phong. 5 is the
+#: smallest E (so the best quality) that keeps to 1/3 of the polygons Phong
+#: on ``sphere`` and ``torus`` at n = 32 and 128, the meshes it was tuned
+#: on; the others are measured apart.
+DIFFUSE_LIMIT = 5
+
+#: The bound from the quality target alone (above), which the quality
+#: report measures beside the tuned E.
+DIFFUSE_LIMIT_BOUND = 2
+
+
+def check_diffuse_limit(value):
+    """Raise a one-line error unless ``value`` is an E the test can
+    compare with: 0..255 LSB of an 8-bit channel."""
+    _check_int("diffuse_limit", value, 0, INTENSITY.raw_max)
+
+
+__all__ += ["MODE_NAMES", "MODE_NUMBERS", "MODE_PASSES", "DIFFUSE_LIMIT", "DIFFUSE_LIMIT_BOUND",
+            "check_diffuse_limit"]
 
 
 # -- commands -------------------------------------------------------------------

@@ -21,12 +21,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import MAX_SUBPIXEL_BITS, NORMAL, SCREEN_DEPTH, screen_format
+from ..formats import MAX_SUBPIXEL_BITS, MODE_NUMBERS, NORMAL, SCREEN_DEPTH, screen_format
 from .clip import clip_geometry, format_box
 
 
 __all__ = ["Camera", "Geometry", "orbit_rotation", "face_and_vertex_normals", "project",
-           "cull_back_faces", "quantize", "check_subpixel_bits", "QuantizedGeometry"]
+           "cull_back_faces", "quantize", "check_subpixel_bits", "QuantizedGeometry",
+           "centroid_normals", "command_faces"]
 
 
 @dataclass(frozen=True)
@@ -144,6 +145,31 @@ class QuantizedGeometry:
         """The rounded positions in pixels (float64, exact: at most 20
         significant bits)."""
         return np.asarray(self.xy, np.float64) / screen_format(self.subpixel_bits).one
+
+
+def centroid_normals(normals):
+    """The centroid normal of each triangle of raw vertex ``normals``
+    (T, 3, 3): the mean of the three, renormalized, in NORMAL (T, 3). The
+    adaptive test lights it in the vertex stage (docs/quality.md): it is the
+    normal a Phong pixel at the centroid lights, the interpolated one
+    normalized, and the vertex stage's light unit does not normalize."""
+    mean = NORMAL.to_float(normals).mean(axis=1)
+    length = np.linalg.norm(mean, axis=1, keepdims=True)
+    # three opposite normals can cancel: any unit vector is as good then
+    unit = np.where(length > 0, mean / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
+    return NORMAL.quantize(unit)
+
+
+def command_faces(quantized, modes):
+    """The ``face`` field of each triangle command of ``quantized`` in
+    ``modes`` (one per triangle): the centroid normal in adaptive mode, the
+    face normal otherwise."""
+    adaptive = np.asarray(modes) == MODE_NUMBERS["adaptive"]
+    face = np.asarray(quantized.face, np.int64).reshape(len(quantized), 3)
+    if not adaptive.any():
+        return face
+    normals = np.asarray(quantized.normals, np.int64).reshape(len(quantized), 3, 3)
+    return np.where(adaptive[:, None], centroid_normals(normals), face)
 
 
 def check_subpixel_bits(value):

@@ -21,10 +21,12 @@ an exact power, and the same saturation.
 
 import numpy as np
 
+from ..formats import DIFFUSE_LIMIT
+
 
 __all__ = ["MODES", "GEOMETRIES", "light_exact", "render_ideal", "ideal_owners", "psnr"]
 
-MODES = ("flat", "gouraud", "phong", "htest")
+MODES = ("flat", "gouraud", "phong", "htest", "adaptive")
 #: The screen positions the ideal renderer may take (see the module's doc).
 GEOMETRIES = ("rounded", "float")
 
@@ -156,12 +158,30 @@ def ideal_owners(scene, quantized, *, geometry="rounded"):
     return owner.reshape(scene.size, scene.size)
 
 
-def render_ideal(scene, quantized, mode, *, threshold, geometry="rounded"):
+def _tested_phong(normals, lighting, mode, threshold, diffuse_limit):
+    """Per triangle of unit vertex ``normals`` (T, 3, 3), the float64 test
+    of ``mode``: any vertex N·H > T (``htest``), or that or the centroid's
+    colour more than ``diffuse_limit`` LSB from the mean of the vertices'
+    in a channel (``adaptive``)."""
+    vertex_rgb, vertex_nh = light_exact(normals, lighting)
+    phong = np.any(vertex_nh > threshold, axis=1)
+    if mode == "adaptive":
+        centroid = normals.mean(axis=1)
+        centroid /= np.linalg.norm(centroid, axis=-1, keepdims=True)
+        mean = vertex_rgb.mean(axis=1)
+        phong |= np.any(np.abs(light_exact(centroid, lighting)[0] - mean) * 255.0
+                        > diffuse_limit, axis=1)
+    return phong
+
+
+def render_ideal(scene, quantized, mode, *, threshold, geometry="rounded",
+                 diffuse_limit=DIFFUSE_LIMIT):
     """Render the triangles of ``quantized`` (a
     :class:`~hshade.model.host.QuantizedGeometry`) in float64, with the size
     and lighting of ``scene``; returns ``(rgb, covered, polygons_phong)`` with
     ``rgb`` in 0..255 (float), ``covered`` the written pixels, and the number
-    of polygons the H-test sent to Phong (of those that cover a pixel).
+    of polygons the H-test (or the adaptive test, with ``diffuse_limit``
+    its E) sent to Phong (of those that cover a pixel).
 
     ``geometry`` picks the screen positions (:data:`GEOMETRIES`): the
     rounded ones the hardware takes (the default) or the float ones they
@@ -186,9 +206,9 @@ def render_ideal(scene, quantized, mode, *, threshold, geometry="rounded"):
     z = _depths(quantized, tri, order, bary)
     vertex_rgb, vertex_nh = light_exact(normals, lighting)
     drawn = np.unique(tri)
-    if mode == "htest":
+    if mode in ("htest", "adaptive"):
         tri_phong = np.zeros(len(quantized), bool)
-        tri_phong[tri] = np.any(vertex_nh > threshold, axis=1)
+        tri_phong[tri] = _tested_phong(normals, lighting, mode, threshold, diffuse_limit)
         use_phong = tri_phong[tri]
         phong_count = int(tri_phong[drawn].sum())
     else:

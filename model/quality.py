@@ -29,31 +29,52 @@ import numpy as np
 
 from .ideal import GEOMETRIES, ideal_owners, psnr, render_ideal
 from .light import LightSetup
-from .scene import auto_threshold, builtin_scene
+from .scene import auto_threshold, builtin_scene, mode_threshold
 from .shader import ShaderParams, shade_geometry
-from .vertex import HTEST, MODE_NAMES, vertex_stage
+from ..formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND
+from .host import centroid_normals
+from .vertex import ADAPTIVE, HTEST, MODE_NAMES, vertex_stage
 
 
 __all__ = ["QUALITY_SCENES", "SHININESS", "SceneRenders", "render_pair", "scene_quality",
            "edge_pixels", "coverage_quality",
            "phong_quality", "threshold_sweep", "visible_polygons", "compose_htest",
            "quality_report", "plot_sweeps", "polygon_spread", "spread_threshold",
-           "diffuse_error", "htest_experiments", "plot_htest_cases"]
+           "diffuse_error", "htest_experiments", "plot_htest_cases", "adaptive_at",
+           "UNTUNED_SCENES", "TESTED_MODES"]
 
 #: Two of the built-in scenes and one more trimesh primitive.
 QUALITY_SCENES = ("sphere", "torus", "capsule")
+
+#: Meshes no rule of this module was tuned on: an icosphere of another
+#: subdivision than ``sphere``'s, and an ellipsoid (that icosphere
+#: stretched: curvature that changes over the surface).
+UNTUNED_SCENES = ("icosphere3", "ellipsoid")
+
+#: The modes whose polygons a test sends to Phong or Gouraud (their images
+#: depend on the threshold).
+TESTED_MODES = ("htest", "adaptive")
 SHININESS = (8, 32, 128)
 MODES = {name: number for number, name in MODE_NAMES.items()}
 
 
-def _scene(name, size, shininess, subpixel_bits=0):
+def _trimesh_shape(name):
+    """The trimesh meshes of the quality scenes that are not built in."""
+    import trimesh
     if name == "capsule":
-        import trimesh
+        return trimesh.creation.capsule(radius=0.5, height=1.0, count=[24, 12])
+    mesh = trimesh.creation.icosphere(subdivisions=3)
+    if name == "ellipsoid":
+        mesh.apply_scale([1.0, 0.6, 0.8])
+    return mesh
+
+
+def _scene(name, size, shininess, subpixel_bits=0):
+    if name in ("capsule",) + UNTUNED_SCENES:
         from .scene import _mesh_scene, Lighting
         from .host import Camera
-        scene = _mesh_scene("capsule", trimesh.creation.capsule(radius=0.5, height=1.0,
-                                                                count=[24, 12]),
-                            size, Lighting(), Camera(azimuth=30, elevation=60, fill=0.9))
+        scene = _mesh_scene(name, _trimesh_shape(name), size, Lighting(),
+                            Camera(azimuth=30, elevation=60, fill=0.9))
     else:
         scene = builtin_scene(name, size)
     return dataclasses.replace(scene, lighting=dataclasses.replace(scene.lighting,
@@ -82,7 +103,7 @@ class SceneRenders:
 
     def model(self, mode, threshold, normalize=True):
         """The model's :class:`~hshade.model.shader.ShadeRun`."""
-        key = (mode, threshold if mode == "htest" else None, normalize)
+        key = (mode, threshold if mode in TESTED_MODES else None, normalize)
         if key not in self._model:
             self._model[key] = shade_geometry(
                 self.quantized, MODES[mode], self.setup(threshold),
@@ -92,7 +113,7 @@ class SceneRenders:
 
     def ideal(self, mode, threshold):
         """``(rgb, covered, phong_polygons)`` of the ideal renderer."""
-        key = (mode, threshold if mode == "htest" else None)
+        key = (mode, threshold if mode in TESTED_MODES else None)
         if key not in self._ideal:
             self._ideal[key] = render_ideal(self.scene, self.quantized, mode, threshold=threshold,
                                             geometry=self.geometry)
@@ -121,6 +142,19 @@ class SceneRenders:
         q = self.quantized
         _, phong = vertex_stage(q.normals, q.face, np.full(len(q), HTEST), self.setup(threshold))
         return phong
+
+    def adaptive_phong(self, threshold, diffuse_limit=DIFFUSE_LIMIT):
+        """Per polygon, whether the model's vertex stage sends it to Phong in
+        adaptive mode at ``threshold`` and E = ``diffuse_limit``."""
+        q = self.quantized
+        _, phong = vertex_stage(q.normals, centroid_normals(q.normals),
+                                np.full(len(q), ADAPTIVE), self.setup(threshold),
+                                diffuse_limit=diffuse_limit)
+        return phong
+
+    def tested_phong(self, mode, threshold):
+        """:meth:`htest_phong` or :meth:`adaptive_phong` of ``mode``."""
+        return self.htest_phong(threshold) if mode == "htest" else self.adaptive_phong(threshold)
 
 
 def render_pair(scene, mode, *, threshold, normalize=True):
@@ -203,21 +237,39 @@ def _figures(a, b, mask):
 def scene_quality(name, size, shininess, *, normalize=True, renders=None):
     """Every mode against the ideal; the H-test also against all-Phong."""
     renders = renders or SceneRenders(_scene(name, size, shininess))
-    threshold = auto_threshold(renders.scene.lighting)
     out = {}
     images = {}
     for mode in MODES:
+        threshold = mode_threshold(renders.scene.lighting, mode)
         model, ideal, mask, phong, _, count = renders.pair(mode, threshold, normalize)
         images[mode] = (model, ideal, mask)
         out[mode] = _figures(model, ideal, mask)
-        if mode == "htest":
+        if mode in TESTED_MODES:
             out[mode]["phong_fraction"] = round(phong / count, 4)
             out[mode]["threshold"] = round(threshold, 4)
+    out["adaptive"]["diffuse_limit_lsb"] = DIFFUSE_LIMIT
     ph_model, ph_ideal, ph_mask = images["phong"]
-    ht_model, _, ht_mask = images["htest"]
-    out["htest"]["psnr_vs_phong_db"] = round(psnr(ht_model, ph_model, ht_mask | ph_mask), 2)
-    out["htest"]["psnr_vs_ideal_phong_db"] = round(psnr(ht_model, ph_ideal, ht_mask | ph_mask), 2)
+    for mode in TESTED_MODES:
+        model, _, mask = images[mode]
+        out[mode]["psnr_vs_phong_db"] = _db(psnr(model, ph_model, mask | ph_mask))
+        out[mode]["psnr_vs_ideal_phong_db"] = _db(psnr(model, ph_ideal, mask | ph_mask))
     return out
+
+
+def adaptive_at(renders, diffuse_limit):
+    """The adaptive test at E = ``diffuse_limit`` (and its T,
+    :func:`~hshade.model.scene.mode_threshold`), composed from the all-Phong
+    and all-Gouraud renders as the sweep's images are: its Phong fraction
+    and PSNR against all-Phong. The report measures the bound from the
+    quality target (:data:`~hshade.formats.DIFFUSE_LIMIT_BOUND`) with it."""
+    threshold = mode_threshold(renders.scene.lighting, "adaptive", diffuse_limit)
+    phong_run, gouraud_run = renders.model("phong", 0.0), renders.model("gouraud", 0.0)
+    phong_model, _, mask, *_ = renders.pair("phong", 0.0)
+    phong = renders.adaptive_phong(threshold, diffuse_limit)
+    model = compose_htest(phong_run, gouraud_run, visible_polygons(phong_run), phong)
+    return {"diffuse_limit_lsb": diffuse_limit, "threshold": round(threshold, 4),
+            "phong_fraction": round(int(phong.sum()) / len(phong), 4),
+            "psnr_vs_phong_db": _db(psnr(model, phong_model, mask))}
 
 
 def phong_quality(name, size, shininess, *, normalize=True, renders=None):
@@ -233,9 +285,10 @@ def _db(value):
     return round(value, 2) if math.isfinite(value) else None
 
 
-def threshold_sweep(name, size, shininess, thresholds=None, *, renders=None):
-    """Phong fraction and PSNR against the fixed-point all-Phong image, for T
-    from 0 to 1 (``psnr_vs_phong_db`` None where the images are equal)."""
+def threshold_sweep(name, size, shininess, thresholds=None, *, renders=None, mode="htest"):
+    """Phong fraction and PSNR against the fixed-point all-Phong image of
+    ``mode``'s test (:data:`TESTED_MODES`), for T from 0 to 1
+    (``psnr_vs_phong_db`` None where the images are equal)."""
     renders = renders or SceneRenders(_scene(name, size, shininess))
     thresholds = np.linspace(0.0, 1.0, 21) if thresholds is None else thresholds
     phong_model, _, mask, *_ = renders.pair("phong", 0.0)
@@ -245,7 +298,7 @@ def threshold_sweep(name, size, shininess, thresholds=None, *, renders=None):
         raise AssertionError("the Phong and Gouraud renders do not show the same polygons")
     rows = []
     for t in thresholds:
-        phong = renders.htest_phong(float(t))
+        phong = renders.tested_phong(mode, float(t))
         model = compose_htest(phong_run, gouraud_run, visible, phong)
         rows.append({"threshold": round(float(t), 4),
                      "phong_fraction": round(int(phong.sum()) / len(phong), 4),
@@ -253,14 +306,17 @@ def threshold_sweep(name, size, shininess, thresholds=None, *, renders=None):
     return rows
 
 
-def quality_report(size=64, scenes=QUALITY_SCENES, shininess=SHININESS, *,
+def quality_report(size=64, scenes=QUALITY_SCENES + UNTUNED_SCENES, shininess=SHININESS, *,
                    geometry="rounded", subpixel_bits=0):
     """The figures of ``hshade quality --json``: the model with
     ``subpixel_bits`` against the ideal render of ``geometry``."""
     report = {"size": size, "geometry": geometry, "subpixel_bits": subpixel_bits,
-              "scenes": {}, "normalize_off": {}, "sweeps": {}, "coverage": {}}
+              "diffuse_limit_lsb": DIFFUSE_LIMIT, "untuned": [s for s in scenes
+                                                            if s in UNTUNED_SCENES],
+              "scenes": {}, "normalize_off": {}, "sweeps": {}, "adaptive_sweeps": {},
+              "adaptive_bound": {}, "coverage": {}}
     for name in scenes:
-        for part in ("scenes", "normalize_off", "sweeps"):
+        for part in ("scenes", "normalize_off", "sweeps", "adaptive_sweeps", "adaptive_bound"):
             report[part][name] = {}
         for n in shininess:
             renders = SceneRenders(_scene(name, size, n, subpixel_bits), geometry)
@@ -271,31 +327,47 @@ def quality_report(size=64, scenes=QUALITY_SCENES, shininess=SHININESS, *,
             report["normalize_off"][name][str(n)] = {
                 "phong": phong_quality(name, size, n, normalize=False, renders=renders)}
             report["sweeps"][name][str(n)] = threshold_sweep(name, size, n, renders=renders)
+            report["adaptive_sweeps"][name][str(n)] = threshold_sweep(
+                name, size, n, renders=renders, mode="adaptive")
+            report["adaptive_bound"][name][str(n)] = adaptive_at(renders, DIFFUSE_LIMIT_BOUND)
     return report
 
 
-def plot_sweeps(sweeps, path):
+def plot_sweeps(sweeps, path, adaptive=None):
     """Phong fraction against PSNR (vs all-Phong), one line per scene and
-    shininess, as a PNG."""
+    shininess, as a PNG: the H-test's ``sweeps`` solid, the adaptive test's
+    (``adaptive``, the same form) dashed in the same colour."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
     for name, by_n in sweeps.items():
         for n, rows in by_n.items():
-            rows = [r for r in rows if r["psnr_vs_phong_db"] is not None]
-            ax.plot([r["phong_fraction"] for r in rows], [r["psnr_vs_phong_db"] for r in rows],
-                    marker="o", markersize=3, label=f"{name}, n = {n}")
+            line = _sweep_line(ax, rows, "-", "o", f"{name}, n = {n}")
+            if adaptive is not None:
+                _sweep_line(ax, adaptive[name][n], "--", "s", None, line.get_color())
     ax.axvline(1 / 3, color="grey", linestyle=":", linewidth=1)
     ax.axhline(40, color="grey", linestyle=":", linewidth=1)
+    if adaptive is not None:
+        ax.axhline(42, color="grey", linestyle="-.", linewidth=1)
     ax.set_xlabel("fraction of polygons shaded Phong (T swept 0..1)")
     ax.set_ylabel("PSNR against all-Phong (dB)")
-    ax.set_title("H-test: Phong polygons against quality")
+    ax.set_title("H-test (solid) and adaptive test (dashed, E = "
+                 f"{DIFFUSE_LIMIT} LSB): Phong polygons against quality"
+                 if adaptive is not None else "H-test: Phong polygons against quality",
+                 fontsize=9)
     ax.legend(fontsize=7, ncol=3)
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, format="png")
     plt.close(fig)
+
+
+def _sweep_line(ax, rows, style, marker, label, color=None):
+    rows = [r for r in rows if r["psnr_vs_phong_db"] is not None]
+    (line,) = ax.plot([r["phong_fraction"] for r in rows], [r["psnr_vs_phong_db"] for r in rows],
+                      linestyle=style, marker=marker, markersize=3, label=label, color=color)
+    return line
 
 
 # -- experiments: other per-polygon rules for the H-test -----------------------

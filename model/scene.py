@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import MAX_VIEWPORT
+from ..formats import DIFFUSE_LIMIT, MAX_VIEWPORT
 from .host import Camera, Geometry, check_subpixel_bits, cull_back_faces, project, quantize
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "get_scene", "mesh_scene", "auto_threshold", "check_size", "check_frame",
+           "get_scene", "mesh_scene", "auto_threshold", "mode_threshold", "check_size", "check_frame",
            "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
 
 #: The smallest side of a frame a scene is built for.
@@ -120,16 +120,28 @@ class Scene:
         return self.width
 
 
-def auto_threshold(lighting):
+def auto_threshold(lighting, lsb=1.0):
     """The H-test threshold T derived from the material: the N.H below which
-    the largest channel's specular term, specular_c * (N.H)^n, is under one
-    8-bit LSB, T = (1 / (255 * max_c specular_c))^(1/n). A polygon whose
-    vertices all fail N.H > T loses at most about one LSB of specular at its
-    vertices by going Gouraud. (0 when there is no specular term to lose.)"""
+    the largest channel's specular term, specular_c * (N.H)^n, is under
+    ``lsb`` 8-bit LSB, T = (lsb / (255 * max_c specular_c))^(1/n). A polygon
+    whose vertices all fail N.H > T loses at most about that much specular
+    at its vertices by going Gouraud. (0 when there is no specular term to
+    lose.)"""
     peak = max(lighting.specular) * 255.0
-    if peak <= 1.0:
+    if peak <= lsb:
         return 0.0
-    return float((1.0 / peak) ** (1.0 / lighting.shininess))
+    return float((lsb / peak) ** (1.0 / lighting.shininess))
+
+
+def mode_threshold(lighting, mode, diffuse_limit=DIFFUSE_LIMIT):
+    """The threshold T the host sets for a frame in ``mode`` (a name): the
+    lighting's own, if it has one; else :func:`auto_threshold`, at one LSB
+    for the H-test and the other modes, and at E = ``diffuse_limit`` LSB
+    for the adaptive test, whose centroid pass allows E LSB of error
+    (docs/quality.md, "The adaptive test")."""
+    if lighting.threshold is not None:
+        return lighting.threshold
+    return auto_threshold(lighting, diffuse_limit if mode == "adaptive" else 1.0)
 
 
 # -- built-in scenes --------------------------------------------------------

@@ -7,10 +7,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, DepthConfig,
-                       screen_format, check_build,
+                       screen_format, check_build, check_diffuse_limit, DIFFUSE_LIMIT,
                        LightConfig, RasterConfig)
 from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
 from .fast import TriangleArrays, rasterize_many
+from .host import command_faces
 from .light import LightSetup, light
 from .raster import rasterize
 from .vertex import vertex_stage
@@ -33,9 +34,11 @@ class ShaderParams:
     subpixel_bits: int = 0
     pixel_interval: int = 2
     light_units: int = 2
+    diffuse_limit: int = DIFFUSE_LIMIT
 
     def __post_init__(self):
         check_build(self.pixel_interval, self.light_units)
+        check_diffuse_limit(self.diffuse_limit)
 
     @property
     def raster(self):
@@ -181,7 +184,8 @@ def _shade_reference(tris, first_poly, setup, params, run):
     normals = np.array([[v["normal"] for v in t["v"]] for t in tris], np.int64)
     face = np.array([t["face"] for t in tris], np.int64)
     mode = np.array([t["mode"] for t in tris], np.int64)
-    rgb, phong = vertex_stage(normals, face, mode, setup, params.vertex_light)
+    rgb, phong = vertex_stage(normals, face, mode, setup, params.vertex_light,
+                              params.diffuse_limit)
     mask = (1 << POLY_ID_WIDTH) - 1
     raster_tris = []
     for k, t in enumerate(tris):
@@ -218,7 +222,8 @@ def _shade_arrays(xy, z, normals, face, mode, first_poly, setup, params, run):
     intensities, so they are in the depth unit's field ranges and go to
     :func:`~.depth.depth_test_arrays` without the per-fragment check of
     :func:`~.depth.depth_test`."""
-    rgb, phong = vertex_stage(normals, face, mode, setup, params.vertex_light)
+    rgb, phong = vertex_stage(normals, face, mode, setup, params.vertex_light,
+                              params.diffuse_limit)
     count = len(mode)
     poly = (first_poly + np.arange(count, dtype=np.int64)) & ((1 << POLY_ID_WIDTH) - 1)
     attrs = np.where(phong[:, None, None], normals, rgb)
@@ -306,13 +311,13 @@ def shade_geometry(quantized, mode, setup, params=None, *, clear=False, read_out
     one per triangle; raises ``ValueError`` as :func:`frame_commands` does
     for a value outside its format."""
     params = ShaderParams.of(params)
-    xy, z, normals, face = (np.asarray(a, np.int64) for a in
-                            (quantized.xy, quantized.z, quantized.normals, quantized.face))
+    xy, z, normals = (np.asarray(a, np.int64) for a in
+                      (quantized.xy, quantized.z, quantized.normals))
     count = len(xy)
-    xy, z, normals, face = (xy.reshape(count, 3, 2), z.reshape(count, 3),
-                            normals.reshape(count, 3, 3), face.reshape(count, 3))
-    check_triangles(xy, z, normals, face, screen=_screen_of(quantized))
     modes = np.broadcast_to(np.asarray(mode, np.int64), (count,))
+    xy, z, normals = xy.reshape(count, 3, 2), z.reshape(count, 3), normals.reshape(count, 3, 3)
+    face = command_faces(quantized, modes)
+    check_triangles(xy, z, normals, face, screen=_screen_of(quantized))
     run = ShadeRun(buffers=DepthBuffers(params.depth))
     if clear:
         run.buffers.clear()
@@ -393,10 +398,10 @@ def frame_commands(quantized, mode, setup, *, clear=False, read_out=False):
     if clear:
         commands.append({"op": OP_CLEAR, "body": {}})
     count = len(quantized)
-    xy, z, normals, face = (np.asarray(a).astype(np.int64, copy=False) for a in
-                            (quantized.xy, quantized.z, quantized.normals, quantized.face))
-    xy, z, normals, face = (xy.reshape(count, 3, 2), z.reshape(count, 3),
-                            normals.reshape(count, 3, 3), face.reshape(count, 3))
+    xy, z, normals = (np.asarray(a).astype(np.int64, copy=False) for a in
+                      (quantized.xy, quantized.z, quantized.normals))
+    xy, z, normals = xy.reshape(count, 3, 2), z.reshape(count, 3), normals.reshape(count, 3, 3)
+    face = command_faces(quantized, modes)
     check_triangles(xy, z, normals, face, screen=_screen_of(quantized))
     # triangle_command of each, from Python lists made at once
     for pos, depth, norm, f, m in zip(xy.tolist(), z.tolist(), normals.tolist(), face.tolist(),

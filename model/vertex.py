@@ -2,15 +2,17 @@
 
 import numpy as np
 
-from ..formats import MODE_NAMES, MODE_PASSES, LightConfig
+from ..formats import DIFFUSE_LIMIT, MODE_NAMES, MODE_PASSES, LightConfig
 from .arith import as_int
 from .light import light
 
 
-__all__ = ["FLAT", "GOURAUD", "PHONG", "HTEST", "MODE_NAMES", "passes_of", "vertex_stage"]
+__all__ = ["FLAT", "GOURAUD", "PHONG", "HTEST", "ADAPTIVE", "MODE_NAMES", "passes_of",
+           "vertex_stage", "far_from_mean"]
 
 _NUMBERS = {name: number for number, name in MODE_NAMES.items()}
-FLAT, GOURAUD, PHONG, HTEST = (_NUMBERS[name] for name in ("flat", "gouraud", "phong", "htest"))
+FLAT, GOURAUD, PHONG, HTEST, ADAPTIVE = (
+    _NUMBERS[name] for name in ("flat", "gouraud", "phong", "htest", "adaptive"))
 
 
 def passes_of(mode):
@@ -19,10 +21,19 @@ def passes_of(mode):
     return np.array([MODE_PASSES[n] for n in range(len(MODE_PASSES))])[mode]
 
 
-def vertex_stage(normals, face, mode, setup, cfg=LightConfig()):
+def far_from_mean(centroid_rgb, vertex_rgb, diffuse_limit):
+    """Per triangle, whether the centroid's colour (T, 3) differs from the
+    mean of its vertex colours (T, 3, 3), what Gouraud shades there, by
+    more than ``diffuse_limit`` LSB in a channel: |3 c - sum| > 3 E, as the
+    RTL compares it (in thirds of an LSB, no division)."""
+    diff = 3 * as_int(centroid_rgb) - as_int(vertex_rgb).sum(axis=1)
+    return (np.abs(diff) > 3 * diffuse_limit).any(axis=1)
+
+
+def vertex_stage(normals, face, mode, setup, cfg=LightConfig(), diffuse_limit=DIFFUSE_LIMIT):
     """For triangles with raw vertex ``normals`` (T, 3, 3), ``face`` normals
-    (T, 3) and ``mode`` (T,): the vertex colours (T, 3, 3) and whether each
-    is Phong-shaded (T,).
+    (T, 3: the centroid normal in adaptive mode) and ``mode`` (T,): the
+    vertex colours (T, 3, 3) and whether each is Phong-shaded (T,).
 
     Colours of a Phong triangle are not used; the RTL leaves whatever its
     registers held, so they are reported as the model's vertex lighting and
@@ -36,5 +47,7 @@ def vertex_stage(normals, face, mode, setup, cfg=LightConfig()):
     highlight = highlight.reshape(count, 3)
     face_rgb, _ = light(face, setup, cfg) if count else (np.zeros((0, 3), np.int64), None)
     rgb = np.where((mode == FLAT)[:, None, None], face_rgb[:, None, :], vertex_rgb)
-    phong = (mode == PHONG) | ((mode == HTEST) & highlight.any(axis=1))
+    tested = (mode == HTEST) | (mode == ADAPTIVE)
+    far = far_from_mean(face_rgb, vertex_rgb, diffuse_limit)
+    phong = (mode == PHONG) | (tested & highlight.any(axis=1)) | ((mode == ADAPTIVE) & far)
     return rgb, phong

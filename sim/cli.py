@@ -613,30 +613,52 @@ def _cmd_quality(args):
     _check_output("--plot", args.plot)
     rep = quality_report(size=size, geometry=args.geometry, subpixel_bits=bits)
     if args.plot:
-        _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p))
+        _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p, rep["adaptive_sweeps"]))
     if args.json:
         print(json.dumps(rep, indent=2, allow_nan=False, default=str))
         return
+    _print_quality(rep, bits)
+    if args.plot:
+        print(f"wrote {args.plot}")
+
+
+def _vs_phong(figures):
+    """A tested mode's Phong fraction and PSNR against all-Phong, as text."""
+    db = figures["psnr_vs_phong_db"]
+    return (f"{figures['threshold']:5.3f} {figures['phong_fraction']:6.1%} "
+            + (f"{db:6.2f}dB" if db else "  equal "))
+
+
+def _print_quality(rep, bits):
+    """``hshade quality``'s tables."""
+    from ..formats import DIFFUSE_LIMIT_BOUND
     print(f"fixed-point model ({bits} subpixel bits) against the float64 ideal of the "
           f"{rep['geometry']} geometry, {rep['size']}x{rep['size']} "
-          f"(PSNR dB / max error in 8-bit LSBs)")
-    print(f"{'scene':8} {'n':>4}  {'flat':>12} {'gouraud':>12} {'phong':>12} {'htest':>12}"
-          f"  {'T':>6} {'Phong':>6} {'vs Phong':>9} {'Phong, no norm':>15}")
+          f"(PSNR dB / max error in 8-bit LSBs); H-test and adaptive test (E = "
+          f"{rep['diffuse_limit_lsb']} LSB): Phong polygons, PSNR against all-Phong")
+    print(f"{'scene':10} {'n':>4}  {'flat':>12} {'gouraud':>12} {'phong':>12} {'htest':>12}"
+          f"  {'H-test: T, Phong, dB':>21} {'adaptive: T, Phong, dB':>23} "
+          f"{'Phong, no norm':>15}")
     for name, by_n in rep["scenes"].items():
         for n, modes in by_n.items():
             cells = "".join(f" {m['psnr_db']:6.2f}/{m['max_err_lsb']:4.2f}"
                             for m in (modes[k] for k in ("flat", "gouraud", "phong", "htest")))
-            h = modes["htest"]
             off = rep["normalize_off"][name][n]["phong"]
-            print(f"{name:8} {n:>4} {cells}  {h['threshold']:6.3f} {h['phong_fraction']:6.1%} "
-                  f"{h['psnr_vs_phong_db']:7.2f}dB {off['psnr_db']:8.2f}/{off['max_err_lsb']:4.2f}")
+            mark = "*" if name in rep["untuned"] else ""
+            print(f"{name + mark:10} {n:>4} {cells}  "
+                  f"{_vs_phong(modes['htest']):>21} {_vs_phong(modes['adaptive']):>23} "
+                  f"{off['psnr_db']:8.2f}/{off['max_err_lsb']:4.2f}")
+    if rep["untuned"]:
+        print("* a mesh no rule was tuned on")
+    print(f"adaptive test at the bound from the quality target alone, E = "
+          f"{DIFFUSE_LIMIT_BOUND} LSB: T, Phong, dB against all-Phong")
+    for name, by_n in rep["adaptive_bound"].items():
+        print(f"{name:10} " + "  ".join(f"n = {n}: {_vs_phong(fig)}" for n, fig in by_n.items()))
     print("edge pixels whose coverage differs from the ideal's (owning triangle, or covered)")
     for name, cov in rep["coverage"].items():
         print(f"{name:8} {cov['edge_pixel_diff']:7.2%} of {cov['edge_pixels']} edge pixels, "
               f"{cov['silhouette_pixel_diff']:7.2%} of {cov['silhouette_pixels']} on the "
               f"outline")
-    if args.plot:
-        print(f"wrote {args.plot}")
 
 
 #: The most frames and the largest step (degrees) of ``hshade rotation``.
@@ -775,7 +797,8 @@ def build_parser():
     syn.add_argument("--json", action="store_true", help="print JSON")
     syn.set_defaults(func=_cmd_synth)
 
-    modes = ["flat", "gouraud", "phong", "htest"]
+    from ..formats import MODE_NAMES
+    modes = list(MODE_NAMES.values())
     ren = sub.add_parser("render", help="render a scene to PNG")
     _scene_args(ren, ["model", "rtl", "verilator"])
     ren.add_argument("--mode", required=True, choices=modes)

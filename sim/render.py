@@ -17,7 +17,7 @@ import numpy as np
 
 from ..formats import check_build
 from ..model.light import LightSetup
-from ..model.scene import auto_threshold, get_scene
+from ..model.scene import get_scene, mode_threshold
 from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, ShaderParams, frame_commands, shade,
                             shade_geometry)
 from ..model.tiles import TileGrid, assemble, bin_triangles, sent_triangles, tiled_commands
@@ -111,13 +111,15 @@ def _prepare_geometry(scene_spec, mode, size=None, subpixel_bits=None):
     scene = get_scene(scene_spec, size)
     if subpixel_bits is not None:
         scene = dataclasses.replace(scene, subpixel_bits=subpixel_bits)
-    setup = LightSetup.from_lighting(scene.lighting, threshold=threshold_of(scene.lighting))
+    setup = LightSetup.from_lighting(scene.lighting,
+                                     threshold=threshold_of(scene.lighting, mode))
     return scene, setup, scene.quantize()
 
 
-def threshold_of(lighting):
-    """The H-test threshold T: the scene's, or derived from its material."""
-    return lighting.threshold if lighting.threshold is not None else auto_threshold(lighting)
+def threshold_of(lighting, mode="htest"):
+    """The threshold T of a frame in ``mode``: the scene's, or derived from
+    its material (:func:`~hshade.model.scene.mode_threshold`)."""
+    return mode_threshold(lighting, mode)
 
 
 def _image_of(buffers):

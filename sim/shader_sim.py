@@ -30,6 +30,7 @@ from ..hdl.light import LightUnit
 from ..hdl.pipeline import CheckInvariants
 from ..hdl.raster import Rasterizer
 from ..hdl.setup import TriangleSetup
+from ..hdl.vertex import MAX_PASSES
 from .harness import pack, unpack, CosimMismatch, maybe_vcd, refusal_cycles
 
 
@@ -126,8 +127,6 @@ class ResetPoint:
         object.__setattr__(self, "commands", tuple(self.commands))
 
 
-#: The most light passes a triangle takes in the vertex stage (Gouraud, H-test).
-MAX_PASSES = 3
 #: Triangles held between the vertex stage's FIFO and the set-up: the vertex
 #: stage's output register and the skid buffer's two registers.
 HANDOFF_TRIANGLES = 3

@@ -189,7 +189,7 @@ def test_one_light_unit_costs_its_passes(mode):
         assert 0 < extra <= 3 * 2 * len(one["polygons"])
 
 
-@pytest.mark.parametrize("mode", ["phong", "flat", "gouraud", "htest"])
+@pytest.mark.parametrize("mode", ["phong", "flat", "gouraud", "htest", "adaptive"])
 def test_shared_latency_is_the_rtl_latency(mode):
     """The one-unit module's latency for each mode (its schedule) measured
     on the RTL, as tests/test_schedule.py measures the default build's.

@@ -75,7 +75,8 @@ def test_modes_are_numbered_once():
     from hshade.model import vertex
     assert {m.value: m.name.lower() for m in Mode} == MODE_NAMES
     assert {m.value: n for m, n in PASSES.items()} == MODE_PASSES
-    assert [vertex.FLAT, vertex.GOURAUD, vertex.PHONG, vertex.HTEST] == [m.value for m in Mode]
+    assert [vertex.FLAT, vertex.GOURAUD, vertex.PHONG, vertex.HTEST, vertex.ADAPTIVE] == [
+        m.value for m in Mode]
     assert list(vertex.passes_of(list(MODE_PASSES))) == list(MODE_PASSES.values())
 
 

@@ -13,6 +13,7 @@ import subprocess
 import pytest
 from amaranth.lib import data
 
+from hshade.formats import MODE_NAMES
 from hshade.hdl.axis import BODY_LAYOUT, CommandHeader, body_layouts, body_words
 from hshade.hdl.shader import FRAME_OUT_LAYOUT, Op, fragment_out_layout
 from hshade.model.shader import OP_CLEAR, OP_CONFIG, OP_READ_OUT, triangle_command
@@ -128,7 +129,7 @@ def test_header_defines_are_the_layouts():
     v1 = tri["v"].shape.elem_shape
     assert int(defines["HSHADE_TRIANGLE_V1_Z_OFFSET"]) == \
         tri["v"].offset + v1.size + v1["z"].offset
-    assert int(defines["HSHADE_TRIANGLE_MODE_WIDTH"]) == 2
+    assert int(defines["HSHADE_TRIANGLE_MODE_WIDTH"]) == (len(MODE_NAMES) - 1).bit_length() == 3
     assert int(defines["HSHADE_HEADER_LENGTH_OFFSET"]) == \
         data.Layout.cast(CommandHeader)["length"].offset
     assert int(defines["HSHADE_TRIANGLE_WORDS"]) == 1 + -(-tri.size // 32)

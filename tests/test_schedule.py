@@ -253,12 +253,13 @@ def test_shader_schedule_rows():
     assert rows["raster.setup"] - rows["tri_skid"] == schedule("setup")["latency"]
     assert sched["steps"][-1]["step"] == sched["latency"] == sched["latency_by_mode"]["phong"]
     by_mode = sched["latency_by_mode"]
-    assert by_mode["gouraud"] == by_mode["htest"] > by_mode["flat"] > by_mode["phong"]
+    assert (by_mode["adaptive"] > by_mode["gouraud"] == by_mode["htest"] > by_mode["flat"]
+            > by_mode["phong"])
     # the figure does not depend on the viewport
     assert schedule("shader")["latency_by_mode"] == by_mode
 
 
-@pytest.mark.parametrize("mode", ["phong", "flat", "gouraud", "htest"])
+@pytest.mark.parametrize("mode", ["phong", "flat", "gouraud", "htest", "adaptive"])
 def test_shader_schedule_latency_is_the_rtl_latency(mode):
     """The whole module's latency for each mode, from a TRIANGLE command
     taken right after a CONFIG (at cycle 1 after reset, when neither light

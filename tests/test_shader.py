@@ -10,10 +10,11 @@ import re
 import numpy as np
 import pytest
 
+
 from hshade.hdl.shader import ShadingModule
 from hshade.model.shader import (ShaderParams, shade, triangle_command, OP_CONFIG, OP_READ_OUT,
                                  OP_CLEAR)
-from hshade.formats import NORMAL, SCREEN_DEPTH
+from hshade.formats import MODE_NAMES, NORMAL, SCREEN_DEPTH
 from hshade.sim.harness import CosimMismatch
 from hshade.sim.render import prepare, MODES
 from hshade.sim.shader_sim import (ResetPoint, ShaderHang, hang_window, quiet_cycles,
@@ -84,7 +85,7 @@ def cosim_frame(commands, *, name, stall=0.2, frame_stall=0.0, seed=0, size=64):
 #: The scene and mode pairs cosimulated in ``make test``: each scene once and
 #: each mode once; the other twelve run with ``make test-slow``.
 CI_SCENE_MODES = {("square10", "gouraud"), ("fill", "flat"), ("sphere", "htest"),
-                  ("cube", "phong")}
+                  ("cube", "phong"), ("sphere", "adaptive")}
 
 
 @pytest.mark.parametrize("scene,mode", [
@@ -114,7 +115,7 @@ def random_triangles(count, seed, size=64):
         f = n.sum(axis=0)
         f /= np.linalg.norm(f)
         commands.append(triangle_command(xy, z, NORMAL.quantize(n), NORMAL.quantize(f),
-                                         rng.integers(4)))
+                                         rng.integers(len(MODE_NAMES))))
     return commands
 
 

@@ -8,7 +8,7 @@ from hshade.formats import NORMAL
 from hshade.hdl.light import CONFIG_LAYOUT
 from hshade.hdl.vertex import VertexStage
 from hshade.model.light import setup_set
-from hshade.model.vertex import FLAT, GOURAUD, PHONG, HTEST, vertex_stage
+from hshade.model.vertex import ADAPTIVE, FLAT, GOURAUD, PHONG, HTEST, vertex_stage
 from hshade.sim.harness import pack, run_stream, CosimMismatch
 
 
@@ -17,7 +17,7 @@ def _units(rng, shape):
     return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def triangles(count, seed, modes=(FLAT, GOURAUD, PHONG, HTEST)):
+def triangles(count, seed, modes=(FLAT, GOURAUD, PHONG, HTEST, ADAPTIVE)):
     rng = np.random.default_rng(seed)
     normals = NORMAL.quantize(_units(rng, (count, 3)))
     face = NORMAL.quantize(_units(rng, (count,)))
@@ -71,7 +71,7 @@ def test_htest_decides_per_polygon():
 
 
 @pytest.mark.parametrize("mode,cycles_per_triangle", [(FLAT, 2), (GOURAUD, 6), (HTEST, 6),
-                                                      (PHONG, 1)])
+                                                      (ADAPTIVE, 8), (PHONG, 1)])
 def test_pass_rate(mode, cycles_per_triangle):
     """At full rate a triangle costs two cycles per light pass (at least one)."""
     normals, face, modes, items = triangles(40, 9, modes=(mode,))
