@@ -335,29 +335,29 @@ def quality_report(size=64, scenes=QUALITY_SCENES + UNTUNED_SCENES, shininess=SH
 
 def plot_sweeps(sweeps, path, adaptive=None):
     """Phong fraction against PSNR (vs all-Phong), one line per scene and
-    shininess, as a PNG: the H-test's ``sweeps`` solid, the adaptive test's
-    (``adaptive``, the same form) dashed in the same colour."""
+    shininess, as a PNG: the H-test's ``sweeps``, and beside them, with
+    ``adaptive`` (the same form), the adaptive test's, each line in the
+    same colour in both panels."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
-    for name, by_n in sweeps.items():
-        for n, rows in by_n.items():
-            line = _sweep_line(ax, rows, "-", "o", f"{name}, n = {n}")
-            if adaptive is not None:
-                _sweep_line(ax, adaptive[name][n], "--", "s", None, line.get_color())
-    ax.axvline(1 / 3, color="grey", linestyle=":", linewidth=1)
-    ax.axhline(40, color="grey", linestyle=":", linewidth=1)
-    if adaptive is not None:
+    panels = [("H-test", sweeps)] + ([(f"adaptive test, E = {DIFFUSE_LIMIT} LSB", adaptive)]
+                                     if adaptive is not None else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.8), dpi=110,
+                             sharey=True, squeeze=False)
+    colours = plt.get_cmap("tab20").colors
+    for ax, (title, by_scene) in zip(axes[0], panels):
+        lines = [(name, n, rows) for name, by_n in by_scene.items() for n, rows in by_n.items()]
+        for k, (name, n, rows) in enumerate(lines):
+            _sweep_line(ax, rows, "-", "o", f"{name}, n = {n}", colours[k % len(colours)])
+        ax.axvline(1 / 3, color="grey", linestyle=":", linewidth=1)
+        ax.axhline(40, color="grey", linestyle=":", linewidth=1)
         ax.axhline(42, color="grey", linestyle="-.", linewidth=1)
-    ax.set_xlabel("fraction of polygons shaded Phong (T swept 0..1)")
-    ax.set_ylabel("PSNR against all-Phong (dB)")
-    ax.set_title("H-test (solid) and adaptive test (dashed, E = "
-                 f"{DIFFUSE_LIMIT} LSB): Phong polygons against quality"
-                 if adaptive is not None else "H-test: Phong polygons against quality",
-                 fontsize=9)
-    ax.legend(fontsize=7, ncol=3)
-    ax.grid(alpha=0.3)
+        ax.set_xlabel("fraction of polygons shaded Phong (T swept 0..1)")
+        ax.set_title(f"{title}: Phong polygons against quality", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("PSNR against all-Phong (dB)")
+    axes[0][-1].legend(fontsize=6, ncol=3)
     fig.tight_layout()
     fig.savefig(path, format="png")
     plt.close(fig)

@@ -33,7 +33,7 @@ CI = settings(derandomize=True, deadline=None, database=None, max_examples=200,
               suppress_health_check=[HealthCheck.too_slow])
 MANY = settings(CI, max_examples=5000)
 
-MODES = ["flat", "gouraud", "phong", "htest"]
+MODES = ["flat", "gouraud", "phong", "htest", "adaptive"]
 
 
 # -- scene files ---------------------------------------------------------------
