@@ -104,7 +104,8 @@ def _vertex_drain(unit):
     """The vertex stage's drain: its slowest mode's latency, behind one more
     triangle's light passes."""
     from ..hdl.layouts import Mode, PASSES
-    return unit.latency_of(Mode.GOURAUD) + PASSES[Mode.GOURAUD] * unit.light.initiation_interval
+    return max(unit.latency_of(mode) + PASSES[mode] * unit.light.initiation_interval
+               for mode in Mode)
 
 
 #: The whole module: commands in, fragments out (a varying number).
@@ -117,8 +118,9 @@ BLOCK_DEPTH = 20
 #: triangle follows a CONFIG command at once; ``tests/test_formal.py``
 #: measures it), so that the fragment side is checked on real fragments
 #: too. Not in CI: at depth 60 the proof takes 32 s, at 90 the solver had
-#: not finished after 25 minutes. (Flat and Gouraud triangles, which pass
-#: through the vertex light unit first, have theirs at 96 to 100 cycles.)
+#: not finished after 25 minutes. (Flat, Gouraud and adaptive triangles,
+#: which pass through the vertex light unit first, have theirs at 96 to 102
+#: cycles.)
 TOP_DEPTH = 90
 
 

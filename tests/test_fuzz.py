@@ -403,12 +403,14 @@ def check_render_flags(data):
             assert os.path.isfile(png)
 
 
-def _fake_report(scene, mode, engine, *, size, tile, clock_mhz, progress, subpixel_bits=None):
+def _fake_report(scene, mode, engine, *, size, tile, clock_mhz, progress, subpixel_bits=None,
+                 build=None):
     hz = clock_mhz * 1e6
     return {"scene": scene, "mode": mode, "engine": engine, "size": size or 64,
             "width": 64, "height": 64, "tile": list(tile), "tiles": 1, "triangles": 12,
             "triangles_sent": 12, "frame_cycles": 200, "readout_cycles": 100,
             "polygons": [], "total_cycles": 100, "pixels": 10, "cycles_per_pixel": 10.0,
+            "steady_cycles_per_pixel": None, "build": {"pixel_interval": 2, "light_units": 2},
             "phong_polygons": 0, "clock_mhz": clock_mhz, "polygons_per_s": 12 * hz / 100,
             "pixels_per_s": 10 * hz / 100, "frames_per_s": hz / 200, "status": {}}
 
@@ -450,10 +452,12 @@ def check_bench_flags(data):
 
 def check_quality_flags(data):
     with tempfile.TemporaryDirectory() as folder, pytest.MonkeyPatch.context() as mp:
-        work = Work({"size": 16, "scenes": {}, "normalize_off": {}, "sweeps": {}})
+        work = Work({"size": 16, "scenes": {}, "normalize_off": {}, "sweeps": {},
+                     "adaptive_sweeps": {}, "adaptive_bound": {}, "untuned": [],
+                     "diffuse_limit_lsb": 5})
         mp.setattr("hshade.model.quality.quality_report", work)
         mp.setattr("hshade.model.quality.plot_sweeps",
-                   lambda sweeps, path: open(path, "wb").close())
+                   lambda sweeps, path, adaptive=None: open(path, "wb").close())
         argv, bad = ["quality", "--json"], []
         _size(data.draw, argv, bad, square=True)
         plot = None
