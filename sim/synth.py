@@ -37,8 +37,8 @@ from ..hdl.dsp import DSP_WIDTH, DspTarget
 
 
 __all__ = ["Device", "DEVICES", "DSP_REGISTERS", "FIGURES", "LUT_MUL_WIDTH", "RegisteredIO",
-           "check_dsp_fit", "check_tools", "netlist_cells", "pin_constraints", "synthesize",
-           "SynthError", "verilog_instances"]
+           "build_figures", "check_dsp_fit", "check_tools", "netlist_cells", "pin_constraints",
+           "synthesize", "SynthError", "verilog_instances"]
 
 #: nextpnr-ecp5's placer weighting timing more than its defaults (10 and 2):
 #: on the whole module, seeds 1 / 2, 95.3 / 99.4 MHz against 89.0 / 93.3
@@ -395,25 +395,7 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
     on the netlist Yosys built.
     ``timeout_min``: minutes each tool may run (None: no limit); a tool
     still running then is stopped and :class:`SynthError` raised."""
-    if device not in DEVICES:
-        raise ValueError(f"device must be one of {', '.join(DEVICES)}, not {device!r}")
-    if not isinstance(lut_mul_width, int) or not 0 <= lut_mul_width <= 64:
-        raise ValueError(f"lut_mul_width must be an integer from 0 to 64, not {lut_mul_width!r}")
-    if timeout_min is not None and (isinstance(timeout_min, bool)
-                                    or not isinstance(timeout_min, (int, float))
-                                    or not timeout_min > 0):
-        raise ValueError(f"timeout_min must be a positive number of minutes or None, "
-                         f"not {timeout_min!r}")
-    if dsp_registers not in DSP_REGISTERS:
-        raise ValueError(f"dsp_registers must be one of {', '.join(DSP_REGISTERS)}, "
-                         f"not {dsp_registers!r}")
-    if (isinstance(freq_mhz, bool) or not isinstance(freq_mhz, (int, float))
-            or not (math.isfinite(freq_mhz) and freq_mhz > 0)):
-        raise ValueError(f"freq_mhz must be a positive finite number, not {freq_mhz!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int):
-        raise ValueError(f"seed must be an integer, not {seed!r}")
-    if name is not None and not isinstance(name, str):
-        raise ValueError(f"name must be a string or None, not {name!r}")
+    _check_arguments(device, freq_mhz, seed, lut_mul_width, dsp_registers, timeout_min, name)
     # both tools found before anything is built or written (to keep=DIR)
     check_tools(device)
     spec = DEVICES[device]
@@ -433,7 +415,6 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
     with open(os.path.join(work, "synth.ys"), "w") as f:
         f.write(_yosys_script(spec.synth, lut_mul_width))
     _run([YOSYS, "-q", "-s", "synth.ys"], work, "yosys", timeout_min)
-    narrow = _count_selected(os.path.join(work, "narrow.txt"))
     with open(os.path.join(work, "top.json")) as f:
         netlist = json.load(f)
     check_dsp_fit(netlist_cells(netlist, spec.dsp_cell), device=device, name=name)
@@ -445,6 +426,17 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
     _run([spec.pnr, *pnr_args, "--json", "top.json", "--freq", str(freq_mhz),
           "--seed", str(seed), "--report", "report.json", "--timing-allow-fail"], work,
          "nextpnr", timeout_min)
+    figures = build_figures(work, device)
+    if keep is None:
+        shutil.rmtree(work, ignore_errors=True)
+    return figures
+
+
+def build_figures(work, device):
+    """The figures of :func:`synthesize` from a build folder of ``device``
+    (its ``--keep DIR``): nextpnr's ``report.json`` and the count of
+    multipliers built from logic."""
+    spec = DEVICES[device]
     with open(os.path.join(work, "report.json")) as f:
         report = json.load(f)
     figures = {"device": device, "fmax_mhz": _report_fmax(report)}
@@ -452,9 +444,31 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
     for key, cell in spec.cells.items():
         figures[key] = used.get(cell, 0) if cell else None
     figures["dsp_available"] = spec.dsp_capacity
-    figures["lut_multipliers"] = narrow
+    figures["lut_multipliers"] = _count_selected(os.path.join(work, "narrow.txt"))
     # iCE40: a logic cell is a LUT4 and a flip-flop, and nextpnr counts cells,
     # so "ff" stays None rather than repeat the LUT count
-    if keep is None:
-        shutil.rmtree(work, ignore_errors=True)
     return figures
+
+
+def _check_arguments(device, freq_mhz, seed, lut_mul_width, dsp_registers, timeout_min, name):
+    """:func:`synthesize`'s arguments, each refused with a one-line
+    ``ValueError`` naming it."""
+    if device not in DEVICES:
+        raise ValueError(f"device must be one of {', '.join(DEVICES)}, not {device!r}")
+    if not isinstance(lut_mul_width, int) or not 0 <= lut_mul_width <= 64:
+        raise ValueError(f"lut_mul_width must be an integer from 0 to 64, not {lut_mul_width!r}")
+    if timeout_min is not None and (isinstance(timeout_min, bool)
+                                    or not isinstance(timeout_min, (int, float))
+                                    or not timeout_min > 0):
+        raise ValueError(f"timeout_min must be a positive number of minutes or None, "
+                         f"not {timeout_min!r}")
+    if dsp_registers not in DSP_REGISTERS:
+        raise ValueError(f"dsp_registers must be one of {', '.join(DSP_REGISTERS)}, "
+                         f"not {dsp_registers!r}")
+    if (isinstance(freq_mhz, bool) or not isinstance(freq_mhz, (int, float))
+            or not (math.isfinite(freq_mhz) and freq_mhz > 0)):
+        raise ValueError(f"freq_mhz must be a positive finite number, not {freq_mhz!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise ValueError(f"seed must be an integer, not {seed!r}")
+    if name is not None and not isinstance(name, str):
+        raise ValueError(f"name must be a string or None, not {name!r}")
