@@ -30,7 +30,7 @@ with the oldest waiting triangle.
 
 from types import SimpleNamespace
 
-from amaranth.hdl import Module, Signal, Mux
+from amaranth.hdl import Module, Signal, Mux, unsigned
 from amaranth.lib import wiring, stream
 from amaranth.lib.data import ArrayLayout, StructLayout
 from amaranth.lib.fifo import SyncFIFO, SyncFIFOBuffered
@@ -234,24 +234,32 @@ class VertexStage(wiring.Component):
     def _collector(self, m, results, fifo):
         """The light unit's ``results`` for the oldest waiting triangle (the
         FIFO's head): its colours, whether a vertex pass saw a highlight,
-        and whether the centroid pass's colour is far from the vertices'
-        mean (:meth:`_far_from_mean`)."""
+        and for the adaptive test the sum of the vertex colours and three
+        times the centroid's, per channel (:meth:`_far_from_mean` compares
+        them from these registers: a comparison on the light unit's output
+        would cross the chip in the cycle a result arrives)."""
+        sums = ArrayLayout(unsigned(INTENSITY.width + 2), 3)
         head = SimpleNamespace(tri=Signal(self.tri_layout, name="head_tri"),
                                got=Signal(range(MAX_PASSES + 1), name="head_results"),
                                rgb=Signal(ArrayLayout(ArrayLayout(INTENSITY.shape, 3), 3),
                                           name="head_rgb", reset_less=True),
                                highlight=Signal(name="head_highlight"),
-                               far=Signal(name="head_far"))
+                               vertex_sum=Signal(sums, name="head_vertex_sum"),
+                               centroid3=Signal(sums, name="head_centroid3", reset_less=True))
         m.d.comb += head.tri.as_value().eq(fifo.r_data)
         need = passes_of(head.tri.mode)
         head.complete = fifo.r_rdy & (head.got == need)
         m.d.comb += results.ready.eq(fifo.r_rdy & (head.got != need))
         with m.If(results.valid & results.ready):
             m.d.sync += head.got.eq(head.got + 1)
-            with m.If(results.payload.highlight & (head.got != CENTROID_PASS)):
-                m.d.sync += head.highlight.eq(1)
+            rgb = results.payload.rgb
             with m.If(head.got == CENTROID_PASS):
-                m.d.sync += head.far.eq(self._far_from_mean(results.payload.rgb, head.rgb))
+                m.d.sync += [head.centroid3[c].eq(rgb[c] + (rgb[c] << 1)) for c in range(3)]
+            with m.Else():
+                m.d.sync += [head.vertex_sum[c].eq(head.vertex_sum[c] + rgb[c])
+                             for c in range(3)]
+                with m.If(results.payload.highlight):
+                    m.d.sync += head.highlight.eq(1)
             for k in range(3):
                 # (an If per index rather than a Switch, whose Verilog case
                 # without a default Verilator flags as incomplete)
@@ -259,14 +267,14 @@ class VertexStage(wiring.Component):
                     m.d.sync += head.rgb[k].eq(results.payload.rgb)
         return head
 
-    def _far_from_mean(self, centroid, rgb):
-        """Whether ``centroid`` (a colour) differs from the mean of the three
-        colours ``rgb`` by more than ``diffuse_limit`` in a channel: exact,
+    def _far_from_mean(self, head):
+        """Whether the centroid's colour differs from the mean of the three
+        vertex colours by more than ``diffuse_limit`` in a channel: exact,
         in thirds of an LSB, |3 c - (c0 + c1 + c2)| > 3 E, with no division."""
         limit = 3 * self.diffuse_limit
         far = []
         for c in range(3):
-            diff = (centroid[c] + (centroid[c] << 1)) - (rgb[0][c] + rgb[1][c] + rgb[2][c])
+            diff = head.centroid3[c] - head.vertex_sum[c]
             far.append((diff > limit) | (diff < -limit))
         return far[0] | far[1] | far[2]
 
@@ -282,15 +290,14 @@ class VertexStage(wiring.Component):
             mode = head.tri.mode
             tested = (mode == Mode.HTEST) | (mode == Mode.ADAPTIVE)
             phong = ((mode == Mode.PHONG) | (tested & head.highlight)
-                     | ((mode == Mode.ADAPTIVE) & head.far))
+                     | ((mode == Mode.ADAPTIVE) & self._far_from_mean(head)))
             m.d.sync += [
                 self.o.valid.eq(1),
                 out.tri.eq(head.tri),
                 out.phong.eq(phong),
                 head.got.eq(0),
                 head.highlight.eq(0),
-                head.far.eq(0),
-            ]
+            ] + [head.vertex_sum[c].eq(0) for c in range(3)]
             for k in range(3):
                 m.d.sync += out.rgb[k].eq(Mux(mode == Mode.FLAT, head.rgb[0], head.rgb[k]))
 
