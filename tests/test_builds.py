@@ -130,9 +130,17 @@ def test_one_light_unit_without_normalize_draws_the_default_frame():
 
 # -- cosimulation -----------------------------------------------------------------
 
-@pytest.mark.parametrize("build", ["pi1", "lu1"])
-@pytest.mark.parametrize("scene,mode", [("sphere", "phong"), ("cube", "htest"),
-                                        ("torus", "gouraud")])
+#: (build, scene, mode) cosimulated in ``make test``: each build on a Phong
+#: scene and on one with vertex passes; the rest with ``make test-slow``.
+CI_BUILD_SCENES = {("pi1", "sphere", "phong"), ("pi1", "cube", "htest"),
+                   ("lu1", "torus", "gouraud"), ("lu1", "sphere", "phong")}
+
+
+@pytest.mark.parametrize("build,scene,mode", [
+    pytest.param(build, scene, mode,
+                 marks=() if (build, scene, mode) in CI_BUILD_SCENES else pytest.mark.slow)
+    for build in ("pi1", "lu1")
+    for scene, mode in (("sphere", "phong"), ("cube", "htest"), ("torus", "gouraud"))])
 def test_scene(build, scene, mode):
     _, _, commands = prepare(scene, mode)
     model, _ = cosim(commands, BUILDS[build], name=f"{scene}_{mode}_{build}", seed=5)
