@@ -20,8 +20,8 @@ from .host import Camera, Geometry, check_subpixel_bits, cull_back_faces, projec
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "get_scene", "mesh_scene", "auto_threshold", "mode_threshold", "check_size", "check_frame",
-           "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
+           "get_scene", "mesh_scene", "auto_threshold", "mode_threshold", "check_size",
+           "check_frame", "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
 
 #: The smallest side of a frame a scene is built for.
 MIN_SIZE = 1
