@@ -35,7 +35,7 @@ BUILDS = {
 #: The placer seeds every Fmax is measured on.
 SEEDS = (1, 2)
 
-#: Designs to compare with, from their publications: name -> figures.
+#: Designs to compare with, by their published figures: name -> figures.
 REFERENCES = {
     "paper's chip (ICCE 1998)": {"fmax_mhz": 68.9, "mpixel_s": 34.5, "dsp": 6,
                                   "note": "ASIC; 6 multipliers, counted as DSP blocks"},
@@ -52,9 +52,8 @@ SCENE_MODES = (("square10", ("flat", "gouraud", "phong", "htest")),
 
 
 #: (scenes, modes, size) of :func:`shared_light_difference`: the modes with
-#: vertex passes, on meshes coarse and fine.
-DIFFERENCE_FRAMES = (("sphere", "torus", "cube", "scenes/icosphere5.toml"),
-                     ("flat", "gouraud", "htest"), 128)
+#: vertex passes, on the built-in meshes.
+DIFFERENCE_FRAMES = (("sphere", "torus", "cube"), ("flat", "gouraud", "htest"), 128)
 
 
 def shared_light_difference(scenes, modes, size):
