@@ -8,10 +8,12 @@
             read-out)                  divider, DDA)  colour passes)         └─► frame
 
 Every pixel goes through the pixel light unit, which takes one every two
-cycles: Phong pixels are lit there, Gouraud and flat pixels carry their
-interpolated colour past it in its tag, so the order of fragments is the
-order of the commands in every mode, and a pixel costs two cycles in every
-mode. The vertex stage, the rasterizer's set-up and the walker work on
+cycles (every cycle with ``pixel_interval=1``): Phong pixels are lit there,
+Gouraud and flat pixels carry their interpolated colour past it in its
+tag, so the order of fragments is the order of the commands in every mode,
+and a pixel costs the unit's interval in every mode. With
+``light_units=1`` that unit also lights the vertex stage's passes
+(docs/shader.md, "Builds: rate and area"). The vertex stage, the rasterizer's set-up and the walker work on
 different polygons at once, so polygon boundaries cost no idle cycles while
 the pixel stage is busy.
 
