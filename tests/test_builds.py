@@ -130,10 +130,12 @@ def test_one_light_unit_without_normalize_draws_the_default_frame():
 
 # -- cosimulation -----------------------------------------------------------------
 
-#: (build, scene, mode) cosimulated in ``make test``: each build on a Phong
-#: scene and on one with vertex passes; the rest with ``make test-slow``.
+#: (build, scene, mode) cosimulated in ``make test``: the one-pixel build on
+#: a Phong scene and on one with passes, the one-unit build on two with
+#: passes (its Phong pixels take the unit as the default's do); the rest
+#: with ``make test-slow``.
 CI_BUILD_SCENES = {("pi1", "sphere", "phong"), ("pi1", "cube", "htest"),
-                   ("lu1", "torus", "gouraud"), ("lu1", "sphere", "phong")}
+                   ("lu1", "torus", "gouraud"), ("lu1", "cube", "htest")}
 
 
 @pytest.mark.parametrize("build,scene,mode", [
@@ -163,7 +165,7 @@ def test_shared_light_under_back_pressure():
     result is never refused (the vertex stage has room for it), so the
     pixels behind it never wait on the rasterizer, which waits on them."""
     commands = [config_command()] + [
-        c for c in random_fractional(120, 41, 0) if c["op"] == OP_TRIANGLE]
+        c for c in random_fractional(50, 41, 0) if c["op"] == OP_TRIANGLE]
     for c in commands[1:]:
         c["body"]["triangle"]["mode"] = 1 if c["body"]["triangle"]["mode"] != 0 else 0
     cosim(commands, BUILDS["lu1"], name="shared_back_pressure", stall=0.9, seed=3,

@@ -495,7 +495,7 @@ def test_pack_refuses_what_does_not_fit():
     xy, z, normals, face = good_triangle()
     command = triangle_command(xy, z, normals, face, 1)
     for path, value in [("v[1].x", 2100), ("v[2].y", -2049), ("v[0].z", 70000),
-                        ("v[2].normal[0]", 40000), ("face[2]", -40000), ("mode", 4)]:
+                        ("v[2].normal[0]", 40000), ("face[2]", -40000), ("mode", 8)]:
         bad = {"op": 1, "body": {"triangle": _replaced(command["body"]["triangle"], path, value)}}
         with pytest.raises(ValueError, match="^" + re.escape(f"body.triangle.{path} = {value} "
                                                              f"does not fit")):

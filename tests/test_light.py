@@ -97,7 +97,8 @@ def test_other_precision(normalize):
     """The log2/exp2 precision parameters reach the RTL and the model alike."""
     params = dict(table_size=16, log_frac=13, mant_frac=14, normalize=normalize)
     setup = setup_set()[1]
-    normals = setup_normals(normal_set()[::41], setup)
+    # enough normals that the coarse tables change a colour in both builds
+    normals = setup_normals(normal_set()[::23], setup)
     run_light(normals, setup, name="light_precision", seed=6, **params)
     coarse, _ = light(normals, setup, LightConfig(**params))
     assert not np.array_equal(coarse, light(normals, setup, LightConfig(normalize=normalize))[0])

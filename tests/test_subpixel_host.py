@@ -230,7 +230,7 @@ _REPORT = ["report", "--scene", "cube", "--mode", "flat"]
     ("subpixel_bits=9", ["--param subpixel_bits", "not 9"]),
     ("subpixel_bits=x", ["--param subpixel_bits", "not 'x'"]),
     ("subpixel_bits=true", ["--param subpixel_bits", "not True"]),
-    ("width=32", ["--param width", "subpixel_bits=N only"]),
+    ("width=32", ["--param width", "this command takes --param subpixel_bits"]),
     ("subpixel_bits", ["--param wants key=value", "'subpixel_bits'"]),
 ])
 def test_bad_params_are_refused_before_work(command, target, param, words, tmp_path,
