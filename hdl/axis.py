@@ -43,7 +43,7 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.data import StructLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import DIFFUSE_LIMIT
+from ..formats import DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT
 from .pipeline import can_take, payload_register
 from .shader import FRAME_OUT_LAYOUT, STATUS_LAYOUT, Op, ShadingModule, command_layout
 
@@ -365,7 +365,8 @@ class AxiStreamShader(wiring.Component):
         A sideband, valid on every cycle (no handshake).
     """
     def __init__(self, *, width=64, height=64, tdata_width=32, normalize=True, vertex_fifo=16,
-                 subpixel_bits=0, pixel_interval=2, light_units=2, diffuse_limit=DIFFUSE_LIMIT):
+                 subpixel_bits=0, pixel_interval=DEFAULT_PIXEL_INTERVAL,
+                 light_units=DEFAULT_LIGHT_UNITS, diffuse_limit=DIFFUSE_LIMIT):
         check_tdata_width(tdata_width)
         for name, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, int):

@@ -35,8 +35,9 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (DIFFUSE_LIMIT, FRAME_XY, INTENSITY, SCREEN_DEPTH, RASTER_ATTRS,
-                       RasterConfig, DepthConfig, check_build)
+from ..formats import (DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, FRAME_XY,
+                       INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig,
+                       check_build)
 from .depth import DepthCommand, DepthUnit
 from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, triangle_cmd_layout
 from .light import CONFIG_LAYOUT, LightUnit
@@ -52,7 +53,7 @@ __all__ = ["Op", "command_layout", "COMMAND_LAYOUT", "STATUS_LAYOUT", "PIXEL_INT
 
 #: Cycles per pixel at steady state by default: the pixel light unit's
 #: initiation interval (six multipliers shared over two cycles).
-PIXEL_INTERVAL = 2
+PIXEL_INTERVAL = DEFAULT_PIXEL_INTERVAL
 
 
 class Op(enum.Enum, shape=2):
@@ -142,8 +143,9 @@ class ShadingModule(wiring.Component):
         passes go first and pixels take the unit's other slots. That unit
         normalizes when ``normalize`` is set, so the vertex colours are
         its (the model's ``ShaderParams.vertex_light``).
-    diffuse_limit : int
-        The adaptive test's E, 0..255 LSB (:data:`hshade.formats.DIFFUSE_LIMIT`).
+    diffuse_limit : int or Fraction
+        The adaptive test's E, 0..255 LSB in whole thirds of an LSB
+        (:data:`hshade.formats.DIFFUSE_LIMIT`, 19/3).
 
     Members
     -------
@@ -158,7 +160,8 @@ class ShadingModule(wiring.Component):
     status : Out(STATUS_LAYOUT)
     """
     def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0,
-                 pixel_interval=PIXEL_INTERVAL, light_units=2, diffuse_limit=DIFFUSE_LIMIT):
+                 pixel_interval=DEFAULT_PIXEL_INTERVAL, light_units=DEFAULT_LIGHT_UNITS,
+                 diffuse_limit=DIFFUSE_LIMIT):
         if not isinstance(normalize, bool):
             raise TypeError(f"normalize must be a bool, not {normalize!r}")
         check_build(pixel_interval, light_units)

@@ -36,7 +36,8 @@ from amaranth.lib.data import ArrayLayout, StructLayout
 from amaranth.lib.fifo import SyncFIFO, SyncFIFOBuffered
 from amaranth.lib.wiring import In, Out
 
-from ..formats import DIFFUSE_LIMIT, INTENSITY, LightConfig, check_diffuse_limit
+from ..formats import (DIFFUSE_LIMIT, INTENSITY, LightConfig, check_diffuse_limit,
+                       diffuse_limit_thirds)
 from .layouts import Mode, PASSES, passes_of, triangle_layout
 from .light import CONFIG_LAYOUT, LightUnit
 from .pipeline import can_take, payload_register
@@ -271,7 +272,7 @@ class VertexStage(wiring.Component):
         """Whether the centroid's colour differs from the mean of the three
         vertex colours by more than ``diffuse_limit`` in a channel: exact,
         in thirds of an LSB, |3 c - (c0 + c1 + c2)| > 3 E, with no division."""
-        limit = 3 * self.diffuse_limit
+        limit = diffuse_limit_thirds(self.diffuse_limit)
         far = []
         for c in range(3):
             diff = head.centroid3[c] - head.vertex_sum[c]

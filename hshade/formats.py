@@ -9,6 +9,7 @@ as the integer ``raw = v * 2**F``. Rounding is always *half up*:
 """
 
 from dataclasses import dataclass, field
+from fractions import Fraction
 from functools import lru_cache
 import math
 
@@ -960,29 +961,43 @@ MODE_PASSES = {0: 1, 1: 3, 2: 0, 3: 3, 4: 4}
 #: The adaptive test's E: a polygon goes Phong when its centroid's lit
 #: colour differs from the mean of its vertices' (what Gouraud shades there)
 #: by more than this many LSB in a channel (docs/quality.md, "The adaptive
-#: test"). The bound from the quality target alone is 2: a Gouraud polygon
-#: whose error peaks at its centroid at E has an RMS error of about 0.775 E
-#: over its pixels, and 42 dB against all-Phong is an RMS error of 2.02 LSB,
-#: so E = floor(2.02 / 0.775) = 2 holds it with every polygon at its limit;
-#: measured, that sends up to 75 % of the polygons to Phong. 5 is the
-#: smallest E (so the best quality) that keeps to 1/3 of the polygons Phong
-#: on ``sphere`` and ``torus`` at n = 32 and 128, the meshes it was tuned
-#: on; the others are measured apart.
-DIFFUSE_LIMIT = 5
+#: test"). The RTL compares |3 c - sum| with 3 E, so E is a whole number of
+#: thirds of an LSB. The bound from the quality target alone is 2: a Gouraud
+#: polygon whose error peaks at its centroid at E has an RMS error of about
+#: 0.775 E over its pixels, and 42 dB against all-Phong is an RMS error of
+#: 2.02 LSB, so E = 2 holds it with every polygon at its limit; measured,
+#: that sends up to 75 % of the polygons to Phong. 19/3 is the smallest E,
+#: in thirds, that keeps to 1/3 of the polygons Phong on ``sphere`` and
+#: ``torus`` at n = 8, 32 and 128, the meshes it was tuned on; the others
+#: are measured apart.
+DIFFUSE_LIMIT = Fraction(19, 3)
 
 #: The bound from the quality target alone (above), which the quality
 #: report measures beside the tuned E.
 DIFFUSE_LIMIT_BOUND = 2
 
 
+def diffuse_limit_thirds(value):
+    """The adaptive test's E as the RTL compares it, in thirds of an LSB
+    (an int, 3 E), after :func:`check_diffuse_limit`."""
+    check_diffuse_limit(value)
+    return int(Fraction(value) * 3)
+
+
 def check_diffuse_limit(value):
     """Raise a one-line error unless ``value`` is an E the test can
-    compare with: 0..255 LSB of an 8-bit channel."""
-    _check_int("diffuse_limit", value, 0, INTENSITY.raw_max)
+    compare with: a whole number of thirds of an LSB (an int or a
+    :class:`~fractions.Fraction`, such as ``Fraction(19, 3)``) from 0 to 255."""
+    if isinstance(value, bool) or not isinstance(value, (int, Fraction)):
+        raise TypeError(f"diffuse_limit must be an int or a Fraction of thirds, not {value!r}")
+    if (Fraction(value) * 3).denominator != 1:
+        raise ValueError(f"diffuse_limit must be a whole number of thirds of an LSB, not {value}")
+    if not 0 <= value <= INTENSITY.raw_max:
+        raise ValueError(f"diffuse_limit must be from 0 to {INTENSITY.raw_max}, not {value}")
 
 
 __all__ += ["MODE_NAMES", "MODE_NUMBERS", "MODE_PASSES", "DIFFUSE_LIMIT", "DIFFUSE_LIMIT_BOUND",
-            "check_diffuse_limit"]
+            "check_diffuse_limit", "diffuse_limit_thirds"]
 
 
 # -- commands -------------------------------------------------------------------
@@ -1009,6 +1024,11 @@ PIXEL_INTERVALS = (1, 2)
 #: 1, one time-shared by both (the paper's form).
 LIGHT_UNITS = (1, 2)
 
+#: The default build's: a pixel every two cycles, two light units (the
+#: module's, the AXI4-Stream core's and the model's defaults).
+DEFAULT_PIXEL_INTERVAL = 2
+DEFAULT_LIGHT_UNITS = 2
+
 
 def check_build(pixel_interval, light_units):
     """Raise a one-line ``ValueError`` naming a ``pixel_interval`` or
@@ -1019,4 +1039,5 @@ def check_build(pixel_interval, light_units):
             raise ValueError(f"{name} must be {' or '.join(map(str, choices))}, not {value!r}")
 
 
-__all__ += ["PIXEL_INTERVALS", "LIGHT_UNITS", "check_build"]
+__all__ += ["PIXEL_INTERVALS", "LIGHT_UNITS", "DEFAULT_PIXEL_INTERVAL", "DEFAULT_LIGHT_UNITS",
+            "check_build"]

@@ -27,7 +27,7 @@ from .clip import clip_geometry, format_box
 
 __all__ = ["Camera", "Geometry", "orbit_rotation", "face_and_vertex_normals", "project",
            "cull_back_faces", "quantize", "check_subpixel_bits", "QuantizedGeometry",
-           "centroid_normals", "command_faces"]
+           "centroid_normals", "normal_spread", "command_faces"]
 
 
 @dataclass(frozen=True)
@@ -147,17 +147,37 @@ class QuantizedGeometry:
         return np.asarray(self.xy, np.float64) / screen_format(self.subpixel_bits).one
 
 
+def _unit_mean(vectors):
+    """The mean of each triangle's three ``vectors`` (T, 3, 3), renormalized."""
+    mean = np.asarray(vectors, np.float64).mean(axis=1)
+    length = np.linalg.norm(mean, axis=1, keepdims=True)
+    # three opposite normals can cancel: any unit vector is as good then
+    return np.where(length > 0, mean / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
+
+
 def centroid_normals(normals):
     """The centroid normal of each triangle of raw vertex ``normals``
     (T, 3, 3): the mean of the three, renormalized, in NORMAL (T, 3). The
     adaptive test lights it in the vertex stage (docs/quality.md): it is the
     normal a Phong pixel at the centroid lights, the interpolated one
     normalized, and the vertex stage's light unit does not normalize."""
-    mean = NORMAL.to_float(normals).mean(axis=1)
-    length = np.linalg.norm(mean, axis=1, keepdims=True)
-    # three opposite normals can cancel: any unit vector is as good then
-    unit = np.where(length > 0, mean / np.where(length > 0, length, 1.0), [0.0, 0.0, 1.0])
-    return NORMAL.quantize(unit)
+    return NORMAL.quantize(_unit_mean(NORMAL.to_float(normals)))
+
+
+def normal_spread(normals):
+    """Per triangle of raw vertex ``normals`` (T, 3, 3), the largest angle
+    (radians) between its centroid normal and a vertex normal. Every normal
+    a Phong pixel of the triangle lights lies within this angle of one of
+    its vertex normals (for the small triangles of a mesh, where the sphere
+    is nearly flat): no point of a triangle is farther from its nearest
+    vertex than the radius of the smallest circle around the three, and
+    the circle about the centroid through the farthest vertex is no
+    smaller. The adaptive test's T is derived from it
+    (:func:`~hshade.model.scene.mode_threshold`)."""
+    vertex = NORMAL.to_float(normals).reshape(-1, 3, 3)
+    vertex = vertex / np.maximum(np.linalg.norm(vertex, axis=2, keepdims=True), 1e-12)
+    cosines = np.einsum("tvk,tk->tv", vertex, _unit_mean(vertex))
+    return np.arccos(np.clip(cosines, -1.0, 1.0)).max(axis=1, initial=0.0)
 
 
 def command_faces(quantized, modes):

@@ -170,7 +170,7 @@ def _tested_phong(normals, lighting, mode, threshold, diffuse_limit):
         centroid /= np.linalg.norm(centroid, axis=-1, keepdims=True)
         mean = vertex_rgb.mean(axis=1)
         phong |= np.any(np.abs(light_exact(centroid, lighting)[0] - mean) * 255.0
-                        > diffuse_limit, axis=1)
+                        > float(diffuse_limit), axis=1)
     return phong
 
 

@@ -31,9 +31,9 @@ from .ideal import GEOMETRIES, ideal_owners, psnr, render_ideal
 from .light import LightSetup
 from .scene import auto_threshold, builtin_scene, mode_threshold
 from .shader import ShaderParams, shade_geometry
-from ..formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND
+from ..formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND, MODE_NUMBERS
 from .host import centroid_normals
-from .vertex import ADAPTIVE, HTEST, MODE_NAMES, vertex_stage
+from .vertex import ADAPTIVE, HTEST, vertex_stage
 
 
 __all__ = ["QUALITY_SCENES", "SHININESS", "SceneRenders", "render_pair", "scene_quality",
@@ -55,7 +55,7 @@ UNTUNED_SCENES = ("icosphere3", "ellipsoid")
 #: depend on the threshold).
 TESTED_MODES = ("htest", "adaptive")
 SHININESS = (8, 32, 128)
-MODES = {name: number for number, name in MODE_NAMES.items()}
+MODES = MODE_NUMBERS
 
 
 def _trimesh_shape(name):
@@ -97,6 +97,11 @@ class SceneRenders:
         self.scene, self.geometry = scene, geometry
         self.quantized = scene.quantize()
         self._model, self._ideal = {}, {}
+
+    def threshold(self, mode):
+        """The T the host sets for a frame of this scene in ``mode``
+        (:func:`~hshade.model.scene.mode_threshold`)."""
+        return mode_threshold(self.scene.lighting, mode, self.quantized.normals)
 
     def setup(self, threshold):
         return LightSetup.from_lighting(self.scene.lighting, threshold=threshold)
@@ -240,14 +245,14 @@ def scene_quality(name, size, shininess, *, normalize=True, renders=None):
     out = {}
     images = {}
     for mode in MODES:
-        threshold = mode_threshold(renders.scene.lighting, mode)
+        threshold = renders.threshold(mode)
         model, ideal, mask, phong, _, count = renders.pair(mode, threshold, normalize)
         images[mode] = (model, ideal, mask)
         out[mode] = _figures(model, ideal, mask)
         if mode in TESTED_MODES:
             out[mode]["phong_fraction"] = round(phong / count, 4)
             out[mode]["threshold"] = round(threshold, 4)
-    out["adaptive"]["diffuse_limit_lsb"] = DIFFUSE_LIMIT
+    out["adaptive"]["diffuse_limit_lsb"] = _lsb(DIFFUSE_LIMIT)
     ph_model, ph_ideal, ph_mask = images["phong"]
     for mode in TESTED_MODES:
         model, _, mask = images[mode]
@@ -262,12 +267,12 @@ def adaptive_at(renders, diffuse_limit):
     and all-Gouraud renders as the sweep's images are: its Phong fraction
     and PSNR against all-Phong. The report measures the bound from the
     quality target (:data:`~hshade.formats.DIFFUSE_LIMIT_BOUND`) with it."""
-    threshold = mode_threshold(renders.scene.lighting, "adaptive", diffuse_limit)
+    threshold = renders.threshold("adaptive")
     phong_run, gouraud_run = renders.model("phong", 0.0), renders.model("gouraud", 0.0)
     phong_model, _, mask, *_ = renders.pair("phong", 0.0)
     phong = renders.adaptive_phong(threshold, diffuse_limit)
     model = compose_htest(phong_run, gouraud_run, visible_polygons(phong_run), phong)
-    return {"diffuse_limit_lsb": diffuse_limit, "threshold": round(threshold, 4),
+    return {"diffuse_limit_lsb": _lsb(diffuse_limit), "threshold": round(threshold, 4),
             "phong_fraction": round(int(phong.sum()) / len(phong), 4),
             "psnr_vs_phong_db": _db(psnr(model, phong_model, mask))}
 
@@ -278,6 +283,11 @@ def phong_quality(name, size, shininess, *, normalize=True, renders=None):
     model, ideal, mask, *_ = renders.pair("phong", auto_threshold(renders.scene.lighting),
                                           normalize)
     return _figures(model, ideal, mask)
+
+
+def _lsb(limit):
+    """An E for the report: LSB as a float (E is a whole number of thirds)."""
+    return round(float(limit), 4)
 
 
 def _db(value):
@@ -311,7 +321,7 @@ def quality_report(size=64, scenes=QUALITY_SCENES + UNTUNED_SCENES, shininess=SH
     """The figures of ``hshade quality --json``: the model with
     ``subpixel_bits`` against the ideal render of ``geometry``."""
     report = {"size": size, "geometry": geometry, "subpixel_bits": subpixel_bits,
-              "diffuse_limit_lsb": DIFFUSE_LIMIT, "untuned": [s for s in scenes
+              "diffuse_limit_lsb": _lsb(DIFFUSE_LIMIT), "untuned": [s for s in scenes
                                                             if s in UNTUNED_SCENES],
               "scenes": {}, "normalize_off": {}, "sweeps": {}, "adaptive_sweeps": {},
               "adaptive_bound": {}, "coverage": {}}
@@ -333,27 +343,31 @@ def quality_report(size=64, scenes=QUALITY_SCENES + UNTUNED_SCENES, shininess=SH
     return report
 
 
-def plot_sweeps(sweeps, path, adaptive=None):
+def plot_sweeps(sweeps, path, adaptive=None, scenes=None):
     """Phong fraction against PSNR (vs all-Phong), one line per scene and
     shininess, as a PNG: the H-test's ``sweeps``, and beside them, with
     ``adaptive`` (the same form), the adaptive test's, each line in the
-    same colour in both panels."""
+    same colour in both panels. With ``scenes`` (the report's), a star on
+    each line marks the mode at the T the host sets."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    panels = [("H-test", sweeps)] + ([(f"adaptive test, E = {DIFFUSE_LIMIT} LSB", adaptive)]
-                                     if adaptive is not None else [])
+    panels = [("H-test", "htest", sweeps)] + (
+        [(f"adaptive test, E = {DIFFUSE_LIMIT} LSB", "adaptive", adaptive)]
+        if adaptive is not None else [])
     fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4.8), dpi=110,
                              sharey=True, squeeze=False)
     colours = plt.get_cmap("tab20").colors
-    for ax, (title, by_scene) in zip(axes[0], panels):
+    for ax, (title, mode, by_scene) in zip(axes[0], panels):
         lines = [(name, n, rows) for name, by_n in by_scene.items() for n, rows in by_n.items()]
         for k, (name, n, rows) in enumerate(lines):
             _sweep_line(ax, rows, "-", "o", f"{name}, n = {n}", colours[k % len(colours)])
+            if scenes is not None:
+                _operating_point(ax, scenes[name][n][mode], colours[k % len(colours)])
         ax.axvline(1 / 3, color="grey", linestyle=":", linewidth=1)
         ax.axhline(40, color="grey", linestyle=":", linewidth=1)
         ax.axhline(42, color="grey", linestyle="-.", linewidth=1)
-        ax.set_xlabel("fraction of polygons shaded Phong (T swept 0..1)")
+        ax.set_xlabel("fraction of polygons shaded Phong (T swept 0..1; star: the host's T)")
         ax.set_title(f"{title}: Phong polygons against quality", fontsize=9)
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("PSNR against all-Phong (dB)")
@@ -361,6 +375,12 @@ def plot_sweeps(sweeps, path, adaptive=None):
     fig.tight_layout()
     fig.savefig(path, format="png")
     plt.close(fig)
+
+
+def _operating_point(ax, figures, color):
+    if figures["psnr_vs_phong_db"] is not None:
+        ax.plot([figures["phong_fraction"]], [figures["psnr_vs_phong_db"]], marker="*",
+                markersize=11, color=color, markeredgecolor="black", markeredgewidth=0.6)
 
 
 def _sweep_line(ax, rows, style, marker, label, color=None):

@@ -34,12 +34,12 @@ import math
 
 import numpy as np
 
+from ..formats import MODE_NUMBERS
 from .host import Geometry, check_subpixel_bits
 from .ideal import psnr, render_ideal
 from .light import LightSetup
 from .scene import auto_threshold, get_scene
 from .shader import ShaderParams, shade_geometry
-from .vertex import MODE_NAMES
 
 
 __all__ = ["ROTATION_BITS", "ROTATION_SIZE", "ROTATION_FRAMES", "ROTATION_STEP",
@@ -53,7 +53,6 @@ ROTATION_SIZE = 128
 ROTATION_FRAMES = 20
 ROTATION_STEP = 0.1
 
-_MODES = {name: number for number, name in MODE_NAMES.items()}
 
 
 def turned(geometry, degrees, centre):
@@ -105,7 +104,8 @@ def rotation_runs(scene, bits=ROTATION_BITS, *, frames=ROTATION_FRAMES, step=ROT
     for b in bits:
         run = RotationRun(check_subpixel_bits(b), [], [])
         for frame in _frames(dataclasses.replace(scene, subpixel_bits=b), frames, step):
-            shaded = shade_geometry(frame.quantize(), _MODES[mode], setup, ShaderParams.of(frame))
+            shaded = shade_geometry(frame.quantize(), MODE_NUMBERS[mode], setup,
+                                    ShaderParams.of(frame))
             run.images.append(np.asarray(shaded.buffers.rgb, np.uint8))
             run.covered.append(shaded.buffers.depth < shaded.buffers.cfg.clear_depth)
         runs.append(run)

@@ -15,13 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import DIFFUSE_LIMIT, MAX_VIEWPORT
-from .host import Camera, Geometry, check_subpixel_bits, cull_back_faces, project, quantize
+from ..formats import MAX_VIEWPORT
+from .host import (Camera, Geometry, check_subpixel_bits, cull_back_faces, normal_spread,
+                   project, quantize)
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
-           "get_scene", "mesh_scene", "auto_threshold", "mode_threshold", "check_size",
-           "check_frame", "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
+           "get_scene", "mesh_scene", "auto_threshold", "spread_threshold", "mode_threshold",
+           "check_size", "check_frame", "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT",
+           "MAX_SUBDIVISIONS"]
 
 #: The smallest side of a frame a scene is built for.
 MIN_SIZE = 1
@@ -133,15 +135,31 @@ def auto_threshold(lighting, lsb=1.0):
     return float((lsb / peak) ** (1.0 / lighting.shininess))
 
 
-def mode_threshold(lighting, mode, diffuse_limit=DIFFUSE_LIMIT):
+def spread_threshold(normals):
+    """The adaptive test's T for a frame of raw vertex ``normals`` (T, 3, 3):
+    cos of the largest :func:`~.host.normal_spread` of its triangles (0 for
+    none). A polygon whose normals enclose H, so holding the highlight's
+    peak, has a vertex within that angle of H and so N.H above T; the
+    centroid pass sees the smoother error (docs/quality.md, "The adaptive
+    test")."""
+    spread = normal_spread(normals)
+    widest = float(spread.max()) if len(spread) else 0.0
+    return max(0.0, math.cos(widest))
+
+
+def mode_threshold(lighting, mode, normals=None):
     """The threshold T the host sets for a frame in ``mode`` (a name): the
-    lighting's own, if it has one; else :func:`auto_threshold`, at one LSB
-    for the H-test and the other modes, and at E = ``diffuse_limit`` LSB
-    for the adaptive test, whose centroid pass allows E LSB of error
-    (docs/quality.md, "The adaptive test")."""
+    lighting's own, if it has one; else :func:`auto_threshold` at one LSB,
+    and for the adaptive test :func:`spread_threshold` of the frame's raw
+    vertex ``normals`` (T, 3, 3), which it then needs."""
     if lighting.threshold is not None:
         return lighting.threshold
-    return auto_threshold(lighting, diffuse_limit if mode == "adaptive" else 1.0)
+    if mode != "adaptive":
+        return auto_threshold(lighting)
+    if normals is None:
+        raise ValueError("the adaptive test's threshold is derived from the frame's normals; "
+                         "pass normals (or set the lighting's threshold)")
+    return spread_threshold(normals)
 
 
 # -- built-in scenes --------------------------------------------------------

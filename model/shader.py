@@ -3,12 +3,14 @@ frame and the counters, block by block (vertex stage, rasterizer, pixel
 light unit, depth unit) with the RTL's integers."""
 
 from dataclasses import dataclass, field
+from fractions import Fraction
 
 import numpy as np
 
 from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, DepthConfig,
-                       screen_format, check_build, check_diffuse_limit, DIFFUSE_LIMIT,
-                       LightConfig, RasterConfig)
+                       screen_format, check_build, check_diffuse_limit, DEFAULT_LIGHT_UNITS,
+                       DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, MODE_NAMES, LightConfig,
+                       RasterConfig)
 from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
 from .fast import TriangleArrays, rasterize_many
 from .host import command_faces
@@ -19,7 +21,7 @@ from .vertex import vertex_stage
 
 __all__ = ["OP_CONFIG", "OP_TRIANGLE", "OP_CLEAR", "OP_READ_OUT", "POLY_ID_WIDTH",
            "ShaderParams", "ShadeRun", "FragmentArrays", "shade", "shade_geometry",
-           "check_triangle", "check_triangles", "triangle_command", "frame_commands"]
+           "check_triangle", "check_triangles", "check_modes", "triangle_command", "frame_commands"]
 
 OP_CONFIG, OP_TRIANGLE, OP_CLEAR, OP_READ_OUT = (
     OP_CODES[name] for name in ("config", "triangle", "clear", "read_out"))
@@ -32,9 +34,9 @@ class ShaderParams:
     height: int = 64
     normalize: bool = True
     subpixel_bits: int = 0
-    pixel_interval: int = 2
-    light_units: int = 2
-    diffuse_limit: int = DIFFUSE_LIMIT
+    pixel_interval: int = DEFAULT_PIXEL_INTERVAL
+    light_units: int = DEFAULT_LIGHT_UNITS
+    diffuse_limit: Fraction = DIFFUSE_LIMIT
 
     def __post_init__(self):
         check_build(self.pixel_interval, self.light_units)
@@ -375,13 +377,31 @@ def check_triangles(xy, z, normals, face, *, screen=SCREEN):
         check_triangle(xy[t], z[t], normals[t], face[t], index=t, screen=screen)
 
 
+def _not_a_mode(triangle, mode):
+    known = ", ".join(f"{number} ({name})" for number, name in MODE_NAMES.items())
+    return ValueError(f"{triangle}: mode {mode} is not a mode; the modes are {known}")
+
+
+def check_modes(modes):
+    """Raise a one-line ``ValueError`` naming the first of ``modes`` (mode
+    numbers, one per triangle) that is not a mode: the 3-bit field holds
+    5 to 7 too, which the module shades as Gouraud, but no host sends them."""
+    modes = np.asarray(modes).reshape(-1)
+    bad = ~np.isin(modes, list(MODE_NAMES))
+    if bad.any():
+        t = int(np.argmax(bad))
+        raise _not_a_mode(f"triangle {t}", int(modes[t]))
+
+
 def triangle_command(xy, z, normals, face, mode, *, index=None, screen=SCREEN):
     """One TRIANGLE command from raw vertex positions (3, 2) in ``screen``,
     depths (3,), normals (3, 3), a face normal (3,) and a mode number;
-    raises ``ValueError`` for a value outside its format
-    (:func:`check_triangle`; ``index`` numbers the triangle in the
-    message)."""
+    raises ``ValueError`` for a value outside its format or a mode that is
+    not one (:func:`check_triangle`, :func:`check_modes`; ``index``
+    numbers the triangle in the message)."""
     check_triangle(xy, z, normals, face, index=index, screen=screen)
+    if mode not in MODE_NAMES:
+        raise _not_a_mode("triangle" if index is None else f"triangle {index}", mode)
     return {"op": OP_TRIANGLE, "body": {"triangle": {
         "v": [{"x": int(xy[k][0]), "y": int(xy[k][1]), "z": int(z[k]),
                "normal": [int(c) for c in normals[k]]} for k in range(3)],
@@ -394,6 +414,7 @@ def frame_commands(quantized, mode, setup, *, clear=False, read_out=False):
     in ``mode`` (a number, or an array of one per triangle), (READ_OUT).
     Positions are checked against the format of its ``subpixel_bits``."""
     modes = np.broadcast_to(np.asarray(mode), (len(quantized),))
+    check_modes(modes)
     commands = [{"op": OP_CONFIG, "body": {"config": setup.port_value()}}]
     if clear:
         commands.append({"op": OP_CLEAR, "body": {}})

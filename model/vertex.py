@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from ..formats import DIFFUSE_LIMIT, MODE_NAMES, MODE_PASSES, LightConfig
+from ..formats import (DIFFUSE_LIMIT, MODE_NAMES, MODE_NUMBERS, MODE_PASSES, LightConfig,
+                       diffuse_limit_thirds)
 from .arith import as_int
 from .light import light
 
@@ -10,9 +11,8 @@ from .light import light
 __all__ = ["FLAT", "GOURAUD", "PHONG", "HTEST", "ADAPTIVE", "MODE_NAMES", "passes_of",
            "vertex_stage", "far_from_mean"]
 
-_NUMBERS = {name: number for number, name in MODE_NAMES.items()}
 FLAT, GOURAUD, PHONG, HTEST, ADAPTIVE = (
-    _NUMBERS[name] for name in ("flat", "gouraud", "phong", "htest", "adaptive"))
+    MODE_NUMBERS[name] for name in ("flat", "gouraud", "phong", "htest", "adaptive"))
 
 
 def passes_of(mode):
@@ -25,9 +25,10 @@ def far_from_mean(centroid_rgb, vertex_rgb, diffuse_limit):
     """Per triangle, whether the centroid's colour (T, 3) differs from the
     mean of its vertex colours (T, 3, 3), what Gouraud shades there, by
     more than ``diffuse_limit`` LSB in a channel: |3 c - sum| > 3 E, as the
-    RTL compares it (in thirds of an LSB, no division)."""
+    RTL compares it (in thirds of an LSB, no division; E a whole number of
+    thirds, :func:`~hshade.formats.diffuse_limit_thirds`)."""
     diff = 3 * as_int(centroid_rgb) - as_int(vertex_rgb).sum(axis=1)
-    return (np.abs(diff) > 3 * diffuse_limit).any(axis=1)
+    return (np.abs(diff) > diffuse_limit_thirds(diffuse_limit)).any(axis=1)
 
 
 def vertex_stage(normals, face, mode, setup, cfg=LightConfig(), diffuse_limit=DIFFUSE_LIMIT):

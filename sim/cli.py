@@ -613,7 +613,8 @@ def _cmd_quality(args):
     _check_output("--plot", args.plot)
     rep = quality_report(size=size, geometry=args.geometry, subpixel_bits=bits)
     if args.plot:
-        _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p, rep["adaptive_sweeps"]))
+        _save(args.plot, lambda p: plot_sweeps(rep["sweeps"], p, rep["adaptive_sweeps"],
+                                                        rep["scenes"]))
     if args.json:
         print(json.dumps(rep, indent=2, allow_nan=False, default=str))
         return
@@ -631,11 +632,13 @@ def _vs_phong(figures):
 
 def _print_quality(rep, bits):
     """``hshade quality``'s tables."""
+    from fractions import Fraction
     from ..formats import DIFFUSE_LIMIT_BOUND
     print(f"fixed-point model ({bits} subpixel bits) against the float64 ideal of the "
           f"{rep['geometry']} geometry, {rep['size']}x{rep['size']} "
           f"(PSNR dB / max error in 8-bit LSBs); H-test and adaptive test (E = "
-          f"{rep['diffuse_limit_lsb']} LSB): Phong polygons, PSNR against all-Phong")
+          f"{Fraction(rep['diffuse_limit_lsb']).limit_denominator(3)} LSB): Phong polygons, "
+          f"PSNR against all-Phong")
     print(f"{'scene':10} {'n':>4}  {'flat':>12} {'gouraud':>12} {'phong':>12} {'htest':>12}"
           f"  {'H-test: T, Phong, dB':>21} {'adaptive: T, Phong, dB':>23} "
           f"{'Phong, no norm':>15}")

@@ -15,19 +15,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import check_build
+from ..formats import MODE_NUMBERS, check_build
 from ..model.light import LightSetup
 from ..model.scene import get_scene, mode_threshold
 from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, ShaderParams, frame_commands, shade,
                             shade_geometry)
 from ..model.tiles import TileGrid, assemble, bin_triangles, sent_triangles, tiled_commands
-from ..model.vertex import MODE_NAMES
 
 
 __all__ = ["MODES", "ENGINES", "DEFAULT_TILE", "Frame", "prepare", "prepare_tiles", "tile_grid",
            "run_frame", "report"]
 
-MODES = {name: number for number, name in MODE_NAMES.items()}
+#: The modes by name, as the CLI spells them (:data:`hshade.formats.MODE_NUMBERS`).
+MODES = MODE_NUMBERS
 ENGINES = ("model", "rtl", "verilator")
 PAPER_CLOCK_MHZ = 68.9
 
@@ -111,15 +111,17 @@ def _prepare_geometry(scene_spec, mode, size=None, subpixel_bits=None):
     scene = get_scene(scene_spec, size)
     if subpixel_bits is not None:
         scene = dataclasses.replace(scene, subpixel_bits=subpixel_bits)
-    setup = LightSetup.from_lighting(scene.lighting,
-                                     threshold=threshold_of(scene.lighting, mode))
-    return scene, setup, scene.quantize()
+    quantized = scene.quantize()
+    setup = LightSetup.from_lighting(
+        scene.lighting, threshold=threshold_of(scene.lighting, mode, quantized.normals))
+    return scene, setup, quantized
 
 
-def threshold_of(lighting, mode="htest"):
+def threshold_of(lighting, mode="htest", normals=None):
     """The threshold T of a frame in ``mode``: the scene's, or derived from
-    its material (:func:`~hshade.model.scene.mode_threshold`)."""
-    return mode_threshold(lighting, mode)
+    its material, and in adaptive mode from the frame's raw vertex
+    ``normals`` (:func:`~hshade.model.scene.mode_threshold`)."""
+    return mode_threshold(lighting, mode, normals)
 
 
 def _image_of(buffers):

@@ -6,13 +6,19 @@ the host's centroid normal; the threshold rule; the module in both engines
 against the model; the quality report's figures against the targets; the
 cycles a polygon costs."""
 
+from fractions import Fraction
+import math
+
 import numpy as np
 import pytest
 
-from hshade.formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND, MODE_NUMBERS, NORMAL
-from hshade.model.host import centroid_normals, command_faces
+from hshade.formats import (DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND, MODE_NUMBERS, NORMAL,
+                            diffuse_limit_thirds)
+from hshade.model.host import centroid_normals, command_faces, normal_spread
 from hshade.model.light import LightSetup
-from hshade.model.scene import auto_threshold, builtin_scene, mode_threshold
+from hshade.model.scene import (Lighting, auto_threshold, builtin_scene, mode_threshold,
+                                spread_threshold)
+from hshade.model.shader import ShaderParams
 from hshade.model.vertex import ADAPTIVE, GOURAUD, far_from_mean, vertex_stage
 
 
@@ -44,6 +50,29 @@ def test_diffuse_limit_zero_sends_any_difference_to_phong():
     c, v = _colours((100, 50, 20), (301, 150, 60))
     assert far_from_mean(c, v, 0).tolist() == [True]
     assert far_from_mean(c, v, 1).tolist() == [False]
+
+
+@pytest.mark.parametrize("sums,far", [((281, 0, 0), False), ((280, 0, 0), True)])
+def test_diffuse_limit_in_thirds(sums, far):
+    """The default E, 19/3 LSB: 3 c - sum = 19 is within it, 20 is not."""
+    c, v = _colours((100, 0, 0), sums)
+    assert DIFFUSE_LIMIT == Fraction(19, 3)
+    assert far_from_mean(c, v, DIFFUSE_LIMIT).tolist() == [far]
+
+
+@pytest.mark.parametrize("value,error", [
+    (6.5, TypeError), (True, TypeError), (Fraction(13, 2), ValueError), (-1, ValueError),
+    (256, ValueError)])
+def test_bad_diffuse_limit(value, error):
+    """E is a whole number of thirds of an LSB from 0 to 255, checked where
+    a build or the model takes it, in one line naming it."""
+    from hshade.hdl.vertex import VertexStage
+    from unbuilt import unbuilt
+    with pytest.raises(error, match="diffuse_limit"):
+        ShaderParams(diffuse_limit=value)
+    with unbuilt(), pytest.raises(error, match="diffuse_limit"):
+        VertexStage(diffuse_limit=value)
+    assert diffuse_limit_thirds(Fraction(19, 3)) == 19 and diffuse_limit_thirds(5) == 15
 
 
 def _tilted(n, angle):
@@ -102,14 +131,44 @@ def test_adaptive_commands_carry_the_centroid_normal():
     assert (face[~adaptive] == q.face[~adaptive]).all()
 
 
-def test_adaptive_threshold_allows_e_lsb_of_specular():
-    """T for the adaptive test is the N·H where the specular term is E LSB,
-    as the H-test's is where it is one; a scene's own T is kept."""
-    lighting = builtin_scene("sphere", 32).lighting
-    t = mode_threshold(lighting, "adaptive")
-    peak = max(lighting.specular) * 255
-    assert t == pytest.approx((DIFFUSE_LIMIT / peak) ** (1 / lighting.shininess))
-    assert t > mode_threshold(lighting, "htest") == auto_threshold(lighting)
+def test_normal_spread_is_the_widest_vertex_from_the_centroid():
+    """Three normals 0.3 rad from +z spread round it: each is 0.3 rad from
+    their centroid normal; equal normals spread by nothing."""
+    spread = normal_spread(np.stack([_tilted(3, 0.3), _tilted(3, 0.0)]))
+    assert spread[0] == pytest.approx(0.3, abs=1e-3)
+    assert spread[1] == pytest.approx(0.0, abs=1e-3)
+
+
+def test_every_interior_normal_is_within_the_spread_of_a_vertex():
+    """The property the threshold rests on: any normal a Phong pixel of the
+    polygon lights (the interpolated one, normalized) is within the
+    polygon's spread of one of its vertex normals, on random polygons."""
+    rng = np.random.default_rng(12)
+    for _ in range(200):
+        tilt = rng.uniform(0.02, 0.5)
+        n = _tilted(3, tilt) + rng.integers(-800, 800, (3, 3))
+        unit = NORMAL.to_float(n) / np.linalg.norm(NORMAL.to_float(n), axis=1, keepdims=True)
+        weights = rng.dirichlet(np.ones(3), 64)
+        inside = weights @ unit
+        inside /= np.linalg.norm(inside, axis=1, keepdims=True)
+        nearest = np.arccos(np.clip(inside @ unit.T, -1, 1)).min(axis=1)
+        assert nearest.max() <= normal_spread(n[None])[0] * 1.01
+
+
+def test_adaptive_threshold_is_the_frames_widest_spread():
+    """T for the adaptive test is cos of the frame's widest polygon spread,
+    from its normals (which it needs); the H-test's stays the material's;
+    a scene's own T is kept."""
+    scene = builtin_scene("sphere", 32)
+    normals = scene.quantize().normals
+    t = mode_threshold(scene.lighting, "adaptive", normals)
+    assert t == spread_threshold(normals) == pytest.approx(math.cos(normal_spread(normals).max()))
+    assert mode_threshold(scene.lighting, "htest", normals) == auto_threshold(scene.lighting)
+    with pytest.raises(ValueError, match="normals"):
+        mode_threshold(scene.lighting, "adaptive")
+    own = Lighting(threshold=0.5)
+    assert mode_threshold(own, "adaptive") == 0.5
+    assert spread_threshold(np.zeros((0, 3, 3), np.int64)) == 1.0
     assert DIFFUSE_LIMIT_BOUND <= DIFFUSE_LIMIT
 
 
@@ -162,7 +221,7 @@ def test_quality_report_has_the_adaptive_mode(quality):
     for by_n in quality["scenes"].values():
         for modes in by_n.values():
             assert fields <= set(modes["adaptive"])
-            assert modes["adaptive"]["diffuse_limit_lsb"] == DIFFUSE_LIMIT
+            assert modes["adaptive"]["diffuse_limit_lsb"] == pytest.approx(19 / 3, abs=1e-4)
     assert set(quality["untuned"]) == {"icosphere3", "ellipsoid"}
     for by_n in quality["adaptive_bound"].values():
         for fig in by_n.values():
@@ -171,11 +230,11 @@ def test_quality_report_has_the_adaptive_mode(quality):
 
 
 @pytest.mark.parametrize("scene", ["sphere", "torus", "capsule", "icosphere3", "ellipsoid"])
-@pytest.mark.parametrize("n", ["32", "128"])
+@pytest.mark.parametrize("n", ["8", "32", "128"])
 def test_adaptive_meets_the_targets(quality, scene, n):
     """At most a third of the polygons Phong and at least 42 dB against
     all-Phong, on the meshes E was tuned on (sphere, torus), the capsule
-    and two meshes it was not (n = 8 misses the budget: docs/quality.md)."""
+    and two meshes it was not."""
     figures = quality["scenes"][scene][n]["adaptive"]
     assert figures["phong_fraction"] <= 1 / 3
     assert figures["psnr_vs_phong_db"] >= 42

@@ -477,6 +477,20 @@ def test_triangle_command_refuses(field, vertex, value, message):
         triangle_command(xy, z, normals, face, 1)
 
 
+@pytest.mark.parametrize("mode", [5, 7, -1])
+def test_commands_refuse_a_number_that_is_no_mode(mode):
+    """Modes 5 to 7 fit the 3-bit field (the module shades them as
+    Gouraud), but neither command builder sends them."""
+    xy, z, normals, face = good_triangle()
+    message = f"mode {mode} is not a mode; the modes are 0 (flat), 1 (gouraud), 2 (phong), "
+    with pytest.raises(ValueError, match="^triangle: " + re.escape(message)):
+        triangle_command(xy, z, normals, face, mode)
+    q = QuantizedGeometry(xy=np.array([xy, xy]), z=np.array([z, z]),
+                          normals=np.array([normals, normals]), face=np.array([face, face]))
+    with pytest.raises(ValueError, match="^triangle 1: " + re.escape(message)):
+        frame_commands(q, np.array([1, mode]), LightSetup.from_lighting(Lighting(), threshold=0.9))
+
+
 def test_frame_commands_names_the_triangle():
     xy, z, normals, face = good_triangle()
     q = QuantizedGeometry(xy=np.array([xy, xy + [2040, 0]]), z=np.array([z, z]),
