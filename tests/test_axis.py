@@ -6,13 +6,11 @@ pauses on both outputs; corrupted headers and misplaced tlast; parameter
 checks; and the top's Verilog, lint-clean, with the AXI4-Stream port
 names."""
 
-import gc
 import random
 import re
-import warnings
 
 import pytest
-from amaranth.hdl import UnusedElaboratable, unsigned
+from amaranth.hdl import unsigned
 from amaranth.lib.data import ArrayLayout, StructLayout
 
 from hshade.hdl.axis import (BODY_WORDS, HEADER_MAGIC, TDATA_WIDTHS, AxiStreamShader,
@@ -25,6 +23,7 @@ from hshade.sim.verilog import lint, to_verilog
 from hshade.sim.words import (from_words, header_word, item_words, run_axis,
                               to_beats, to_words)
 
+from unbuilt import unbuilt
 
 SIZE = 16
 CLEAR = {"op": OP_CLEAR, "body": {"clear": {"x": 0, "y": 0}}}
@@ -228,16 +227,15 @@ def refused(factory, *args, **kwargs):
     """The exception that ``factory(*args, **kwargs)`` raises, the
     half-made component it leaves collected without its "never used"
     warning."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UnusedElaboratable)
+    with unbuilt():
         try:
             factory(*args, **kwargs)
         except (TypeError, ValueError) as exc:
             error = exc
         else:
             raise AssertionError(f"{factory.__name__}{args}{kwargs} was not refused")
+        # the traceback holds the half-made component: drop it before collecting
         error.__traceback__ = None
-        gc.collect()
     return error
 
 

@@ -7,11 +7,8 @@ the model, on CI scenes and random triangles with random stalls; its
 parameters checked; its cycles (steady state, square10) and its latency
 measured on the RTL."""
 
-import gc
-import warnings
 
 import pytest
-from amaranth.hdl import UnusedElaboratable
 
 from hshade.hdl.light import LightUnit
 from hshade.hdl.shader import ShadingModule
@@ -23,6 +20,7 @@ from hshade.sim.verilator_shader import run_verilated_shader
 
 from test_shader import assert_same_runs, check_run
 from test_subpixel_shader import config_command, random_fractional
+from unbuilt import unbuilt
 
 SIZE = 64
 
@@ -69,12 +67,10 @@ def test_unknown_build_parameter():
 
 @pytest.fixture
 def unused_units():
-    """Units built to read their figures, never elaborated, which warn as
-    unused when collected: collected at the test's end, silenced."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UnusedElaboratable)
+    """Units built to read their figures, never elaborated: collected at
+    the test's end, silenced (:func:`unbuilt.unbuilt`)."""
+    with unbuilt():
         yield
-        gc.collect()
 
 
 @pytest.mark.parametrize("build,count", [({}, 12), (BUILDS["pi1"], 18), (BUILDS["lu1"], 6),

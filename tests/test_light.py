@@ -10,14 +10,11 @@ random input gaps and output stalls, for each of the four builds
 configuration.
 """
 
-import contextlib
-import gc
 import json
-import warnings
 
 import numpy as np
 import pytest
-from amaranth.hdl import Fragment, UnusedElaboratable
+from amaranth.hdl import Fragment
 from hypothesis import given, settings, strategies as st
 
 from hshade.formats import NORMAL, DOT, COEF, INTENSITY, LightConfig
@@ -27,6 +24,8 @@ from hshade.model.light import (LightSetup, corner_normals, light, light_accurac
                                 light_terms, normal_set, setup_normals,
                                 setup_set)
 from hshade.sim.harness import cosim, run_stream
+
+from unbuilt import unbuilt
 
 
 TAG_WIDTH = 12
@@ -347,25 +346,15 @@ def test_multiplier_count(per_cycle, normalize):
     ({"log_frac": 12}, ValueError, "log_frac must be from 13 to 20, not 12"),
 ])
 def test_bad_parameters(params, error, message):
-    with _unbuilt():
+    with unbuilt():
         with pytest.raises(error, match=message):
             LightUnit(**params)
 
 
 def test_keyword_only():
-    with _unbuilt():
+    with unbuilt():
         with pytest.raises(TypeError):
             LightUnit(True)
-
-
-@contextlib.contextmanager
-def _unbuilt():
-    """A constructor that raises leaves a half-made Elaboratable, which warns
-    (UnusedElaboratable) when collected: collect it here, silenced."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UnusedElaboratable)
-        yield
-        gc.collect()
 
 
 @pytest.mark.parametrize("changes,message", [
