@@ -126,12 +126,11 @@ def test_one_light_unit_without_normalize_draws_the_default_frame():
 
 # -- cosimulation -----------------------------------------------------------------
 
-#: (build, scene, mode) cosimulated in ``make test``: the one-pixel build on
-#: a Phong scene and on one with passes, the one-unit build on two with
-#: passes (its Phong pixels take the unit as the default's do); the rest
-#: with ``make test-slow``.
-CI_BUILD_SCENES = {("pi1", "sphere", "phong"), ("pi1", "cube", "htest"),
-                   ("lu1", "torus", "gouraud"), ("lu1", "cube", "htest")}
+#: (build, scene, mode) cosimulated in ``make test``: each build on a scene
+#: with passes (the one-unit build's Phong pixels take the unit as the
+#: default's do, and both builds draw Phong polygons in the random test
+#: below); the rest with ``make test-slow``.
+CI_BUILD_SCENES = {("pi1", "cube", "htest"), ("lu1", "torus", "gouraud")}
 
 
 @pytest.mark.parametrize("build,scene,mode", [

@@ -454,10 +454,10 @@ def check_quality_flags(data):
     with tempfile.TemporaryDirectory() as folder, pytest.MonkeyPatch.context() as mp:
         work = Work({"size": 16, "scenes": {}, "normalize_off": {}, "sweeps": {},
                      "adaptive_sweeps": {}, "adaptive_bound": {}, "untuned": [],
-                     "diffuse_limit_lsb": 5})
+                     "diffuse_limit_lsb": 6.3333})
         mp.setattr("hshade.model.quality.quality_report", work)
         mp.setattr("hshade.model.quality.plot_sweeps",
-                   lambda sweeps, path, adaptive=None: open(path, "wb").close())
+                   lambda sweeps, path, adaptive=None, scenes=None: open(path, "wb").close())
         argv, bad = ["quality", "--json"], []
         _size(data.draw, argv, bad, square=True)
         plot = None

@@ -96,7 +96,7 @@ def test_scene_fractional(scene, mode):
     assert len(model.fragments) > 1000
 
 
-@pytest.mark.parametrize("bits", [2, 8])
+@pytest.mark.parametrize("bits", [pytest.param(2, marks=pytest.mark.slow), 8])
 def test_random_fractional(bits):
     commands = [config_command()] + random_fractional(50, 20 + bits, bits)
     model, _ = cosim(commands, bits, name=f"random_s{bits}", stall=0.3, seed=bits)
