@@ -22,6 +22,7 @@ import warnings
 
 from amaranth.hdl import UnusedElaboratable
 
+from ..formats import MODE_NAMES
 from ..hdl.pipeline import schedule_of
 from .units import ParameterError, build_unit
 
@@ -135,7 +136,6 @@ def shader_schedule(unit):
     from ..hdl.layouts import Mode
     from ..hdl.skid import SkidBuffer
     from ..hdl.vertex import FIFO_LATENCY
-    from ..model.vertex import MODE_NAMES
     vertex, raster, light, depth = unit.vertex, unit.raster, unit.pixel_light, unit.depth
     rows, at = [], 0
 
@@ -159,44 +159,69 @@ def shader_schedule(unit):
     row("raster.walker", walker, f"the first fragment (latency {walker}), the first row "
         f"having a pixel")
     skid("raster_skid")
+    to_light = at - phong    # from the vertex stage's output to the pixel light unit
     row("pixel_light", light.latency,
         f"lit (latency {light.latency}{', normalize' if light.cfg.normalize else ''}; "
         f"takes a normal every {light.initiation_interval} cycles)")
     skid("lit_skid")
     row("depth", depth.latency, f"depth-tested (latency {depth.latency}), on frag (with its "
         f"polygon id from the FIFO beside the depth unit)")
-    by_mode = {name: at - phong + vertex.latency_of(mode)
-               for mode, name in sorted(MODE_NAMES.items())}
-    notes = _shader_notes(unit, by_mode, at - phong)
+    by_mode, parts = _latency_by_mode(vertex, light, at - phong, to_light)
+    notes = _shader_notes(unit, by_mode, parts)
     return {"unit": type(unit).__name__, "latency": at, "steps": rows, "delays": [],
             "held": [], "latency_by_mode": by_mode, "notes": notes}
 
 
-def _shader_notes(unit, by_mode, after_vertex):
+#: The cycle after reset at which the figures' TRIANGLE is taken: right
+#: after a CONFIG, as tests/test_schedule.py measures them.
+TAKEN_AT = 1
+
+
+def _phase_wait(light, cycle):
+    """Cycles a normal reaching ``light`` at ``cycle`` after reset waits
+    for its phase: the unit takes one only on cycles that are a multiple of
+    its initiation interval, its phase counting from reset."""
+    return -cycle % light.initiation_interval
+
+
+def _latency_by_mode(vertex, light, after_vertex, to_light):
+    """Each mode's latency, by name, and its parts: the vertex stage's
+    latency for the mode, ``after_vertex`` cycles after it (``to_light`` of
+    them to the pixel light unit), and the first pixel's wait there for the
+    unit's phase."""
+    by_mode, parts = {}, {}
+    for mode, name in sorted(MODE_NAMES.items()):
+        stage = vertex.latency_of(mode)
+        wait = _phase_wait(light, TAKEN_AT + stage + to_light)
+        by_mode[name], parts[name] = stage + after_vertex + wait, (stage, wait)
+    return by_mode, parts
+
+
+def _shader_notes(unit, by_mode, parts):
     """The notes of :func:`shader_schedule`: the modes' latencies
-    (``by_mode``) with their light passes, ``after_vertex`` the cycles
-    after the vertex stage; the light units' phase; the shared unit."""
+    (``by_mode``) with their light passes and ``parts``, each mode's vertex
+    stage latency and its first pixel's wait for the pixel unit's phase;
+    the light units' phase; the shared unit."""
     from ..hdl.layouts import Mode, PASSES
-    from ..model.vertex import MODE_NAMES
     others = {}
     for mode, name in sorted(MODE_NAMES.items()):
         if mode != Mode.PHONG.value:
-            others.setdefault((by_mode[name], PASSES[Mode(mode)]), []).append(name)
+            others.setdefault((by_mode[name], PASSES[Mode(mode)], *parts[name]),
+                              []).append(name)
     notes = ["the latency is a Phong triangle's; " + "; ".join(
-        f"{' and '.join(names)}: {cycles}, the vertex stage's "
-        f"{cycles - after_vertex} with {passes} light pass{'es' if passes > 1 else ''} first"
-        for (cycles, passes), names in sorted(others.items())),
+        f"{' and '.join(names)}: {cycles}, the vertex stage's {stage} with {passes} light "
+        f"pass{'es' if passes > 1 else ''} first" + (f", {wait} for the phase" if wait else "")
+        for (cycles, passes, stage, wait), names in sorted(others.items())),
         "a light unit takes a normal only on even cycles of its phase, which toggles on "
-        "every cycle from reset: a normal that reaches one on an odd cycle waits a cycle, "
-        "which these figures leave out (a TRIANGLE taken at cycle 1 after reset, right after "
-        "a CONFIG, waits for none)"]
+        "every cycle from reset: a normal that reaches one on an odd cycle waits a cycle; "
+        f"these figures are a TRIANGLE's taken at cycle {TAKEN_AT} after reset, right after "
+        "a CONFIG, and count its first pixel's wait (one taken a cycle later may wait a "
+        "cycle more or less)"]
     if unit.light_units == 1:
         notes.append("one light unit (light_units=1): the vertex stage's passes go through "
                      "the pixels' unit, and their results wait in the vertex stage's result "
                      f"FIFO ({unit.vertex.result_slots} slots, a cycle); a pixel waits while "
-                     "a pass goes in, and the first pixel of a polygon with passes reaches the "
-                     "unit an odd number of cycles after them and waits a cycle for its phase "
-                     "(even at cycle 1 after reset)")
+                     "a pass goes in")
     return notes
 
 

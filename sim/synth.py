@@ -281,6 +281,10 @@ def _run(cmd, cwd, what, timeout_min=None):
     if proc.returncode != 0:
         lines = output.strip().splitlines()
         errors = [line for line in lines if "ERROR" in line] or lines[-1:]
+        if not errors:
+            # (yosys -q prints nothing when a pass it runs, such as ABC, dies)
+            raise SynthError(f"{what} failed with exit status {proc.returncode} and no "
+                             f"message (log: {log_path})")
         raise SynthError(f"{what} failed: {errors[0].strip()}\n" + "\n".join(lines[-15:]))
     return output
 

@@ -197,17 +197,15 @@ def test_one_light_unit_costs_its_passes(mode):
 @pytest.mark.parametrize("mode", ["phong", "flat", "gouraud", "htest", "adaptive"])
 def test_shared_latency_is_the_rtl_latency(mode):
     """The one-unit module's latency for each mode (its schedule) measured
-    on the RTL, as tests/test_schedule.py measures the default build's.
-    The schedule leaves out the waits for a light unit's phase; with one
-    unit a polygon's first pixel reaches it an odd number of cycles after
-    its passes went in, when a pass-mode triangle's result FIFO adds a
-    cycle, and waits one more."""
+    on the RTL, as tests/test_schedule.py measures the default build's:
+    a pass-mode triangle's result FIFO adds a cycle, and its first pixel
+    then waits one for the unit's phase, which the schedule counts."""
     from hshade.sim.schedule import schedule
     from test_schedule import _shader_run
     sched = schedule("shader", {"width": 4, "height": 4, "light_units": 1})
     cycles, run = _shader_run(mode, 1, build=BUILDS["lu1"])
     assert run.cmd_cycles[-1] == 1
-    assert cycles == sched["latency_by_mode"][mode] + (mode != "phong")
+    assert cycles == sched["latency_by_mode"][mode]
 
 
 # -- the builds table -----------------------------------------------------------------

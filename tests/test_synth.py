@@ -143,6 +143,15 @@ def test_a_tool_that_runs_too_long_is_stopped(tmp_path):
         _run(sleeper, tmp_path, "nextpnr", timeout_min=0.005)
 
 
+def test_a_tool_that_dies_without_a_word_is_named(tmp_path):
+    """A tool that exits non-zero having printed nothing (yosys -q when a
+    pass it runs dies): one line with the tool, the status and its log."""
+    silent = [sys.executable, "-c", "import sys; sys.exit(3)"]
+    with pytest.raises(SynthError, match=r"^yosys failed with exit status 3 and no message "
+                                         r"\(log: .*yosys\.log\)$"):
+        _run(silent, tmp_path, "yosys")
+
+
 def _without(monkeypatch, missing):
     """Tools as if ``missing`` were not installed (and the rest were)."""
     def which(name, path=None):
