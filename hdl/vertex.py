@@ -70,8 +70,8 @@ FIFO_LATENCY = 2
 MAX_PASSES = max(PASSES.values())
 CENTROID_PASS = 3
 
-#: The same for the plain ``SyncFIFO`` that a shared light unit's results
-#: wait in.
+#: The same for the plain ``SyncFIFO`` that the light unit's results wait
+#: in.
 RESULT_FIFO_LATENCY = 1
 
 
@@ -157,12 +157,13 @@ class VertexStage(wiring.Component):
         (:data:`FIFO_LATENCY`), then the output register. With ``n``
         passes: the triangle into the sequencer's register, which offers the
         first pass to the light unit the cycle after; the other passes one
-        per initiation interval; the light unit's latency; the collector
-        counts the last result (with a shared light unit, from the result
-        FIFO, a cycle later); the output register."""
+        per initiation interval; the light unit's latency; the result in
+        the result FIFO (:data:`RESULT_FIFO_LATENCY`), after the stage's own
+        light unit or a shared one; the collector counts the last result;
+        the output register."""
         n = PASSES[Mode(mode)]
         light = self.light
-        results = light.latency + (0 if self.own_light else RESULT_FIFO_LATENCY)
+        results = light.latency + RESULT_FIFO_LATENCY
         passes = 1 + (n - 1) * light.initiation_interval + results + 1 if n else 0
         return max(FIFO_LATENCY, passes) + 1
 
@@ -173,7 +174,7 @@ class VertexStage(wiring.Component):
         if self.own_light:
             m.submodules.light = light = self.light
             m.d.comb += light.setup.eq(self.setup)
-            requests, results, slot_free = light.i, light.o, 1
+            requests, results, slot_free = light.i, self._own_results(m, light), 1
         else:
             requests = self.light_req
             results, slot_free = self._result_fifo(m)
@@ -183,21 +184,37 @@ class VertexStage(wiring.Component):
         self._busy(m, take)
         return m
 
+    @staticmethod
+    def _through_fifo(m, source, layout, depth):
+        """The stream ``source`` of ``layout`` through a ``SyncFIFO`` of
+        ``depth``, whose ``w_rdy`` (from its level register) is the
+        source's ready. Returns the FIFO's read side as a stream."""
+        m.submodules.result_fifo = fifo = SyncFIFO(width=layout.size, depth=depth)
+        results = stream.Signature(layout).flip().create(path=("results",))
+        m.d.comb += [fifo.w_en.eq(source.valid), fifo.w_data.eq(source.payload),
+                     source.ready.eq(fifo.w_rdy),
+                     results.valid.eq(fifo.r_rdy), results.payload.eq(fifo.r_data),
+                     fifo.r_en.eq(results.ready)]
+        return results
+
+    def _own_results(self, m, light):
+        """The own light unit's results, through a two-entry result FIFO:
+        the collector takes a result only while the FIFO's head still needs
+        one, a decision from the head's mode, which without the FIFO would
+        reach the unit's stall enable, and through it the sequencer, in one
+        cycle (the module's critical path on both placer seeds)."""
+        return self._through_fifo(m, light.o, LightUnit.out_layout(light.cfg), 2)
+
     def _result_fifo(self, m):
         """With a shared light unit: the FIFO its results wait in, and the
         count of slots taken (passes asked for, not yet read out of it).
         Returns the FIFO's read side as a stream and whether a slot is
         free."""
-        layout = LightUnit.out_layout(LightConfig())
         slots = self.result_slots
-        m.submodules.result_fifo = fifo = SyncFIFO(width=layout.size, depth=slots)
-        results = stream.Signature(layout).flip().create(path=("results",))
+        results = self._through_fifo(m, self.light_res, LightUnit.out_layout(LightConfig()),
+                                     slots)
         taken = Signal(range(slots + 1), name="slots_taken")
         asked = self.light_req.valid & self.light_req.ready
-        m.d.comb += [fifo.w_en.eq(self.light_res.valid), fifo.w_data.eq(self.light_res.payload),
-                     self.light_res.ready.eq(fifo.w_rdy),
-                     results.valid.eq(fifo.r_rdy), results.payload.eq(fifo.r_data),
-                     fifo.r_en.eq(results.ready)]
         m.d.sync += taken.eq(taken + asked - (results.valid & results.ready))
         return results, taken != slots
 

@@ -85,8 +85,9 @@ def test_multipliers_of_each_build(build, count, unused_units):
 
 def test_shared_vertex_stage_figures(unused_units):
     """A vertex stage on a shared unit: room for a result of every pass
-    the unit can hold, and a cycle more per pass-mode latency (the result
-    FIFO); no light unit of its own."""
+    the unit can hold, its results a cycle in a result FIFO as the own
+    unit's are (so the latencies differ by the units' only); no light unit
+    of its own."""
     unit = LightUnit(normalize=True, tag_width=4)
     own = VertexStage()
     shared = VertexStage(shared_light=unit)
@@ -94,7 +95,7 @@ def test_shared_vertex_stage_figures(unused_units):
     assert shared.result_slots * unit.initiation_interval >= unit.latency + 2
     for mode in (0, 1, 3):
         assert shared.latency_of(mode) - own.latency_of(mode) == (
-            unit.latency - own.light.latency + 1)
+            unit.latency - own.light.latency)
     assert shared.latency_of(2) == own.latency_of(2)
     with pytest.raises(TypeError, match="shared_light must be a LightUnit"):
         VertexStage(shared_light=3)
