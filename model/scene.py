@@ -137,8 +137,8 @@ def auto_threshold(lighting, lsb=1.0):
 
 def spread_threshold(normals):
     """The adaptive test's T for a frame of raw vertex ``normals`` (T, 3, 3):
-    cos of the largest :func:`~.host.normal_spread` of its triangles (0 for
-    none). A polygon whose normals enclose H, so holding the highlight's
+    cos of the largest :func:`~.host.normal_spread` of its triangles (1 for
+    none, 0 for a spread past 90 degrees). A polygon whose normals enclose H, so holding the highlight's
     peak, has a vertex within that angle of H and so N.H above T; the
     centroid pass sees the smoother error (docs/quality.md, "The adaptive
     test")."""
