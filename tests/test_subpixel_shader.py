@@ -88,7 +88,8 @@ def cosim(commands, bits, *, name, stall=0.2, seed=0, verilator=True):
     return model, run
 
 
-@pytest.mark.parametrize("scene,mode", [("sphere", "phong"), ("cube", "htest")])
+@pytest.mark.parametrize("scene,mode", [pytest.param("sphere", "phong", marks=pytest.mark.slow),
+                                        ("cube", "htest")])
 def test_scene_fractional(scene, mode):
     """A CI scene, every vertex moved to a fraction of a pixel (4 bits)."""
     _, _, commands = prepare(scene, mode)
