@@ -119,8 +119,8 @@ BLOCK_DEPTH = 20
 #: measures it), so that the fragment side is checked on real fragments
 #: too. Not in CI: at depth 60 the proof takes 32 s, at 90 the solver had
 #: not finished after 25 minutes. (Flat, Gouraud and adaptive triangles,
-#: which pass through the vertex light unit first, have theirs at 96 to 102
-#: cycles.)
+#: which pass through the vertex light unit first, have theirs at 98 to 104
+#: cycles: ``hshade schedule --unit shader``'s ``latency_by_mode``, plus one.)
 TOP_DEPTH = 90
 
 
