@@ -32,8 +32,9 @@ layout in ``tdata_width``-bit words, least significant word first, the bits
 above its size zero. ``m_axis_frag_tlast`` is high on the last word of every
 fragment (a fragment is a packet: the host finds the record boundaries
 without counting); ``m_axis_frame_tlast`` is high only on the last word of
-the last pixel of a read-out (``x = width - 1``, ``y = height - 1``: the
-read-out is in raster order), so one READ_OUT is one packet.
+the last pixel of a read-out (the buffers' bottom-right pixel, whatever the
+tile's origin: the module's ``frame_last``), so one READ_OUT is one packet,
+on every tile of a frame.
 """
 
 from functools import lru_cache
@@ -360,7 +361,7 @@ class AxiStreamShader(wiring.Component):
     m_axis_frame_tready : In(1)
     m_axis_frame_tlast : Out(1)
         The buffers after a READ_OUT, in raster order; ``tlast`` on the
-        last word of the last pixel.
+        last word of its last pixel (one packet a READ_OUT).
     status : Out(axis_status_layout())
         A sideband, valid on every cycle (no handshake).
     """
@@ -411,10 +412,9 @@ class AxiStreamShader(wiring.Component):
             deframer.i.valid.eq(self.s_axis_cmd_tvalid),
             self.s_axis_cmd_tready.eq(deframer.i.ready),
         ]
-        last_pixel = ((shader.frame.payload.x == self.width - 1)
-                      & (shader.frame.payload.y == self.height - 1))
         for port, ser, ends, prefix in ((shader.frag, frag_words, Const(1), "m_axis_frag"),
-                                        (shader.frame, frame_words, last_pixel, "m_axis_frame")):
+                                        (shader.frame, frame_words, shader.frame_last,
+                                         "m_axis_frame")):
             m.d.comb += [
                 ser.i.payload.data.eq(port.payload), ser.i.payload.last.eq(ends),
                 ser.i.valid.eq(port.valid), port.ready.eq(ser.i.ready),

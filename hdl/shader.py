@@ -35,7 +35,7 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, FRAME_XY,
+from ..formats import (DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, FRAME_XY, READOUT_XY,
                        INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig,
                        check_build)
 from .depth import DepthCommand, DepthUnit
@@ -104,7 +104,7 @@ def fragment_out_layout(width, height):
 
 
 #: A pixel of ``frame``: the buffers' pixel at its frame coordinates.
-FRAME_OUT_LAYOUT = StructLayout({"x": FRAME_XY.shape, "y": FRAME_XY.shape,
+FRAME_OUT_LAYOUT = StructLayout({"x": READOUT_XY.shape, "y": READOUT_XY.shape,
                                  "z": SCREEN_DEPTH.shape, "rgb": ArrayLayout(INTENSITY.shape, 3)})
 
 
@@ -156,7 +156,12 @@ class ShadingModule(wiring.Component):
         polygon (its index since reset, wrapping at 16 bits).
     frame : Out(stream.Signature(FRAME_OUT_LAYOUT))
         The buffers in raster order after a READ_OUT command, at frame
-        coordinates (the tile's origin added).
+        coordinates (the tile's origin added; an edge tile's pixels past
+        the frame keep theirs, which :data:`~hshade.formats.READOUT_XY`
+        holds without a wrap).
+    frame_last : Out(1)
+        High with ``frame.valid`` on the READ_OUT's last pixel, the
+        buffers' bottom-right one, wherever the tile lies.
     status : Out(STATUS_LAYOUT)
     """
     def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0,
@@ -185,6 +190,7 @@ class ShadingModule(wiring.Component):
             "cmd": In(stream.Signature(self.command_layout)),
             "frag": Out(stream.Signature(fragment_out_layout(width, height))),
             "frame": Out(stream.Signature(FRAME_OUT_LAYOUT)),
+            "frame_last": Out(1),
             "status": Out(STATUS_LAYOUT),
         })
 
@@ -425,6 +431,10 @@ class ShadingModule(wiring.Component):
             self.status.fragments.eq(depth.written),
         ]
         pixel, frame = depth.frame.payload, self.frame.payload
+        # the end from the buffers' own coordinates: the frame's depend on
+        # where the tile lies
+        m.d.comb += self.frame_last.eq((pixel.x == self.width - 1)
+                                       & (pixel.y == self.height - 1))
         m.d.comb += [frame.x.eq(pixel.x + origin.x), frame.y.eq(pixel.y + origin.y),
                      frame.z.eq(pixel.z), frame.rgb.eq(pixel.rgb),
                      self.frame.valid.eq(depth.frame.valid),

@@ -622,8 +622,8 @@ class LightConfig:
 # the log-space divider; they are accumulated modulo 2^interp.width (see
 # RasterConfig.interp). docs/raster.md has the derivations and ranges.
 
-__all__ += ["SCREEN", "FRAME_XY", "TILE_XY", "ATTR", "MAX_SUBPIXEL_BITS", "screen_format",
-            "tile_format", "RASTER_ATTRS", "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig",
+__all__ += ["SCREEN", "FRAME_XY", "READOUT_XY", "TILE_XY", "ATTR", "MAX_SUBPIXEL_BITS", "screen_format",
+            "tile_format", "largest_frame_side", "RASTER_ATTRS", "RASTER_CHANNELS", "RASTER_LANES", "RasterConfig",
             "DepthConfig", "MAX_VIEWPORT"]
 
 #: The most fractional bits a vertex position may have
@@ -635,6 +635,18 @@ def screen_format(subpixel_bits=0):
     """A vertex coordinate, -2048..2048 - 2^-subpixel_bits pixels (x grows
     right, y down), with ``subpixel_bits`` fractional bits."""
     return Fixed("screen", signed=True, int_bits=11, frac_bits=subpixel_bits)
+
+
+def largest_frame_side(subpixel_bits=0):
+    """The widest (and tallest) frame whose every pixel a triangle can
+    cover with ``subpixel_bits`` fractional bits: column c's centre,
+    (2c + 1) / 2 pixels, must lie strictly left of the largest vertex x
+    (a centre on a right edge is not covered), and the frame is at most
+    :data:`MAX_VIEWPORT`. 2047 with 0 or 1 bits (a vertex reaches 2047 or
+    2047.5, not past pixel 2047's centre), 2048 with 2 or more."""
+    screen = screen_format(subpixel_bits)
+    last_column = ((2 * screen.raw_max - 1) // screen.one - 1) // 2
+    return min(last_column + 1, MAX_VIEWPORT)
 
 
 def tile_format(subpixel_bits=0):
@@ -651,6 +663,11 @@ SCREEN = screen_format(0)
 #: A pixel of the frame, 0..2047: the tile origin (the CLEAR command's) and
 #: the coordinates of the module's fragments and read-out.
 FRAME_XY = Fixed("frame_xy", signed=False, int_bits=11, frac_bits=0)
+#: A read-out pixel's frame coordinates, 0..4094: the tile's origin
+#: (FRAME_XY) plus the pixel's place in the buffers (0..MAX_VIEWPORT - 1).
+#: An edge tile's pixels past the frame keep their coordinates, so none
+#: wraps onto the frame's first columns or rows; the host drops them.
+READOUT_XY = Fixed("readout_xy", signed=False, int_bits=12, frac_bits=0)
 #: A set-up coordinate in whole pixels (:func:`tile_format` with no subpixel
 #: bits): also the range of a pixel row or column before clipping.
 TILE_XY = tile_format(0)

@@ -129,16 +129,28 @@ class QuantizedGeometry:
     the clipped float64 triangles they were rounded from, one for one.
 
     ``xy`` is raw :func:`~hshade.formats.screen_format` of
-    ``subpixel_bits``: pixels times 2^subpixel_bits."""
+    ``subpixel_bits``: pixels times 2^subpixel_bits. ``source`` is, per
+    triangle, the index of the scene's triangle it was clipped from
+    (clipping may split a triangle into pieces or drop it; ``None``: one
+    for one, as for triangles made by hand)."""
     xy: np.ndarray        # (T, 3, 2) int, 2^-subpixel_bits pixel units
     z: np.ndarray         # (T, 3) SCREEN_DEPTH raw
     normals: np.ndarray   # (T, 3, 3) NORMAL raw
     face: np.ndarray      # (T, 3) NORMAL raw
     geometry: Geometry = None
     subpixel_bits: int = 0
+    source: np.ndarray = None
 
     def __len__(self):
         return len(self.xy)
+
+    @property
+    def sources(self):
+        """:attr:`source`, or each triangle's own index where it is None
+        (int64)."""
+        if self.source is None:
+            return np.arange(len(self), dtype=np.int64)
+        return np.asarray(self.source, np.int64)
 
     @property
     def pixels(self):
@@ -219,11 +231,12 @@ def quantize(geometry, subpixel_bits=0):
     renderer.
     """
     bits = check_subpixel_bits(subpixel_bits)
-    clipped, _ = clip_geometry(geometry, format_box(bits))
+    clipped, source = clip_geometry(geometry, format_box(bits))
     return QuantizedGeometry(
         xy=screen_format(bits).quantize(clipped.xy),
         z=SCREEN_DEPTH.quantize(clipped.depth),
         normals=NORMAL.quantize(clipped.normals),
         face=NORMAL.quantize(clipped.face),
         geometry=clipped,
-        subpixel_bits=bits)
+        subpixel_bits=bits,
+        source=np.asarray(source, np.int64))

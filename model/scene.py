@@ -15,15 +15,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import MAX_VIEWPORT
+from ..formats import MAX_VIEWPORT, largest_frame_side, screen_format
 from .host import (Camera, Geometry, check_subpixel_bits, cull_back_faces, normal_spread,
                    project, quantize)
 
 
 __all__ = ["Lighting", "Scene", "SceneError", "BUILTIN_SCENES", "builtin_scene", "load_scene",
            "get_scene", "mesh_scene", "auto_threshold", "spread_threshold", "mode_threshold",
-           "check_size", "check_frame", "frame_shape", "MIN_SIZE", "MAX_FRAME", "MAX_VIEWPORT",
-           "MAX_SUBDIVISIONS"]
+           "check_size", "check_frame", "check_reach", "frame_shape", "MIN_SIZE", "MAX_FRAME",
+           "MAX_VIEWPORT", "MAX_SUBDIVISIONS"]
 
 #: The smallest side of a frame a scene is built for.
 MIN_SIZE = 1
@@ -110,7 +110,10 @@ class Scene:
 
     def quantize(self):
         """The scene's triangles as the hardware takes them
-        (:func:`~.host.quantize` to its :attr:`subpixel_bits`)."""
+        (:func:`~.host.quantize` to its :attr:`subpixel_bits`); a
+        :class:`SceneError` if a pixel of the frame is out of the vertices'
+        reach (:func:`check_reach`)."""
+        check_reach(self.width, self.height, self.subpixel_bits)
         return quantize(self.geometry, self.subpixel_bits)
 
     @property
@@ -280,6 +283,19 @@ def check_size(size):
         raise SceneError(f"size {size} is outside {MIN_SIZE}..{MAX_FRAME}, the frame sides the "
                          f"host can render")
     return int(size)
+
+
+def check_reach(width, height, subpixel_bits):
+    """A one-line :class:`SceneError` if a ``width`` x ``height`` frame has
+    a pixel that no triangle can cover with ``subpixel_bits`` fractional
+    bits (:func:`~hshade.formats.largest_frame_side`): its last column or
+    row would stay the clear colour whatever the scene."""
+    side = largest_frame_side(subpixel_bits)
+    if max(width, height) > side:
+        raise SceneError(
+            f"size {width} x {height} with subpixel_bits {subpixel_bits}: a vertex reaches no "
+            f"further than {screen_format(subpixel_bits).raw_max / (1 << subpixel_bits):g}, short of pixel {side}'s "
+            f"centre, so a side may be at most {side} (2048 needs subpixel_bits 2 or more)")
 
 
 def check_frame(size):

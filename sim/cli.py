@@ -213,6 +213,9 @@ def _cmd_generate(args):
     if args.bus == "axi-stream" and args.unit != "shader":
         raise UsageError(f"--bus axi-stream puts the whole module (--unit shader) behind "
                          f"AXI4-Stream ports, not --unit {args.unit}")
+    if args.header is not None and args.unit != "shader":
+        raise UsageError(f"--header writes the whole module's (--unit shader) command and "
+                         f"output words, not --unit {args.unit}'s")
     for flag, path in (("-o", args.output), ("--header", args.header)):
         if path is not None:
             _check_output(flag, path)
@@ -468,7 +471,7 @@ def _format_report(rep):
         f"engine {rep['engine']}, build "
         + ", ".join(f"{key}={value}" for key, value in rep["build"].items()),
         f"tiles             {rep['tiles']} of {rep['tile'][0]}x{rep['tile'][1]}",
-        f"triangles         {rep['triangles']} ({rep['triangles_sent']} sent to the tiles)",
+        _triangles_line(rep),
         f"total cycles      {rep['total_cycles']}",
         f"frame cycles      {rep['frame_cycles']} (read-out {rep['readout_cycles']})",
         f"pixels            {rep['pixels']}",
@@ -484,6 +487,15 @@ def _format_report(rep):
                      f"{rep['pixels_per_s'] / 1e6:.2f} M pixels/s, "
                      f"{rep['frames_per_s']:.1f} frames/s")
     return "\n".join(lines)
+
+
+def _triangles_line(rep):
+    """The scene's triangles, the polygons clipping made of them where it
+    changed their number, and how many were sent."""
+    clipped = (f", {rep['pieces']} after clipping" if rep["pieces"] != rep["triangles"]
+               else "")
+    return (f"triangles         {rep['triangles']}{clipped} ({rep['triangles_sent']} sent to "
+            f"the tiles)")
 
 
 def _steady_line(steady):

@@ -39,15 +39,21 @@ DEFAULT_TILE = (ShaderParams().width, ShaderParams().height)
 @dataclass
 class Frame:
     """One rendered frame: the image (height, width, 3) uint8, the depth
-    buffer, every fragment (at frame coordinates), and per triangle of the
-    scene whether it was shaded Phong (``None`` where an engine cannot see
-    it: a triangle sent to no tile, or without fragments in the Verilator
-    engine). ``phong_polygons`` is the module's own count of the polygons
-    it shaded Phong (its status counter, so it covers polygons without
-    fragments too); a triangle sent to several tiles is a polygon in each,
-    ``polygons_sent`` of them in all. ``tiles`` is the
-    :class:`~hshade.model.tiles.TileGrid` (``None`` for the whole frame in
-    one viewport) and ``sent`` the scene's triangle of each polygon sent."""
+    buffer, every fragment (at frame coordinates), and per *polygon of the
+    frame* whether it was shaded Phong. The frame's polygons are the
+    scene's triangles as the host sends them, clipped to the vertex formats
+    (:func:`~hshade.model.host.quantize`: a triangle that crosses the guard
+    band's edge is cut into pieces, one wholly outside is dropped); a
+    triangle that fits is one polygon. ``source`` is, per polygon, the
+    scene's triangle it came from. A ``phong`` entry is ``None`` where an
+    engine cannot see it: a polygon sent to no tile, or without fragments
+    in the Verilator engine. ``phong_polygons`` is the module's own count
+    of the polygons it shaded Phong (its status counter, so it covers
+    polygons without fragments too); a polygon sent to several tiles is a
+    polygon of the module in each, ``polygons_sent`` of them in all.
+    ``tiles`` is the :class:`~hshade.model.tiles.TileGrid` (``None`` for
+    the whole frame in one viewport) and ``sent`` the frame's polygon of
+    each polygon sent."""
     rgb: np.ndarray
     depth: np.ndarray
     fragments: list
@@ -57,6 +63,7 @@ class Frame:
     commands: list = None
     tiles: TileGrid = None
     sent: np.ndarray = None
+    source: np.ndarray = None
 
     @property
     def polygons(self):
@@ -81,15 +88,32 @@ def prepare(scene_spec, mode, size=None, *, subpixel_bits=None):
 
 def prepare_tiles(scene_spec, mode, *, size=None, tile=DEFAULT_TILE, subpixel_bits=None):
     """The scene, its configuration, its :class:`~hshade.model.tiles.TileGrid`
-    of ``tile`` (tile_width, tile_height), the scene's triangle of each
-    polygon sent and the tiled command stream
-    (:func:`~hshade.model.tiles.tiled_commands`); ``subpixel_bits`` as
-    :func:`prepare` takes it."""
+    of ``tile`` (tile_width, tile_height), the frame's polygon (the clipped
+    triangle, :class:`Frame`) of each polygon sent and the tiled command
+    stream (:func:`~hshade.model.tiles.tiled_commands`); ``subpixel_bits``
+    as :func:`prepare` takes it."""
+    stream = _tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
+    return stream.scene, stream.setup, stream.grid, stream.sent, stream.commands
+
+
+@dataclass
+class _TiledStream:
+    """What :func:`prepare_tiles` makes, with the quantized geometry whose
+    polygons ``sent`` numbers."""
+    scene: object
+    setup: LightSetup
+    quantized: object
+    grid: TileGrid
+    sent: np.ndarray
+    commands: list
+
+
+def _tiled_stream(scene_spec, mode, size, tile, subpixel_bits):
     scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
     grid = tile_grid(scene, tile)
     bins = bin_triangles(quantized.xy, grid, subpixel_bits=quantized.subpixel_bits)
     commands = tiled_commands(quantized, MODES[mode], setup, grid, bins=bins)
-    return scene, setup, grid, sent_triangles(bins), commands
+    return _TiledStream(scene, setup, quantized, grid, sent_triangles(bins), commands)
 
 
 def tile_grid(scene, tile):
@@ -154,9 +178,9 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
     build = build_params(build)
     if tile is None:
         return _whole_frame(scene_spec, mode, size, subpixel_bits, build)
-    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
-                                                       subpixel_bits=subpixel_bits)
-    params = _tile_params(grid, scene, build)
+    stream = _tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
+    scene, commands = stream.scene, stream.commands
+    params = _tile_params(stream.grid, scene, build)
     if engine == "model":
         run = shade(commands, params)
         sent_phong, phong_polygons = run.phong, run.phong_polygons
@@ -164,11 +188,12 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
         run = _run_engine(engine, commands, scene, params, stall=stall, seed=seed, vcd=vcd,
                           progress=progress, name=f"{scene.name}_{mode}")
         sent_phong, phong_polygons = _decisions(run, commands), run.status["phong_polygons"]
-    rgb, depth = assemble(run.frames, grid)
+    rgb, depth = assemble(run.frames, stream.grid)
     return Frame(rgb=rgb, depth=depth, fragments=run.fragments,
-                 phong=_per_triangle(sent_phong, sent, len(scene.geometry)),
+                 phong=_per_polygon(sent_phong, stream.sent, len(stream.quantized)),
                  phong_polygons=phong_polygons, run=None if engine == "model" else run,
-                 commands=commands, tiles=grid, sent=sent)
+                 commands=commands, tiles=stream.grid, sent=stream.sent,
+                 source=stream.quantized.sources)
 
 
 #: The module's parameters that set its rate and area, not what the host
@@ -205,18 +230,19 @@ def _whole_frame(scene_spec, mode, size, subpixel_bits, build):
     result = shade_geometry(quantized, MODES[mode], setup, params)
     return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
                  fragments=result.fragments, phong=result.phong,
-                 phong_polygons=result.phong_polygons, commands=commands)
+                 phong_polygons=result.phong_polygons, commands=commands,
+                 source=quantized.sources)
 
 
-def _per_triangle(sent_phong, sent, count):
-    """Per triangle of the scene, its mode decision from those of the
-    polygons it was sent as (one per tile, all the same decision: the
-    vertex stage sees only the triangle and the configuration), ``None``
-    where none is known."""
+def _per_polygon(sent_phong, sent, count):
+    """Per polygon of the frame (``count`` of them), its mode decision from
+    those of the copies of it that were sent (one per tile, all the same
+    decision: the vertex stage sees only the polygon and the
+    configuration), ``None`` where none is known."""
     phong = [None] * count
-    for triangle, decision in zip(sent.tolist(), sent_phong):
-        if phong[triangle] is None:
-            phong[triangle] = decision
+    for polygon, decision in zip(sent.tolist(), sent_phong):
+        if phong[polygon] is None:
+            phong[polygon] = decision
     return phong
 
 
@@ -290,25 +316,32 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
         raise ValueError(f"clock_mhz must be a positive finite number, not {clock_mhz!r}")
     from .shader_sim import polygon_report
     build = build_params(build)
-    scene, setup, grid, sent, commands = prepare_tiles(scene_spec, mode, size=size, tile=tile,
-                                                       subpixel_bits=subpixel_bits)
-    params = _tile_params(grid, scene, build)
+    stream = _tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
+    params = _tile_params(stream.grid, stream.scene, build)
+    run = _run_engine(engine, stream.commands, stream.scene, params, progress=progress,
+                      name=f"{stream.scene.name}_{mode}")
+    _check_against_model(run, stream.commands, params)
+    decisions = _decisions(run, stream.commands)
+    modes = [None if p is None else "phong" if p else "flat" if mode == "flat" else "gouraud"
+             for p in decisions]
+    rows = polygon_report(stream.commands, run, modes, interval=params.pixel_interval)
+    source = stream.quantized.sources
+    for row, piece in zip(rows, stream.sent.tolist()):
+        # the scene's triangle, and which polygon of the clipped frame
+        row["triangle"], row["piece"] = int(source[piece]), piece
+    summary = _summary(stream, mode, engine, run, rows, clock_mhz)
+    summary["build"] = module_build(params)
+    return summary
+
+
+def _check_against_model(run, commands, params):
+    """A cycle-accurate ``run`` of ``commands`` equals the model's, fragment
+    for fragment and read-out word for word."""
     model = shade(commands, params)
-    run = _run_engine(engine, commands, scene, params, progress=progress,
-                      name=f"{scene.name}_{mode}")
     if run.fragments != model.fragments:
         raise RuntimeError("the RTL's fragments differ from the model's; run the cosim tests")
     if run.frames != [word for frame in model.frames for word in frame]:
         raise RuntimeError("the RTL's read-out differs from the model's; run the cosim tests")
-    decisions = _decisions(run, commands)
-    modes = [None if p is None else "phong" if p else "flat" if mode == "flat" else "gouraud"
-             for p in decisions]
-    rows = polygon_report(commands, run, modes, interval=params.pixel_interval)
-    for row, triangle in zip(rows, sent.tolist()):
-        row["triangle"] = triangle
-    summary = _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz)
-    summary["build"] = module_build(params)
-    return summary
 
 
 def steady_cycles_per_pixel(rows):
@@ -321,8 +354,10 @@ def steady_cycles_per_pixel(rows):
     return sum(row["cycles"] for row in later) / pixels if pixels else None
 
 
-def _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz):
-    """:func:`report`'s dict from the run and its per-polygon ``rows``."""
+def _summary(stream, mode, engine, run, rows, clock_mhz):
+    """:func:`report`'s dict from the tiled stream, the run and its
+    per-polygon ``rows``."""
+    scene, grid, sent = stream.scene, stream.grid, stream.sent
     start = run.cmd_cycles[0]
     end = run.frag_cycles[-1] + 1 if run.frag_cycles else start
     total = end - start
@@ -336,6 +371,7 @@ def _summary(scene, mode, engine, grid, sent, run, rows, clock_mhz):
         "tile": [grid.tile_width, grid.tile_height],
         "tiles": len(grid),
         "triangles": len(scene.geometry),
+        "pieces": len(stream.quantized),
         "triangles_sent": len(sent),
         "polygons": rows,
         "total_cycles": total,

@@ -18,7 +18,7 @@ from hshade.hdl.axis import (BODY_WORDS, HEADER_MAGIC, TDATA_WIDTHS, AxiStreamSh
 from hshade.hdl.shader import COMMAND_LAYOUT, Op
 from hshade.model.shader import OP_CLEAR, OP_READ_OUT, ShaderParams, shade, triangle_command
 from hshade.sim.harness import CosimMismatch, cosim, pack, run_stream, unpack
-from hshade.sim.render import prepare
+from hshade.sim.render import prepare, prepare_tiles
 from hshade.sim.verilog import lint, to_verilog
 from hshade.sim.words import (from_words, header_word, item_words, run_axis,
                               to_beats, to_words)
@@ -357,15 +357,17 @@ def _item_bytes(layout, item, tdata_width):
 
 
 def cocotb_cases(tdata_width):
-    """Two modes (tlast on each command; one packet for the whole stream)
-    and a stream with a corrupted header compared with the frame it was
-    meant to draw, which must fail."""
+    """Two modes (tlast on each command; one packet for the whole stream),
+    a 32 x 32 frame in four 16 x 16 tiles (a read-out packet each, each
+    needing its tlast) and a stream with a corrupted header compared with
+    the frame it was meant to draw, which must fail."""
     from hshade.hdl.shader import FRAME_OUT_LAYOUT, fragment_out_layout
     frag_layout = fragment_out_layout(SIZE, SIZE)
     pixel_layout = FRAME_OUT_LAYOUT
 
     def case(name, commands, beats, *, errors=0, expect_mismatch=False):
         model = shade(commands, ShaderParams(width=SIZE, height=SIZE))
+        assert model.frames, name
         packets, packet = [], b""
         for word, last in beats:
             packet += word.to_bytes(4, "little")
@@ -377,22 +379,25 @@ def cocotb_cases(tdata_width):
                 "expect_mismatch": expect_mismatch,
                 "fragments": [_item_bytes(frag_layout, f, tdata_width).hex()
                               for f in model.fragments],
-                "frame": b"".join(_item_bytes(pixel_layout, p, tdata_width)
-                                  for p in model.frames[0]).hex()}
+                "frames": [b"".join(_item_bytes(pixel_layout, p, tdata_width)
+                                    for p in frame).hex() for frame in model.frames]}
 
     gouraud, phong = scene("gouraud"), scene("phong")
+    tiles = prepare_tiles("sphere", "htest", size=2 * SIZE, tile=SIZE)[4]
     corrupted = to_beats(gouraud)
     at = len(to_words(gouraud[:4]))
     corrupted[at] = (corrupted[at][0] ^ (1 << 17), corrupted[at][1])
     return [case("gouraud", gouraud, to_beats(gouraud)),
             case("phong_one_packet", phong, to_beats(phong, tlast="stream")),
+            case("four_tiles", tiles, to_beats(tiles)),
             case("corrupted_header", gouraud, corrupted, errors=1, expect_mismatch=True)]
 
 
 def test_cocotb_axis(tmp_path, monkeypatch):
     """The AXI4-Stream top's Verilog under Verilator, driven by
     cocotbext-axi's AxiStreamSource and AxiStreamSink with random gaps and
-    tready pauses: two scenes' fragments and read-outs byte for byte as the
+    tready pauses: two scenes' and a four-tile frame's fragments and
+    read-outs (a tlast-ended packet per READ_OUT) byte for byte as the
     model's, and a corrupted word caught."""
     runner_mod = pytest.importorskip("cocotb_tools.runner")
     pytest.importorskip("cocotbext.axi")

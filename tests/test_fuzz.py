@@ -408,7 +408,7 @@ def _fake_report(scene, mode, engine, *, size, tile, clock_mhz, progress, subpix
     hz = clock_mhz * 1e6
     return {"scene": scene, "mode": mode, "engine": engine, "size": size or 64,
             "width": 64, "height": 64, "tile": list(tile), "tiles": 1, "triangles": 12,
-            "triangles_sent": 12, "frame_cycles": 200, "readout_cycles": 100,
+            "pieces": 12, "triangles_sent": 12, "frame_cycles": 200, "readout_cycles": 100,
             "polygons": [], "total_cycles": 100, "pixels": 10, "cycles_per_pixel": 10.0,
             "steady_cycles_per_pixel": None, "build": {"pixel_interval": 2, "light_units": 2},
             "phong_polygons": 0, "clock_mhz": clock_mhz, "polygons_per_s": 12 * hz / 100,

@@ -68,8 +68,8 @@ def test_report_json_square10():
                         "phong_polygons", "cycles_per_square"}
     assert len(rep["polygons"]) == 32 and rep["pixels"] == 1600
     assert sum(row["pixels"] for row in rep["polygons"]) == 1600
-    assert set(rep["polygons"][0]) == {"id", "triangle", "mode", "pixels", "setup_cycles",
-                                       "cycles"}
+    assert set(rep["polygons"][0]) == {"id", "triangle", "piece", "mode", "pixels",
+                                       "setup_cycles", "cycles"}
     # one 64 x 64 tile: every triangle sent once, the read-out a word a cycle or slower
     assert (rep["tiles"], rep["triangles"], rep["triangles_sent"]) == (1, 32, 32)
     assert rep["readout_cycles"] >= 64 * 64

@@ -2,11 +2,12 @@
 cocotbext-axi: an ``AxiStreamSource`` sends each case's command words (with
 random gaps), two ``AxiStreamSink`` take the fragments and the read-out
 (with random ``tready`` pauses), and every fragment (one packet each) and
-the read-out (one packet) are compared, byte for byte, with the model's.
+every READ_OUT's read-out (one packet each, ended by ``tlast``, as a DMA
+would take it) are compared, byte for byte, with the model's.
 
 The pytest wrapper (``tests/test_axis.py``) writes the cases to the JSON
 file named by ``HSHADE_COCOTB_CASE``: ``{"cases": [{"name", "packets": [hex
-bytes, ...], "fragments": [hex bytes, ...], "frame": hex bytes, "errors": n,
+bytes, ...], "fragments": [hex bytes, ...], "frames": [hex bytes, ...], "errors": n,
 "expect_mismatch": bool}, ...], "gap", "stall", "seed", "cmd_errors_offset"}``.
 A case marked ``expect_mismatch`` (a corrupted word, checked against the
 frame it was meant to draw) must fail the comparison; its first mismatch is
@@ -21,7 +22,7 @@ import warnings
 
 import cocotb
 from cocotb.clock import Clock
-from cocotb.triggers import ClockCycles, RisingEdge, with_timeout
+from cocotb.triggers import ClockCycles, RisingEdge, SimTimeoutError, with_timeout
 from cocotbext.axi import AxiStreamBus, AxiStreamFrame, AxiStreamSink, AxiStreamSource
 
 # cocotbext-axi (0.1.28) uses cocotb APIs that cocotb 2.1 deprecates
@@ -35,15 +36,32 @@ def _pauses(rng, probability):
         yield rng.random() < probability
 
 
+def _first_frame_mismatch(case, got_frames):
+    """The first read-out packet unlike the model's, with its first byte."""
+    for k, (got, want) in enumerate(zip(got_frames, case["frames"])):
+        got, want = bytes(got.tdata), bytes.fromhex(want)
+        if got != want:
+            at = next((i for i, (g, w) in enumerate(zip(got, want)) if g != w), min(len(got), len(want)))
+            return (f"{case['name']}: read-out {k} ({len(got)} bytes, the model's {len(want)}) "
+                    f"differs from byte {at}")
+    return None
+
+
 async def _run_case(dut, case, config, rng, source, frags, frame):
     """Send the case's packets; return the first mismatch (text) or None."""
     for packet in case["packets"]:
         await source.send(AxiStreamFrame(bytes.fromhex(packet)))
     await source.wait()
-    # the read-out is the last output; then the fragments still in the
-    # serializer leave, and every fragment packet is in the sink's queue
-    timeout = 100 * (500 + 10 * len(case["fragments"]) + 4 * len(bytes.fromhex(case["frame"])))
-    got_frame = await with_timeout(frame.recv(), timeout, "ns")
+    # a read-out is one packet: the sink returns it only at its tlast, so a
+    # READ_OUT ending without one times out here. The last read-out is the
+    # last output; then the fragments still in the serializer leave.
+    got_frames = []
+    for k, want in enumerate(case["frames"]):
+        timeout = 100 * (500 + 10 * len(case["fragments"]) + 4 * len(bytes.fromhex(want)))
+        try:
+            got_frames.append(await with_timeout(frame.recv(), timeout, "ns"))
+        except SimTimeoutError:
+            return f"{case['name']}: read-out {k} of {len(case['frames'])} never ended (no tlast)"
     await ClockCycles(dut.clk, 200)
     got = []
     while not frags.empty():
@@ -58,11 +76,10 @@ async def _run_case(dut, case, config, rng, source, frags, frame):
             break
     if mismatch is None and len(got) > len(case["fragments"]):
         mismatch = f"{case['name']}: {len(got)} fragments, the model's {len(case['fragments'])}"
-    want_frame = bytes.fromhex(case["frame"])
-    if mismatch is None and bytes(got_frame.tdata) != want_frame:
-        mismatch = f"{case['name']}: the read-out differs from the model's"
+    if mismatch is None:
+        mismatch = _first_frame_mismatch(case, got_frames)
     if mismatch is None and not frame.empty():
-        mismatch = f"{case['name']}: a read-out beyond the model's"
+        mismatch = f"{case['name']}: a read-out beyond the model's {len(case['frames'])}"
     errors = (int(dut.status.value) >> config["cmd_errors_offset"]) & 0xFFFFFFFF
     assert errors == case["errors"], f"{case['name']}: status.cmd_errors is {errors}"
     return mismatch
