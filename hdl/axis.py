@@ -38,6 +38,7 @@ on every tile of a frame.
 """
 
 from functools import lru_cache
+from types import SimpleNamespace
 
 from amaranth.hdl import Const, Module, Mux, Shape, Signal, Value
 from amaranth.lib import data, enum, stream, wiring
@@ -53,13 +54,35 @@ __all__ = ["WORD_BITS", "TDATA_WIDTHS", "HEADER_MAGIC", "CommandHeader", "Defram
            "BODY_MEMBER", "body_layouts", "body_words", "BODY_LAYOUT", "BODY_WORDS",
            "word_layout", "item_layout",
            "words_of", "check_tdata_width", "axis_status_layout", "CommandDeframer",
-           "WordSerializer", "AxiStreamShader"]
+           "WordSerializer", "AXIS_SIGNALS", "axis_members", "axis_port", "AxiStreamShader"]
 
 #: Bits of a command word.
 WORD_BITS = 32
 
 #: The widths of ``tdata`` the output ports may have.
 TDATA_WIDTHS = (32, 64, 128)
+
+#: An AXI4-Stream port's signals, in their order on the module, and whether
+#: each runs with the data (from the master) or against it (``tready``).
+AXIS_SIGNALS = (("tdata", True), ("tvalid", True), ("tready", False), ("tlast", True))
+
+
+def axis_members(prefix, *, master, tdata_width):
+    """The flat members of an AXI4-Stream port named ``prefix`` (its signals
+    ``{prefix}_tdata``, ... as AXI4-Stream names them): a master drives the
+    data and reads ``tready``, a slave the other way."""
+    forward, backward = (Out, In) if master else (In, Out)
+    return {f"{prefix}_{name}": (forward if with_data else backward)(
+                tdata_width if name == "tdata" else 1)
+            for name, with_data in AXIS_SIGNALS}
+
+
+def axis_port(component, prefix):
+    """The signals of ``component``'s AXI4-Stream port ``prefix`` as one
+    namespace (``.tdata``, ``.tvalid``, ``.tready``, ``.tlast``)."""
+    return SimpleNamespace(**{name: getattr(component, f"{prefix}_{name}")
+                              for name, _ in AXIS_SIGNALS})
+
 
 #: The header's magic number, bits 16..31: ``"HS"`` in memory (0x48, 0x53).
 HEADER_MAGIC = 0x5348
@@ -384,18 +407,9 @@ class AxiStreamShader(wiring.Component):
         self.frame_words = WordSerializer(shape=FRAME_OUT_LAYOUT,
                                           tdata_width=tdata_width)
         super().__init__({
-            "s_axis_cmd_tdata": In(WORD_BITS),
-            "s_axis_cmd_tvalid": In(1),
-            "s_axis_cmd_tready": Out(1),
-            "s_axis_cmd_tlast": In(1),
-            "m_axis_frag_tdata": Out(tdata_width),
-            "m_axis_frag_tvalid": Out(1),
-            "m_axis_frag_tready": In(1),
-            "m_axis_frag_tlast": Out(1),
-            "m_axis_frame_tdata": Out(tdata_width),
-            "m_axis_frame_tvalid": Out(1),
-            "m_axis_frame_tready": In(1),
-            "m_axis_frame_tlast": Out(1),
+            **axis_members("s_axis_cmd", master=False, tdata_width=WORD_BITS),
+            **axis_members("m_axis_frag", master=True, tdata_width=tdata_width),
+            **axis_members("m_axis_frame", master=True, tdata_width=tdata_width),
             "status": Out(axis_status_layout()),
         })
 
@@ -406,22 +420,24 @@ class AxiStreamShader(wiring.Component):
         m.submodules.frag_words = frag_words = self.frag_words
         m.submodules.frame_words = frame_words = self.frame_words
         wiring.connect(m, deframer.o, shader.cmd)
+        cmd = axis_port(self, "s_axis_cmd")
         m.d.comb += [
-            deframer.i.payload.data.eq(self.s_axis_cmd_tdata),
-            deframer.i.payload.last.eq(self.s_axis_cmd_tlast),
-            deframer.i.valid.eq(self.s_axis_cmd_tvalid),
-            self.s_axis_cmd_tready.eq(deframer.i.ready),
+            deframer.i.payload.data.eq(cmd.tdata),
+            deframer.i.payload.last.eq(cmd.tlast),
+            deframer.i.valid.eq(cmd.tvalid),
+            cmd.tready.eq(deframer.i.ready),
         ]
         for port, ser, ends, prefix in ((shader.frag, frag_words, Const(1), "m_axis_frag"),
                                         (shader.frame, frame_words, shader.frame_last,
                                          "m_axis_frame")):
+            axis = axis_port(self, prefix)
             m.d.comb += [
                 ser.i.payload.data.eq(port.payload), ser.i.payload.last.eq(ends),
                 ser.i.valid.eq(port.valid), port.ready.eq(ser.i.ready),
-                getattr(self, f"{prefix}_tdata").eq(ser.o.payload.data),
-                getattr(self, f"{prefix}_tlast").eq(ser.o.payload.last),
-                getattr(self, f"{prefix}_tvalid").eq(ser.o.valid),
-                ser.o.ready.eq(getattr(self, f"{prefix}_tready")),
+                axis.tdata.eq(ser.o.payload.data),
+                axis.tlast.eq(ser.o.payload.last),
+                axis.tvalid.eq(ser.o.valid),
+                ser.o.ready.eq(axis.tready),
             ]
         m.d.comb += [
             self.status.shader.eq(shader.status),

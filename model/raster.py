@@ -1,4 +1,4 @@
-"""Model of :mod:`hshade.hdl.raster`: set-up records to fragments, and the
+"""Model of :mod:`hshade.hdl.raster.walker`: set-up records to fragments, and the
 rasterizer's measured accuracy.
 
 The walker takes the rows of a record from ``y_start`` down to ``y_end - 1``;

@@ -1,4 +1,4 @@
-"""Model of :mod:`hshade.hdl.setup`: a triangle to its set-up record.
+"""Model of :mod:`hshade.hdl.raster.setup`: a triangle to its set-up record.
 
 The record holds everything the span walker needs, as the same integers the
 RTL's record holds:

@@ -404,7 +404,7 @@ def compare(name, inputs, expected, run, *, describe=None, part_of=None):
     """Raise :class:`CosimMismatch` at the first output that differs from
     ``expected``, naming its input, the cycle it left the unit and the
     fields that differ (with ``part_of(path)``, the part of the unit that
-    makes each, e.g. :func:`hshade.hdl.setup.record_part`).
+    makes each, e.g. :func:`hshade.hdl.raster.record_part`).
 
     For a unit with one output per input the input is ``inputs[k]``;
     otherwise pass ``describe(k)``, which names what output ``k`` came from.

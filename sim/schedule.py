@@ -78,7 +78,7 @@ def _shifted(sched, offset, prefix):
 
 
 def setup_schedule(unit):
-    """The schedule of a :class:`~hshade.hdl.setup.TriangleSetup`, its steps
+    """The schedule of a :class:`~hshade.hdl.raster.TriangleSetup`, its steps
     counted in cycles from the triangle taken: the triangle stage's steps;
     the issue of lane 0 into the lane stage's input register (that stage's
     step 0), a cycle after the triangle's last step; the lane stage's steps
@@ -86,14 +86,14 @@ def setup_schedule(unit):
     ``RASTER_LANES - 1`` cycles behind lane 0; the record register, which
     lane 7 completes. Both stages' schedules are the builder's
     (:func:`~hshade.hdl.pipeline.schedule_of` of the stages of
-    :func:`~hshade.hdl.setup.build_setup`), and the last row is at the
-    unit's latency (:func:`~hshade.hdl.setup.setup_latency` of them)."""
+    :func:`~hshade.hdl.raster.build_setup`), and the last row is at the
+    unit's latency (:func:`~hshade.hdl.raster.setup_latency` of them)."""
     from amaranth.lib import stream
     from ..formats import RASTER_LANES
     from ..hdl.pipeline import measure
-    from ..hdl.setup import build_setup, record_layout, triangle_layout
+    from ..hdl.raster import build_setup, record_layout, screen_triangle_layout
     cfg = unit.cfg
-    built = measure(lambda m: build_setup(m, cfg, stream.Signature(triangle_layout(cfg)).create(),
+    built = measure(lambda m: build_setup(m, cfg, stream.Signature(screen_triangle_layout(cfg)).create(),
                                           stream.Signature(record_layout(cfg)).create()))
     tri, lanes = schedule_of(built.triangle), schedule_of(built.lanes)
     issue = tri["latency"] + 1                      # lane 0 at the lane stage's step 0

@@ -28,8 +28,7 @@ from amaranth.sim import Simulator
 from ..hdl.depth import DepthUnit
 from ..hdl.light import LightUnit
 from ..hdl.pipeline import CheckInvariants
-from ..hdl.raster import Rasterizer
-from ..hdl.setup import TriangleSetup
+from ..hdl.raster import Rasterizer, TriangleSetup
 from ..hdl.vertex import MAX_PASSES
 from .harness import pack, unpack, CosimMismatch, maybe_vcd, refusal_cycles
 

@@ -16,7 +16,7 @@ UNITS = {
     "divider": ("hshade.hdl.divider", "DividerUnit"),
     "power": ("hshade.hdl.power", "PowerUnit"),
     "light": ("hshade.hdl.light", "LightUnit"),
-    "setup": ("hshade.hdl.setup", "TriangleSetup"),
+    "setup": ("hshade.hdl.raster", "TriangleSetup"),
     "raster": ("hshade.hdl.raster", "Rasterizer"),
     "depth": ("hshade.hdl.depth", "DepthUnit"),
     "shader": ("hshade.hdl.shader", "ShadingModule"),

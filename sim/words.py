@@ -25,8 +25,8 @@ from amaranth.hdl import Fragment, Shape
 from amaranth.lib import data
 from amaranth.sim import Simulator
 
-from ..hdl.axis import (BODY_MEMBER, HEADER_MAGIC, WORD_BITS, body_layouts, body_words,
-                        CommandHeader, words_of)
+from ..hdl.axis import (BODY_MEMBER, HEADER_MAGIC, WORD_BITS, axis_port, body_layouts,
+                        body_words, CommandHeader, words_of)
 from ..hdl.pipeline import CheckInvariants
 from ..hdl.shader import Op
 from .harness import CosimMismatch, maybe_vcd, pack, unpack
@@ -168,10 +168,9 @@ class _Sink:
     """A master port taken with random ``tready`` pauses, checked: a word
     refused stays offered as it was."""
     def __init__(self, dut, prefix, rng, stall, what):
-        self.valid = getattr(dut, f"{prefix}_tvalid")
-        self.ready = getattr(dut, f"{prefix}_tready")
-        self.tdata = getattr(dut, f"{prefix}_tdata")
-        self.tlast = getattr(dut, f"{prefix}_tlast")
+        port = axis_port(dut, prefix)
+        self.valid, self.ready, self.tdata, self.tlast = (port.tvalid, port.tready, port.tdata,
+                                                          port.tlast)
         self.rng, self.stall, self.what = rng, stall, what
         self.held = None
 

@@ -32,8 +32,8 @@ from amaranth.sim import Simulator
 from hshade.formats import DepthConfig, RasterConfig
 from hshade.hdl.depth import DepthCommand, DepthUnit, frame_layout
 from hshade.hdl.pipeline import CheckInvariants, load_ahead
-from hshade.hdl.raster import Rasterizer, SpanWalker, fragment_layout
-from hshade.hdl.setup import TriangleSetup, record_part, triangle_layout
+from hshade.hdl.raster import (WALKER_LATENCY, WALKER_STEPS, Rasterizer, SpanWalker,
+                               TriangleSetup, fragment_layout, record_part, screen_triangle_layout)
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
 from hshade.model.raster import (coverage_exact, fragment_payloads, raster_accuracy, rasterize,
                                  spans_exact, walk)
@@ -57,7 +57,7 @@ class RasterDepth(wiring.Component):
         self.rcfg = RasterConfig(width=size, height=size)
         self.cfg = DepthConfig(width=size, height=size)
         super().__init__({
-            "i": In(stream.Signature(triangle_layout(self.rcfg))),
+            "i": In(stream.Signature(screen_triangle_layout(self.rcfg))),
             "o": Out(stream.Signature(fragment_layout(self.rcfg))),
             "cmd": In(stream.Signature(DepthCommand)),
             "frame": Out(stream.Signature(frame_layout(self.cfg))),
@@ -140,7 +140,7 @@ def test_a_record_mismatch_names_its_field_and_part():
     def corrupt(expected):
         expected[1]["chan"][1]["dy"] ^= 1
     with pytest.raises(CosimMismatch, match=r"item 1 .*chan\[1\]\.dy: RTL \d+, model \d+ "
-                                            r"\(made by _gradient"):
+                                            r"\(made by lanes\._gradient"):
         check_setup(squares(3), name="setup_corrupt", corrupt=corrupt)
 
 
@@ -155,6 +155,20 @@ def test_walker_alone_walks_the_models_records(kind):
     frags, _ = rasterize(tris, cfg)
     cosim(SpanWalker(cfg), recs, fragment_payloads(frags), name=f"walker_{kind}", seed=3,
           gap=0.3, stall=0.3, n_outputs=len(frags), extra_cycles=30)
+
+
+def test_walker_latency_is_a_cycle_a_step():
+    """A record offered to an idle walker: its first fragment valid
+    WALKER_LATENCY cycles after it is taken, a cycle for each of
+    WALKER_STEPS (the rasterizer's latency adds it to the set-up's)."""
+    cfg = RasterConfig()
+    tris = squares(1)[:1]
+    frags, _ = rasterize(tris, cfg)
+    run = cosim(SpanWalker(cfg), [record_payload(setup(tris[0], cfg))], fragment_payloads(frags),
+                name="walker_latency", gap=0, stall=0, n_outputs=len(frags))
+    assert run.out_cycles[0] - run.in_cycles[0] == SpanWalker.latency == WALKER_LATENCY == 7
+    assert WALKER_LATENCY == len(WALKER_STEPS)
+    assert Rasterizer.latency == Rasterizer.setup_latency + WALKER_LATENCY
 
 
 def test_every_record_field_has_a_part():

@@ -64,7 +64,7 @@ def test_schedule_latency_is_the_rtl_latency(unit, params):
 
 def test_public_latency_constants_are_the_builder_s():
     from hshade.hdl import divider, exp2, log2, power
-    from hshade.hdl.setup import LANE_STAGES
+    from hshade.hdl.raster.setup import LANE_STAGES
     assert (log2.LOG2_LATENCY, exp2.EXP2_MANTISSA_LATENCY, exp2.EXP2_LATENCY,
             divider.DIVIDER_LATENCY, power.SCALE_LOG_LATENCY, power.POWER_LATENCY) == \
         (5, 3, 5, 15, 2, 12)
@@ -81,7 +81,8 @@ def test_setup_stages_are_the_builder_s(params):
     steps (three before the divider, seven after it), the same for every
     configuration; SETUP_LATENCY is their sum with the issue and the
     record register."""
-    from hshade.hdl import divider, setup
+    from hshade.hdl import divider
+    from hshade.hdl.raster import setup
     assert setup.setup_stages(RasterConfig(**params)) == (7, 3 + divider.DIVIDER_LATENCY + 7)
     assert (setup.TRIANGLE_STAGES, setup.LANE_STAGES, setup.SETUP_LATENCY) == (7, 25, 41)
     from amaranth.hdl import Fragment
@@ -193,7 +194,7 @@ def test_setup_schedule_latency_is_the_rtl_latency(params):
     lane stage, lane 7 and the record; its latency is the unit's and the
     cycles from a real triangle taken to its record valid on the RTL (the
     record the model's)."""
-    from hshade.hdl.setup import TriangleSetup, setup_stages
+    from hshade.hdl.raster import TriangleSetup, setup_stages
     from hshade.model.setup import record_payload, setup, triangle_payload
     sched = schedule("setup", params)
     dut = TriangleSetup(**params)
@@ -301,7 +302,7 @@ def test_schedule_command_of_a_composed_schedule(unit, capsys):
     assert set(loaded) >= {"unit", "params", "latency", "steps", "delays", "held"}
     assert max(row["step"] for row in loaded["steps"]) == loaded["latency"]
     if unit == "setup":
-        from hshade.hdl.setup import SETUP_LATENCY
+        from hshade.hdl.raster.setup import SETUP_LATENCY
         assert loaded["latency"] == SETUP_LATENCY
 
 

@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from hshade.formats import RasterConfig
-from hshade.hdl.raster import Rasterizer
-from hshade.hdl.setup import TriangleSetup, record_part
+from hshade.hdl.raster import Rasterizer, TriangleSetup, record_part
 from hshade.model.raster import (coverage_exact, fragment_payloads, interpolate_exact,
                                  rasterize, spans_exact)
 from hshade.model.setup import pixel_row, record_payload, setup, triangle_payload

@@ -14,8 +14,7 @@ import numpy as np
 import pytest
 
 from hshade.formats import RasterConfig
-from hshade.hdl.raster import Rasterizer
-from hshade.hdl.setup import TriangleSetup, record_part
+from hshade.hdl.raster import Rasterizer, TriangleSetup, record_part
 from hshade.model.fast import rasterize_many
 from hshade.model.raster import fragment_payloads, rasterize
 from hshade.model.setup import record_payload, setup

@@ -1,7 +1,6 @@
-"""Scanline DDA rasterizer: triangles in, fragments out, one per cycle.
+"""The span walker: set-up records in, fragments out, one per cycle.
 
-:class:`Rasterizer` is the set-up (:class:`hshade.hdl.setup.TriangleSetup`)
-feeding the span walker (:class:`SpanWalker`). The walker takes a record,
+The walker takes a record (:mod:`.records`, from :mod:`.setup`),
 walks its rows by DDA and each row's span pixel by pixel, and emits a
 fragment (x, y, z, attr[3], tag) per cycle while the consumer takes them. Its
 model twin is :mod:`hshade.model.raster`.
@@ -32,46 +31,26 @@ close up), every *free* from registered state only:
 
 from types import SimpleNamespace
 
-from amaranth.hdl import Module, Signal, Mux, Const, signed, unsigned
+from amaranth.hdl import Module, Signal, Mux, Const
 from amaranth.lib import wiring, stream
-from amaranth.lib.data import StructLayout, ArrayLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import RasterConfig, SCREEN_DEPTH, ATTR, RASTER_ATTRS, RASTER_CHANNELS, RASTER_LANES
-from .pipeline import load_ahead, payload_register
-from .arith import groups, mul_terms, sum_mod
-from .setup import edge_layout, SETUP_LATENCY, TriangleSetup, record_layout, triangle_layout
-from .layouts import TILE_ORIGIN
+from ...formats import RASTER_ATTRS, RASTER_CHANNELS
+from ..pipeline import load_ahead, payload_register
+from ..arith import groups, mul_terms, sum_mod
+from .records import edge_layout, fragment_layout, record_layout, span_layout
 
 
-__all__ = ["fragment_layout", "span_layout", "WALKER_LATENCY", "SpanWalker", "Rasterizer"]
+__all__ = ["WALKER_STEPS", "WALKER_LATENCY", "SpanWalker"]
+
+#: The walker's steps, a cycle each, in the order a record passes them
+#: (this module's docstring describes each).
+WALKER_STEPS = ("record", "row", "clip", "multiply", "start", "pixel", "output")
 
 #: Cycles from a record offered to an idle walker to its first fragment
-#: valid: the record buffer, row, clip, multiply, start, pixel, output.
-WALKER_LATENCY = 7
-
-
-def fragment_layout(cfg):
-    return StructLayout({
-        "x": unsigned(cfg.x_width), "y": unsigned(cfg.y_width), "z": SCREEN_DEPTH.shape,
-        "attr": ArrayLayout(ATTR.shape, RASTER_ATTRS), "tag": unsigned(cfg.tag_width),
-    })
-
-
-def span_layout(cfg):
-    """A row's span between the clip and pixel steps: its row, first and
-    end columns, each channel's value at the first column and its
-    per-column step, the channels' ranges, the tag."""
-    k = cfg.interp.width
-    return StructLayout({
-        "y": unsigned(cfg.y_width), "xs": unsigned(cfg.x_width),
-        "xe": unsigned(cfg.column_width),
-        "v": ArrayLayout(unsigned(k), RASTER_CHANNELS),
-        "dx": ArrayLayout(unsigned(k), RASTER_CHANNELS),
-        "lo": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
-        "hi": ArrayLayout(signed(cfg.channel_width), RASTER_CHANNELS),
-        "tag": unsigned(cfg.tag_width),
-    })
+#: valid, when its first row has a pixel: a cycle a step
+#: (tests/test_raster.py measures it).
+WALKER_LATENCY = len(WALKER_STEPS)
 
 
 def _step(m, dst, src):
@@ -370,63 +349,3 @@ def _output_step(m, cfg, r, en, frag_out):
             m.d.sync += [out.eq(new), frag_out.valid.eq(1)]
         with m.Else():
             m.d.sync += r.skid.eq(new)
-
-
-class Rasterizer(wiring.Component):
-    """Triangle set-up and scanline DDA walker: triangles in, the fragments
-    the top-left rule gives them out, in order (triangle by triangle, rows
-    top down, pixels left to right), one per cycle at most.
-
-    Parameters (keyword-only; see :class:`hshade.formats.RasterConfig`)
-    ----------
-    width, height : the viewport (the tile), 1..2048 (default 64 x 64)
-    tag_width : bits of the tag copied from a triangle to its fragments
-    attr_frac : fractional bits of the interpolators (16)
-    table_size, log_frac, mant_frac : the set-up dividers' precision
-    subpixel_bits : fractional bits of the vertex positions, 0..8 (0)
-
-    Members
-    -------
-    i : In(stream.Signature(triangle_layout(cfg)))
-        ``v[3]`` of ``x``, ``y`` (``cfg.screen``: -2048..2047 pixels, with
-        ``subpixel_bits`` fractional bits), ``z`` (SCREEN_DEPTH),
-        ``attr[3]`` (ATTR); ``tag``.
-    o : Out(stream.Signature(fragment_layout(cfg)))
-        ``x`` (0..width-1), ``y`` (0..height-1), ``z``, ``attr[3]``, ``tag``,
-        in the tile's coordinates.
-    origin : In(TILE_ORIGIN)
-        The frame pixel at the viewport's top-left corner (0, 0 by
-        default), taken with each triangle (:class:`TriangleSetup`).
-    busy : Out(1)
-        A triangle is in the set-up or being walked, or a fragment is on its
-        way out.
-    """
-    def __init__(self, **params):
-        self.cfg = cfg = RasterConfig(**params)
-        super().__init__({
-            "i": In(stream.Signature(triangle_layout(cfg))),
-            "o": Out(stream.Signature(fragment_layout(cfg))),
-            "origin": In(TILE_ORIGIN),
-            "busy": Out(1),
-        })
-
-    #: Cycles from a triangle taken to its record ready for the walker.
-    setup_latency = SETUP_LATENCY
-
-    #: Cycles from a triangle taken by an idle rasterizer to its first
-    #: fragment valid, when its first row has a pixel.
-    latency = SETUP_LATENCY + WALKER_LATENCY
-
-    #: Triangles are taken every ``RASTER_LANES`` cycles at most.
-    initiation_interval = RASTER_LANES
-
-    def elaborate(self, platform):
-        m = Module()
-        m.submodules.setup = setup = TriangleSetup(self.cfg, ready_ahead=True)
-        m.submodules.walker = walker = SpanWalker(self.cfg)
-        wiring.connect(m, wiring.flipped(self.i), setup.i)
-        wiring.connect(m, setup.o, walker.i)
-        wiring.connect(m, walker.o, wiring.flipped(self.o))
-        m.d.comb += [setup.o_ready_next.eq(walker.i_ready_next), setup.origin.eq(self.origin),
-                     self.busy.eq(setup.busy | walker.busy)]
-        return m
