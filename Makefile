@@ -22,10 +22,10 @@ test-slow: install
 	$(PYTEST) -n auto -m slow
 
 formal: install
-	$(PY) -m hshade.sim.formal
+	$(PY) -m hshade.sim.flow.formal
 
 formal-deep: install
-	$(PY) -m hshade.sim.formal shader --deep
+	$(PY) -m hshade.sim.flow.formal shader --deep
 
 accuracy: install
 	$(VENV)/bin/hshade accuracy

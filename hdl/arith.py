@@ -17,7 +17,7 @@ __all__ = ["LOGIC_PRODUCT_WIDTH", "leading_one", "product_parts", "product_split
            "round_shift_right", "floor_at_min", "shift_amounts", "shift_round"]
 
 #: A product with an operand narrower than this is built from logic, not a
-#: DSP block (``sim/synth.py`` maps it so): the log2 and exp2 interpolations
+#: DSP block (``sim/flow/synth.py`` maps it so): the log2 and exp2 interpolations
 #: and the n * log2 x scaling, so that the whole module fits the 28 DSP
 #: blocks of an ECP5-25.
 LOGIC_PRODUCT_WIDTH = 12

@@ -45,7 +45,7 @@ from amaranth.lib import data, enum, stream, wiring
 from amaranth.lib.data import StructLayout
 from amaranth.lib.wiring import In, Out
 
-from ..formats import DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT
+from ..formats import ShaderConfig
 from .pipeline import can_take, payload_register
 from .shader import FRAME_OUT_LAYOUT, STATUS_LAYOUT, Op, ShadingModule, command_layout
 
@@ -353,19 +353,21 @@ class WordSerializer(wiring.Component):
 class AxiStreamShader(wiring.Component):
     """The shading module behind AXI4-Stream ports: a drop-in IP core.
 
-    Parameters (keyword-only)
+    Parameters
     ----------
-    width, height : int
-        Viewport and buffer size (as :class:`~hshade.hdl.shader.ShadingModule`).
-    tdata_width : int
+    cfg : ShaderConfig, or its parameters as keywords
+        The shading module's (:class:`~hshade.hdl.shader.ShadingModule`):
+        ``width``, ``height`` (the buffers), ``normalize``, ``vertex_fifo``,
+        ``subpixel_bits``, ``pixel_interval``, ``light_units``,
+        ``diffuse_limit``.
+    tdata_width : int (keyword)
         Bits of ``m_axis_frag_tdata`` and ``m_axis_frame_tdata``: 32, 64 or
         128 (the command port is 32 bits).
-    normalize, vertex_fifo, subpixel_bits, pixel_interval, light_units, diffuse_limit :
-        As :class:`~hshade.hdl.shader.ShadingModule` (a triangle command's
-        body words follow ``subpixel_bits``: :func:`body_words`). A
-        fragment is one ``m_axis_frag`` word only at 128 bits, so
-        ``pixel_interval=1`` keeps its rate there; at 32 or 64 bits the
-        port takes a fragment every 3 or 2 cycles.
+
+    A triangle command's body words follow ``subpixel_bits``
+    (:func:`body_words`). A fragment is one ``m_axis_frag`` word only at 128
+    bits, so ``pixel_interval=1`` keeps its rate there; at 32 or 64 bits the
+    port takes a fragment every 3 or 2 cycles.
 
     Members (flat ports, AXI4-Stream names)
     -------
@@ -388,20 +390,13 @@ class AxiStreamShader(wiring.Component):
     status : Out(axis_status_layout())
         A sideband, valid on every cycle (no handshake).
     """
-    def __init__(self, *, width=64, height=64, tdata_width=32, normalize=True, vertex_fifo=16,
-                 subpixel_bits=0, pixel_interval=DEFAULT_PIXEL_INTERVAL,
-                 light_units=DEFAULT_LIGHT_UNITS, diffuse_limit=DIFFUSE_LIMIT):
+    def __init__(self, cfg=None, *, tdata_width=32, **params):
         check_tdata_width(tdata_width)
-        for name, value in (("width", width), ("height", height)):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise TypeError(f"{name} must be an int, not {value!r}")
-        self.shader = ShadingModule(width=width, height=height, normalize=normalize,
-                                    vertex_fifo=vertex_fifo, subpixel_bits=subpixel_bits,
-                                    pixel_interval=pixel_interval, light_units=light_units,
-                                    diffuse_limit=diffuse_limit)
-        self.width, self.height, self.tdata_width = width, height, tdata_width
-        self.normalize = normalize
-        self.deframer = CommandDeframer(subpixel_bits=subpixel_bits)
+        self.cfg = cfg = ShaderConfig.make(cfg, **params)
+        self.shader = ShadingModule(cfg)
+        self.width, self.height, self.tdata_width = cfg.width, cfg.height, tdata_width
+        self.normalize = cfg.normalize
+        self.deframer = CommandDeframer(subpixel_bits=cfg.subpixel_bits)
         self.frag_words = WordSerializer(shape=self.shader.frag.payload.shape(),
                                          tdata_width=tdata_width)
         self.frame_words = WordSerializer(shape=FRAME_OUT_LAYOUT,

@@ -11,7 +11,7 @@
    (``ratio=1``), once the input has been idle and the output ready for
    ``drain`` cycles, every item taken has come out (none lost inside).
 
-``hshade.sim.formal`` (``make formal``) proves these with yosys-smtbmc by
+``hshade.sim.flow.formal`` (``make formal``) proves these with yosys-smtbmc by
 bounded model checking from reset.
 """
 

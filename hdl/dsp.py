@@ -5,7 +5,7 @@ the stage's enable: the product is there two steps after the operands. In
 the generic RTL these are three fabric registers around a ``*``, which is
 what the simulators, the Verilog and the tests see.
 
-For synthesis, ``sim/synth.py`` elaborates with a :class:`DspTarget` as
+For synthesis, ``sim/flow/synth.py`` elaborates with a :class:`DspTarget` as
 Amaranth's ``platform``. Then a product whose operands fit an ECP5
 ``MULT18X18D`` becomes one such block with the same registers packed into
 it: the operand registers as its input registers (``registers="all"`` or

@@ -35,9 +35,8 @@ from amaranth.lib.data import ArrayLayout, StructLayout, UnionLayout
 from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
-from ..formats import (DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, FRAME_XY, READOUT_XY,
-                       INTENSITY, SCREEN_DEPTH, RASTER_ATTRS, RasterConfig, DepthConfig,
-                       check_build)
+from ..formats import (DEFAULT_PIXEL_INTERVAL, FRAME_XY, READOUT_XY, INTENSITY, SCREEN_DEPTH,
+                       RASTER_ATTRS, RasterConfig, DepthConfig, ShaderConfig)
 from .depth import DepthCommand, DepthUnit
 from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, triangle_cmd_layout
 from .light import CONFIG_LAYOUT, LightUnit
@@ -123,8 +122,11 @@ def _pixel_tag(raster_cfg):
 class ShadingModule(wiring.Component):
     """Flat, Gouraud, Phong and H-test shading with a Z-buffer.
 
-    Parameters (keyword-only)
+    Parameters
     ----------
+    cfg : ShaderConfig, or its parameters as keywords
+        (:class:`hshade.formats.ShaderConfig`, whose defaults are the
+        module's):
     width, height : int
         The buffers' size, a tile of the frame, 1..2048 (64 x 64).
     normalize : bool
@@ -142,7 +144,7 @@ class ShadingModule(wiring.Component):
         light unit, time-shared (the paper's form): the vertex stage's
         passes go first and pixels take the unit's other slots. That unit
         normalizes when ``normalize`` is set, so the vertex colours are
-        its (the model's ``ShaderParams.vertex_light``).
+        its (``ShaderConfig.vertex_light``).
     diffuse_limit : int or Fraction
         The adaptive test's E, 0..255 LSB in whole thirds of an LSB
         (:data:`hshade.formats.DIFFUSE_LIMIT`, 19/3).
@@ -164,12 +166,11 @@ class ShadingModule(wiring.Component):
         buffers' bottom-right one, wherever the tile lies.
     status : Out(STATUS_LAYOUT)
     """
-    def __init__(self, *, width=64, height=64, normalize=True, vertex_fifo=16, subpixel_bits=0,
-                 pixel_interval=DEFAULT_PIXEL_INTERVAL, light_units=DEFAULT_LIGHT_UNITS,
-                 diffuse_limit=DIFFUSE_LIMIT):
-        if not isinstance(normalize, bool):
-            raise TypeError(f"normalize must be a bool, not {normalize!r}")
-        check_build(pixel_interval, light_units)
+    def __init__(self, cfg=None, **params):
+        self.cfg = cfg = ShaderConfig.make(cfg, **params)
+        width, height, normalize = cfg.width, cfg.height, cfg.normalize
+        subpixel_bits, pixel_interval, light_units = (cfg.subpixel_bits, cfg.pixel_interval,
+                                                      cfg.light_units)
         self.raster_cfg = RasterConfig(width=width, height=height,
                                        tag_width=_raster_tag().size, subpixel_bits=subpixel_bits)
         self.depth_cfg = DepthConfig(width=width, height=height)
@@ -180,9 +181,9 @@ class ShadingModule(wiring.Component):
         self.pixel_light = LightUnit(normalize=normalize, per_cycle=pixel_interval == 1,
                                      tag_width=_pixel_tag(self.raster_cfg).size
                                      + (light_units == 1))
-        self.vertex = VertexStage(fifo_depth=vertex_fifo, subpixel_bits=subpixel_bits,
+        self.vertex = VertexStage(fifo_depth=cfg.vertex_fifo, subpixel_bits=subpixel_bits,
                                   shared_light=self.pixel_light if light_units == 1 else None,
-                                  diffuse_limit=diffuse_limit)
+                                  diffuse_limit=cfg.diffuse_limit)
         self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size,
                                  subpixel_bits=subpixel_bits)
         self.depth = DepthUnit(width=width, height=height)

@@ -94,7 +94,7 @@ class LightSetup:
                    exponent=int(lighting.shininess), threshold=int(DOT.quantize(t)))
 
     def port_value(self):
-        """The payload for :func:`hshade.sim.harness.pack` of the unit's
+        """The payload for :func:`hshade.sim.engines.harness.pack` of the unit's
         ``CONFIG_LAYOUT``."""
         return {"light": list(self.light), "half": list(self.half),
                 "ambient": list(self.ambient), "diffuse": list(self.diffuse),

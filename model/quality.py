@@ -30,7 +30,8 @@ import numpy as np
 from .ideal import GEOMETRIES, ideal_owners, psnr, render_ideal
 from .light import LightSetup
 from .scene import auto_threshold, builtin_scene, mode_threshold
-from .shader import ShaderParams, shade_geometry
+from ..formats import ShaderConfig
+from .shader import shade_geometry
 from ..formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND, MODE_NUMBERS
 from .host import centroid_normals
 from .vertex import ADAPTIVE, HTEST, vertex_stage
@@ -112,7 +113,7 @@ class SceneRenders:
         if key not in self._model:
             self._model[key] = shade_geometry(
                 self.quantized, MODES[mode], self.setup(threshold),
-                ShaderParams(width=self.scene.width, height=self.scene.height,
+                ShaderConfig(width=self.scene.width, height=self.scene.height,
                              normalize=normalize, subpixel_bits=self.scene.subpixel_bits))
         return self._model[key]
 

@@ -39,7 +39,8 @@ from .host import Geometry, check_subpixel_bits
 from .ideal import psnr, render_ideal
 from .light import LightSetup
 from .scene import auto_threshold, get_scene
-from .shader import ShaderParams, shade_geometry
+from ..formats import ShaderConfig
+from .shader import shade_geometry
 
 
 __all__ = ["ROTATION_BITS", "ROTATION_SIZE", "ROTATION_FRAMES", "ROTATION_STEP",
@@ -105,7 +106,7 @@ def rotation_runs(scene, bits=ROTATION_BITS, *, frames=ROTATION_FRAMES, step=ROT
         run = RotationRun(check_subpixel_bits(b), [], [])
         for frame in _frames(dataclasses.replace(scene, subpixel_bits=b), frames, step):
             shaded = shade_geometry(frame.quantize(), MODE_NUMBERS[mode], setup,
-                                    ShaderParams.of(frame))
+                                    ShaderConfig.of(frame))
             run.images.append(np.asarray(shaded.buffers.rgb, np.uint8))
             run.covered.append(shaded.buffers.depth < shaded.buffers.cfg.clear_depth)
         runs.append(run)

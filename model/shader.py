@@ -3,14 +3,11 @@ frame and the counters, block by block (vertex stage, rasterizer, pixel
 light unit, depth unit) with the RTL's integers."""
 
 from dataclasses import dataclass, field
-from fractions import Fraction
 
 import numpy as np
 
-from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, DepthConfig,
-                       screen_format, check_build, check_diffuse_limit, DEFAULT_LIGHT_UNITS,
-                       DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, MODE_NAMES, LightConfig,
-                       RasterConfig)
+from ..formats import (NORMAL, OP_CODES, POLY_ID_WIDTH, SCREEN, SCREEN_DEPTH, MODE_NAMES,
+                       ShaderConfig, screen_format)
 from .depth import DepthBuffers, depth_test, depth_test_arrays, frame_payloads
 from .fast import TriangleArrays, rasterize_many
 from .host import command_faces
@@ -20,71 +17,11 @@ from .vertex import vertex_stage
 
 
 __all__ = ["OP_CONFIG", "OP_TRIANGLE", "OP_CLEAR", "OP_READ_OUT", "POLY_ID_WIDTH",
-           "ShaderParams", "ShadeRun", "FragmentArrays", "shade", "shade_geometry",
+           "ShadeRun", "FragmentArrays", "shade", "shade_geometry",
            "check_triangle", "check_triangles", "check_modes", "triangle_command", "frame_commands"]
 
 OP_CONFIG, OP_TRIANGLE, OP_CLEAR, OP_READ_OUT = (
     OP_CODES[name] for name in ("config", "triangle", "clear", "read_out"))
-
-
-@dataclass(frozen=True)
-class ShaderParams:
-    """The parameters of :class:`hshade.hdl.shader.ShadingModule`."""
-    width: int = 64
-    height: int = 64
-    normalize: bool = True
-    subpixel_bits: int = 0
-    pixel_interval: int = DEFAULT_PIXEL_INTERVAL
-    light_units: int = DEFAULT_LIGHT_UNITS
-    diffuse_limit: Fraction = DIFFUSE_LIMIT
-
-    def __post_init__(self):
-        check_build(self.pixel_interval, self.light_units)
-        check_diffuse_limit(self.diffuse_limit)
-
-    @property
-    def raster(self):
-        return RasterConfig(width=self.width, height=self.height, tag_width=1 + POLY_ID_WIDTH,
-                            subpixel_bits=self.subpixel_bits)
-
-    @property
-    def screen(self):
-        """The format of a triangle command's vertex positions."""
-        return screen_format(self.subpixel_bits)
-
-    @property
-    def depth(self):
-        return DepthConfig(width=self.width, height=self.height)
-
-    @property
-    def pixel_light(self):
-        return LightConfig(normalize=self.normalize)
-
-    @property
-    def vertex_light(self):
-        """The light unit of the vertex passes: the vertex stage's own, which
-        does not normalize (vertex normals are unit length), or with one
-        light unit the pixels' (``light_units=1``)."""
-        return self.pixel_light if self.light_units == 1 else LightConfig()
-
-    @classmethod
-    def of(cls, params):
-        """``params`` as :class:`ShaderParams`: itself; the viewport of a
-        :class:`~hshade.model.scene.Scene` (its ``width`` x ``height``, or
-        ``size`` x ``size``: the whole frame in one viewport) and its
-        ``subpixel_bits`` (0 if it has none); the module's defaults for
-        ``None``."""
-        if params is None:
-            return cls()
-        if isinstance(params, cls):
-            return params
-        size = getattr(params, "size", None)
-        width, height = (getattr(params, "width", size), getattr(params, "height", size))
-        if not all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
-                   for v in (width, height)):
-            raise TypeError(f"params must be ShaderParams or a Scene, not {params!r}")
-        return cls(width=int(width), height=int(height),
-                   subpixel_bits=int(getattr(params, "subpixel_bits", 0)))
 
 
 @dataclass(frozen=True)
@@ -260,14 +197,14 @@ def shade(commands, params=None, *, reference=False):
     """Run ``commands`` (dicts ``{"op", "body"}`` as the ``cmd`` stream takes
     them) through the model of the shading module.
 
-    ``params``: the module's :class:`ShaderParams`, or a
+    ``params``: the module's :class:`ShaderConfig`, or a
     :class:`~hshade.model.scene.Scene` to take its viewport from (the
     commands do not carry one; without either, the module's default 64 x 64,
     which scissors a larger scene). Each run of triangle commands is shaded
     at once, as arrays (:mod:`.fast`); ``reference=True`` shades them one by
     one with the per-triangle model instead, the same integers (the tests
     compare the two)."""
-    params = ShaderParams.of(params)
+    params = ShaderConfig.of(params)
     run = ShadeRun(buffers=DepthBuffers(params.depth))
     setup = None
     batch = []
@@ -312,7 +249,7 @@ def shade_geometry(quantized, mode, setup, params=None, *, clear=False, read_out
     :class:`~hshade.model.host.QuantizedGeometry`, ``mode`` a mode number or
     one per triangle; raises ``ValueError`` as :func:`frame_commands` does
     for a value outside its format."""
-    params = ShaderParams.of(params)
+    params = ShaderConfig.of(params)
     xy, z, normals = (np.asarray(a, np.int64) for a in
                       (quantized.xy, quantized.z, quantized.normals))
     count = len(xy)

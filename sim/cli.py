@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model.scene import MAX_FRAME, MIN_SIZE, SceneError, get_scene
 from .render import DEFAULT_TILE
-from .units import ParameterError
+from .flow.units import ParameterError
 
 
 __all__ = ["main", "UsageError", "USER_ERRORS"]
@@ -148,7 +148,7 @@ def _subpixel_bits(items):
     """``--param subpixel_bits=N`` of a command that measures the host's
     rounding: N, or None when it is not given. It is the only parameter
     these commands take."""
-    from .units import parse_params
+    from .flow.units import parse_params
     params = parse_params(items)
     other = sorted(set(params) - {"subpixel_bits"})
     if other:
@@ -164,7 +164,7 @@ def _frame_params(items):
     cycle, not what the host sends). Other module parameters (its tile)
     have flags of their own."""
     from .render import BUILD_PARAMS, build_params
-    from .units import parse_params
+    from .flow.units import parse_params
     params = parse_params(items)
     other = sorted(set(params) - {"subpixel_bits", *BUILD_PARAMS})
     if other:
@@ -204,7 +204,7 @@ def _module_name(path, unit):
 
 
 def _cmd_generate(args):
-    from .units import parse_params
+    from .flow.units import parse_params
     if args.output is None and args.header is None:
         raise UsageError("generate writes -o FILE (Verilog), --header FILE (C header) or both")
     if args.name is not None and not _is_identifier(args.name):
@@ -231,8 +231,8 @@ def _cmd_generate(args):
 
 
 def _generate_verilog(args, params):
-    from .units import build_unit, construct
-    from .verilog import to_verilog
+    from .flow.units import build_unit, construct
+    from .flow.verilog import to_verilog
     if args.bus == "axi-stream":
         from ..hdl.axis import AxiStreamShader
         unit = construct(AxiStreamShader, params, what="shader --bus axi-stream")
@@ -251,8 +251,8 @@ HEADER_PARAMS = ("width", "height", "subpixel_bits")
 
 
 def _generate_header(args, params):
-    from .header import c_header
-    from .units import construct
+    from .host.header import c_header
+    from .flow.units import construct
     # the fragment and frame fields depend on the viewport, the command
     # words on the positions' subpixel bits
     kept = {k: params[k] for k in HEADER_PARAMS if k in params}
@@ -332,7 +332,7 @@ def _cmd_accuracy(args):
     if args.raster:
         from ..formats import RasterConfig
         from ..model.raster import ACCURACY_COUNT, raster_error_figures
-        from .units import construct, parse_params
+        from .flow.units import construct, parse_params
         count = ACCURACY_COUNT if args.count is None else args.count
         _check_int("--count", count, 0, MAX_ACCURACY_COUNT)
         params = parse_params(args.param)
@@ -353,14 +353,14 @@ def _cmd_accuracy(args):
 
 
 def _cmd_schedule(args):
-    from .schedule import format_schedule, schedule
-    from .units import parse_params
+    from .flow.schedule import format_schedule, schedule
+    from .flow.units import parse_params
     sched = schedule(args.unit, parse_params(args.param))
     print(json.dumps(sched, indent=2) if args.json else format_schedule(sched))
 
 
 def _check_synth(args):
-    from .synth import DEVICES
+    from .flow.synth import DEVICES
     _check_mhz("--freq", args.freq)
     _check_int("--seed", args.seed, 0, MAX_SEED)
     _check_int("--lut-mul-width", args.lut_mul_width, 0, 64)
@@ -377,8 +377,8 @@ def _check_synth(args):
 
 
 def _cmd_synth(args):
-    from .synth import check_tools, synthesize, SynthError
-    from .units import build_unit, parse_params
+    from .flow.synth import check_tools, synthesize, SynthError
+    from .flow.units import build_unit, parse_params
     _check_synth(args)
     try:
         # before the unit is built: one built and not elaborated warns
@@ -423,7 +423,7 @@ def _check_render(args):
 
 
 def _cmd_render(args):
-    from .images import save_png
+    from .host.images import save_png
     from .render import run_frame
     bits, build = _check_render(args)
     frame = run_frame(args.scene, args.mode, args.engine, size=_frame_size(args.size),
@@ -439,7 +439,7 @@ def _cmd_render(args):
 
 
 def _cmd_figure(args):
-    from .images import figure
+    from .host.images import figure
     from .render import run_frame
     _check_size(args.size)
     _check_output("-o", args.output)
@@ -519,14 +519,14 @@ def _cmd_report(args):
 
 
 def _cmd_builds(args):
-    from . import builds as b
+    from .studies import builds as b
     devices = args.device or ["ecp5-25k", "ecp5-85k"]
     if args.synth_dir is not None and not os.path.isdir(args.synth_dir):
         raise UsageError(f"--synth-dir {args.synth_dir!r}: no such folder")
     if args.synth_dir is None and args.device:
         raise UsageError("--device goes with --synth-dir (the area figures)")
     if args.synth_dir is not None and not args.no_synth:
-        from .synth import SynthError, check_tools
+        from .flow.synth import SynthError, check_tools
         try:
             for device in devices:
                 check_tools(device)
@@ -554,7 +554,7 @@ def _cmd_builds(args):
 
 
 def _cmd_tiles(args):
-    from .tilecost import format_cost, tile_cost
+    from .studies.tilecost import format_cost, tile_cost
     size = _frame_size(args.size)
     tiles = [_tile(text, args.engine) for text in (args.tile or ["32x32", "64x64", "128x128"])]
     get_scene(args.scene, size)          # a bad --scene or scene file, before the work
@@ -570,7 +570,7 @@ def _cmd_bench(args):
     if args.no_verilator:
         raise UsageError("--no-verilator goes with bench model (bench sim measures the "
                          "Verilator engine)")
-    from .bench import bench_sim
+    from .studies.bench import bench_sim
     size = _frame_size(args.size)
     fig = bench_sim(args.scene, args.mode, 64 if size is None else size, runs=args.runs)
     if args.json:
@@ -585,7 +585,7 @@ def _cmd_bench(args):
 
 
 def _bench_model(args):
-    from .bench import bench_model
+    from .studies.bench import bench_model
     size = _frame_size(args.size)
     get_scene(args.scene, size)               # a bad --scene or scene file, before the work
     fig = bench_model(args.scene, args.mode, size, runs=args.runs,
@@ -728,7 +728,7 @@ def _rotation_strip(runs, step, path):
     """Zoomed windows on the outline, a few frames apart, one row per
     subpixel bits: whole pixels, and 4 bits (or the other bits measured)."""
     from ..model.rotation import edge_crop
-    from .images import grid
+    from .host.images import grid
     model = [run for run in runs if run.subpixel_bits is not None]
     fine = [run for run in model if run.subpixel_bits == 4] or model[1:2]
     shown = model[:1] + fine[:1]
@@ -775,7 +775,7 @@ def build_parser():
     sub.required = True
 
     gen = sub.add_parser("generate", help="write the Verilog of a unit")
-    from .units import UNITS, DEFAULT_UNIT
+    from .flow.units import UNITS, DEFAULT_UNIT
     gen.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME",
                      help=f"one of: {', '.join(UNITS)} (default {DEFAULT_UNIT}, the whole module)")
     gen.add_argument("-o", "--output", metavar="FILE", help="the Verilog")
@@ -790,7 +790,7 @@ def build_parser():
     gen.add_argument("--name", help="Verilog module name (default: the output file's stem)")
     gen.set_defaults(func=_cmd_generate)
 
-    from .synth import DEVICES, DSP_REGISTERS, LUT_MUL_WIDTH
+    from .flow.synth import DEVICES, DSP_REGISTERS, LUT_MUL_WIDTH
     syn = sub.add_parser("synth", help="synthesize, place and route: Fmax and resources")
     syn.add_argument("--unit", default=DEFAULT_UNIT, choices=list(UNITS), metavar="NAME")
     syn.add_argument("--device", default="ecp5-25k", choices=list(DEVICES))
@@ -860,7 +860,7 @@ def build_parser():
     bld.add_argument("--synth-dir", metavar="DIR",
                      help="the folder of the builds' synth --json results (read, and any "
                           "missing one synthesized into it: tens of minutes each)")
-    from .synth import DEVICES
+    from .flow.synth import DEVICES
     bld.add_argument("--device", action="append", choices=list(DEVICES),
                      help="with --synth-dir: a device (repeat it; default ecp5-25k, ecp5-85k)")
     bld.add_argument("--no-synth", action="store_true",
@@ -929,7 +929,7 @@ def build_parser():
                      help="with --raster: a rasterizer parameter, e.g. table_size=256")
     acc.set_defaults(func=_cmd_accuracy)
 
-    from .schedule import SCHEDULED_UNITS
+    from .flow.schedule import SCHEDULED_UNITS
     sch = sub.add_parser("schedule", help="a unit's pipeline steps and latency, from its build")
     sch.add_argument("--unit", required=True, choices=list(SCHEDULED_UNITS), metavar="NAME",
                      help=f"one of: {', '.join(SCHEDULED_UNITS)}")

@@ -2,8 +2,8 @@
 
 An *engine* runs a frame's command stream: ``model`` (NumPy,
 :func:`hshade.model.shader.shade`), ``rtl`` (the Amaranth simulator,
-:func:`hshade.sim.shader_sim.run_shader`) or ``verilator``
-(:func:`hshade.sim.verilator_shader.run_verilated_shader`). A frame of any
+:func:`hshade.sim.engines.shader_sim.run_shader`) or ``verilator``
+(:func:`hshade.sim.engines.verilator_shader.run_verilated_shader`). A frame of any
 size is drawn in tiles of the module's buffers (:mod:`hshade.model.tiles`)
 and assembled from their read-outs into a :class:`Frame`; the model alone
 can also draw it in one viewport of its size, the reference.
@@ -15,25 +15,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..formats import MODE_NUMBERS, check_build
-from ..model.light import LightSetup
-from ..model.scene import get_scene, mode_threshold
-from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, ShaderParams, frame_commands, shade,
+from ..formats import BUILD_PARAMS, ShaderConfig
+from ..hdl.shader import ShadingModule
+from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, frame_commands, shade,
                             shade_geometry)
-from ..model.tiles import TileGrid, assemble, bin_triangles, sent_triangles, tiled_commands
+from ..model.tiles import TileGrid, assemble
+from .engines.runs import polygon_report
+from .engines.shader_sim import run_shader
+from .engines.verilator_shader import run_verilated_shader
+from .host.commands import (DEFAULT_TILE, MODES, prepare, prepare_geometry, prepare_tiles,
+                            threshold_of, tile_grid, tiled_stream)
 
 
+#: ``prepare``, ``prepare_tiles``, ``tile_grid``, ``MODES`` and
+#: ``DEFAULT_TILE`` are the host's (:mod:`hshade.sim.host.commands`), here
+#: beside the frames they make.
 __all__ = ["MODES", "ENGINES", "DEFAULT_TILE", "Frame", "prepare", "prepare_tiles", "tile_grid",
-           "run_frame", "report"]
+           "threshold_of", "run_frame", "report"]
 
-#: The modes by name, as the CLI spells them (:data:`hshade.formats.MODE_NUMBERS`).
-MODES = MODE_NUMBERS
 ENGINES = ("model", "rtl", "verilator")
 PAPER_CLOCK_MHZ = 68.9
-
-
-#: The module's tile, its buffers' default viewport (``ShadingModule()``).
-DEFAULT_TILE = (ShaderParams().width, ShaderParams().height)
 
 
 @dataclass
@@ -74,80 +75,6 @@ class Frame:
         return len(self.phong) if self.sent is None else len(self.sent)
 
 
-def prepare(scene_spec, mode, size=None, *, subpixel_bits=None):
-    """The scene, its configuration and the command stream of one frame
-    drawn in one viewport. ``scene_spec``: a built-in scene's name, a scene
-    file's path, or a :class:`~hshade.model.scene.Scene` (built for its own
-    size: a ``size`` other than it raises ``ValueError``); ``size`` is N
-    for N x N or (width, height); ``subpixel_bits``, if not None, replaces
-    the scene's (the fractional bits of the positions sent).
-    :func:`prepare_tiles` gives a tiled frame's stream."""
-    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
-    return scene, setup, frame_commands(quantized, MODES[mode], setup)
-
-
-def prepare_tiles(scene_spec, mode, *, size=None, tile=DEFAULT_TILE, subpixel_bits=None):
-    """The scene, its configuration, its :class:`~hshade.model.tiles.TileGrid`
-    of ``tile`` (tile_width, tile_height), the frame's polygon (the clipped
-    triangle, :class:`Frame`) of each polygon sent and the tiled command
-    stream (:func:`~hshade.model.tiles.tiled_commands`); ``subpixel_bits``
-    as :func:`prepare` takes it."""
-    stream = _tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
-    return stream.scene, stream.setup, stream.grid, stream.sent, stream.commands
-
-
-@dataclass
-class _TiledStream:
-    """What :func:`prepare_tiles` makes, with the quantized geometry whose
-    polygons ``sent`` numbers."""
-    scene: object
-    setup: LightSetup
-    quantized: object
-    grid: TileGrid
-    sent: np.ndarray
-    commands: list
-
-
-def _tiled_stream(scene_spec, mode, size, tile, subpixel_bits):
-    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
-    grid = tile_grid(scene, tile)
-    bins = bin_triangles(quantized.xy, grid, subpixel_bits=quantized.subpixel_bits)
-    commands = tiled_commands(quantized, MODES[mode], setup, grid, bins=bins)
-    return _TiledStream(scene, setup, quantized, grid, sent_triangles(bins), commands)
-
-
-def tile_grid(scene, tile):
-    """The :class:`~hshade.model.tiles.TileGrid` of ``scene``'s frame in
-    tiles of ``tile``: (tile_width, tile_height), or N for N x N."""
-    if isinstance(tile, (int, np.integer)) and not isinstance(tile, bool):
-        tile = (tile, tile)
-    if not (isinstance(tile, (tuple, list)) and len(tile) == 2):
-        raise TypeError(f"tile must be (tile_width, tile_height), N or None, not {tile!r}")
-    return TileGrid(scene.width, scene.height, *tile)
-
-
-def _prepare_geometry(scene_spec, mode, size=None, subpixel_bits=None):
-    """:func:`prepare` up to the host's arrays: the scene (with
-    ``subpixel_bits``, if not None), its configuration and its
-    :class:`~hshade.model.host.QuantizedGeometry`."""
-    if mode not in MODES:
-        raise ValueError(f"unknown mode {mode!r}; choose from {', '.join(MODES)}")
-    scene = get_scene(scene_spec, size)
-    if subpixel_bits is not None:
-        scene = dataclasses.replace(scene, subpixel_bits=subpixel_bits)
-    quantized = scene.quantize()
-    setup = LightSetup.from_lighting(
-        scene.lighting, threshold=threshold_of(scene.lighting, mode, quantized.normals))
-    return scene, setup, quantized
-
-
-def threshold_of(lighting, mode="htest", normals=None):
-    """The threshold T of a frame in ``mode``: the scene's, or derived from
-    its material, and in adaptive mode from the frame's raw vertex
-    ``normals`` (:func:`~hshade.model.scene.mode_threshold`)."""
-    return mode_threshold(lighting, mode, normals)
-
-
 def _image_of(buffers):
     return np.asarray(buffers, dtype=np.uint8)
 
@@ -178,7 +105,7 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
     build = build_params(build)
     if tile is None:
         return _whole_frame(scene_spec, mode, size, subpixel_bits, build)
-    stream = _tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
+    stream = tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
     scene, commands = stream.scene, stream.commands
     params = _tile_params(stream.grid, scene, build)
     if engine == "model":
@@ -196,10 +123,6 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
                  source=stream.quantized.sources)
 
 
-#: The module's parameters that set its rate and area, not what the host
-#: sends: the same command stream runs on every build.
-BUILD_PARAMS = ("pixel_interval", "light_units")
-
 
 def build_params(build):
     """``build`` (a dict of :data:`BUILD_PARAMS`, or None: the default
@@ -210,23 +133,22 @@ def build_params(build):
     if unknown:
         raise ValueError(f"unknown build parameter {unknown[0]!r}; choose from "
                          f"{', '.join(BUILD_PARAMS)}")
-    defaults = ShaderParams()
-    check_build(*(build.get(key, getattr(defaults, key)) for key in BUILD_PARAMS))
+    ShaderConfig(**build)                          # a value no build has raises
     return build
 
 
 def _tile_params(grid, scene, build):
     """The module's parameters for a frame of ``scene`` in tiles of
     ``grid``, on ``build``."""
-    return ShaderParams(width=grid.tile_width, height=grid.tile_height,
+    return ShaderConfig(width=grid.tile_width, height=grid.tile_height,
                         subpixel_bits=scene.subpixel_bits, **build)
 
 
 def _whole_frame(scene_spec, mode, size, subpixel_bits, build):
     """The model's frame in one viewport of the frame's size."""
-    scene, setup, quantized = _prepare_geometry(scene_spec, mode, size, subpixel_bits)
+    scene, setup, quantized = prepare_geometry(scene_spec, mode, size, subpixel_bits)
     commands = frame_commands(quantized, MODES[mode], setup)
-    params = dataclasses.replace(ShaderParams.of(scene), **build)
+    params = dataclasses.replace(ShaderConfig.of(scene), **build)
     result = shade_geometry(quantized, MODES[mode], setup, params)
     return Frame(rgb=_image_of(result.buffers.rgb), depth=result.buffers.depth,
                  fragments=result.fragments, phong=result.phong,
@@ -246,26 +168,14 @@ def _per_polygon(sent_phong, sent, count):
     return phong
 
 
-def module_build(params):
-    """The :data:`BUILD_PARAMS` of :class:`~hshade.model.shader.ShaderParams`
-    ``params``, as ``ShadingModule`` takes them."""
-    return {key: getattr(params, key) for key in BUILD_PARAMS}
-
-
 def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
                 progress=False, name="frame"):
     """The command stream through a cycle-accurate engine: a ShaderRun."""
     if engine == "verilator":
         if vcd:
             raise ValueError("--vcd needs the rtl engine")
-        from .verilator_shader import run_verilated_shader
-        return run_verilated_shader(commands, width=params.width, height=params.height,
-                                    subpixel_bits=params.subpixel_bits, stall=stall, seed=seed,
-                                    build=module_build(params))
-    from ..hdl.shader import ShadingModule
-    from .shader_sim import run_shader
-    dut = ShadingModule(width=params.width, height=params.height,
-                        subpixel_bits=params.subpixel_bits, **module_build(params))
+        return run_verilated_shader(commands, params, stall=stall, seed=seed)
+    dut = ShadingModule(params)
     return run_shader(dut, commands, stall=stall, seed=seed, vcd=vcd, progress=progress,
                       name=name, n_fragments=_pixels_estimate(scene))
 
@@ -314,9 +224,8 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
             or not (math.isfinite(clock_mhz) and clock_mhz > 0)):
         # the rates scale with it: a NaN would reach the JSON, which has none
         raise ValueError(f"clock_mhz must be a positive finite number, not {clock_mhz!r}")
-    from .shader_sim import polygon_report
     build = build_params(build)
-    stream = _tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
+    stream = tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
     params = _tile_params(stream.grid, stream.scene, build)
     run = _run_engine(engine, stream.commands, stream.scene, params, progress=progress,
                       name=f"{stream.scene.name}_{mode}")
@@ -330,7 +239,7 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
         # the scene's triangle, and which polygon of the clipped frame
         row["triangle"], row["piece"] = int(source[piece]), piece
     summary = _summary(stream, mode, engine, run, rows, clock_mhz)
-    summary["build"] = module_build(params)
+    summary["build"] = params.build
     return summary
 
 
@@ -345,7 +254,7 @@ def _check_against_model(run, commands, params):
 
 
 def steady_cycles_per_pixel(rows):
-    """The steady state of a :func:`~hshade.sim.shader_sim.polygon_report`:
+    """The steady state of a :func:`~hshade.sim.engines.shader_sim.polygon_report`:
     the cycles of every polygon after the first, divided by their pixels
     (None without a pixel there). The first polygon's cycles are the
     pipeline's latency, which the others' overlap."""

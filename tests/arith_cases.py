@@ -12,7 +12,7 @@ from hshade.model.divider import divide
 from hshade.model.exp2 import exp2
 from hshade.model.log2 import log2
 from hshade.model.power import power
-from hshade.sim.harness import records
+from hshade.sim.engines.harness import records
 
 
 RANDOM_PAIRS = 20_000

@@ -8,7 +8,7 @@ import numpy as np
 
 from hshade.hdl.depth import DepthCommand
 from hshade.model.setup import triangle_payload
-from hshade.sim.harness import receive, send
+from hshade.sim.engines.harness import receive, send
 
 
 def tri(a, b, c, *, z=(1000, 2000, 3000), attrs=None, tag=0):

@@ -18,7 +18,7 @@ from hshade.model.host import centroid_normals, command_faces, normal_spread
 from hshade.model.light import LightSetup
 from hshade.model.scene import (Lighting, auto_threshold, builtin_scene, mode_threshold,
                                 spread_threshold)
-from hshade.model.shader import ShaderParams
+from hshade.formats import ShaderConfig
 from hshade.model.vertex import ADAPTIVE, GOURAUD, far_from_mean, vertex_stage
 
 
@@ -69,7 +69,7 @@ def test_bad_diffuse_limit(value, error):
     from hshade.hdl.vertex import VertexStage
     from unbuilt import unbuilt
     with pytest.raises(error, match="diffuse_limit"):
-        ShaderParams(diffuse_limit=value)
+        ShaderConfig(diffuse_limit=value)
     with unbuilt(), pytest.raises(error, match="diffuse_limit"):
         VertexStage(diffuse_limit=value)
     assert diffuse_limit_thirds(Fraction(19, 3)) == 19 and diffuse_limit_thirds(5) == 15
@@ -198,7 +198,7 @@ def test_a_polygon_costs_one_pass_more():
     Gouraud's 6: behind square10's pixels that costs nothing at steady
     state, and the frame the one pass's 2 cycles of latency."""
     from hshade.sim.render import report
-    from hshade.sim.schedule import schedule
+    from hshade.sim.flow.schedule import schedule
     by_mode = schedule("shader")["latency_by_mode"]
     assert by_mode["adaptive"] - by_mode["gouraud"] == 2
     adaptive = report("square10", "adaptive", "verilator")

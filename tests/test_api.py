@@ -15,7 +15,8 @@ from hshade.model.host import quantize
 from hshade.model.light import LightSetup
 from hshade.model.scene import (Lighting, SceneError, auto_threshold, builtin_scene,
                                 get_scene, load_scene, mesh_scene)
-from hshade.model.shader import ShaderParams, shade, shade_geometry
+from hshade.model.shader import shade, shade_geometry
+from hshade.formats import ShaderConfig
 from hshade.sim.render import MODES, prepare, run_frame, threshold_of
 
 from test_cli import assert_refused, forbid, run_cli
@@ -63,15 +64,15 @@ def test_shade_takes_the_viewport_of_a_scene():
     scene, _, commands = prepare("sphere", "phong", 128)
     run = shade(commands, scene)
     assert run.buffers.depth.shape == (128, 128)
-    assert run.fragments == shade(commands, ShaderParams(width=128, height=128)).fragments
-    assert ShaderParams.of(scene) == ShaderParams(width=128, height=128)
+    assert run.fragments == shade(commands, ShaderConfig(width=128, height=128)).fragments
+    assert ShaderConfig.of(scene) == ShaderConfig(width=128, height=128)
     # without one, the module's default viewport: a quarter of the sphere
     small = shade(commands)
     assert small.buffers.depth.shape == (64, 64)
     assert 0 < len(small.fragments) < len(run.fragments) / 2
     frame = run_frame(scene, "phong", "model")
     assert len(frame.fragments) == len(run.fragments)
-    with pytest.raises(TypeError, match="ShaderParams or a Scene"):
+    with pytest.raises(TypeError, match="ShaderConfig or a Scene"):
         shade(commands, 128)
 
 
@@ -119,7 +120,7 @@ def test_bench_model_json():
 
 
 def test_bench_model_beside_verilator():
-    from hshade.sim.bench import bench_model
+    from hshade.sim.studies.bench import bench_model
     fig = bench_model("sphere", "phong", 64, runs=1)
     assert fig["verilator_pixels_per_s"] > 0 and fig["verilator_frames"] >= 1
     assert fig["model_over_verilator"] == pytest.approx(
@@ -138,8 +139,8 @@ def test_bench_model_beside_verilator():
     (["bench", "sim", "--no-verilator"], ["--no-verilator", "bench model"]),
 ])
 def test_bench_model_refuses_before_work(args, words, monkeypatch):
-    forbid(monkeypatch, "hshade.sim.bench.bench_model")
-    forbid(monkeypatch, "hshade.sim.bench.bench_sim")
+    forbid(monkeypatch, "hshade.sim.studies.bench.bench_model")
+    forbid(monkeypatch, "hshade.sim.studies.bench.bench_sim")
     assert_refused(run_cli(*args), *words)
 
 

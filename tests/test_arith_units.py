@@ -17,7 +17,7 @@ from hshade.hdl.log2 import LOG2_LATENCY, Log2Unit, log2_datapath
 from hshade.hdl.pipeline import StreamPipeline
 from hshade.hdl.power import PowerUnit
 from hshade.model.log2 import log2
-from hshade.sim.harness import cosim, run_stream
+from hshade.sim.engines.harness import cosim, run_stream
 
 from arith_cases import (log2_case, exp2_case, divider_case, power_case, divider_operands,
                          power_operands, records)
@@ -133,7 +133,7 @@ def test_power_narrow_log():
     """With few log fraction bits the scaling needs no split multiplier."""
     from hshade.formats import PowerConfig
     from hshade.model.power import power
-    from hshade.sim.harness import records
+    from hshade.sim.engines.harness import records
     x, n = (v[:800] for v in power_operands(seed=4))
     cfg = PowerConfig(log_frac=12)
     cosim(PowerUnit(log_frac=12), records(x=x, n=n), [int(p) for p in power(x, n, cfg)],

@@ -1,6 +1,6 @@
 """The word interface (hdl/axis.py): the command deframer and the word
 serializer each at their own boundary, with gaps and stalls; the host's
-packing (sim/words.py); the AXI4-Stream top against the model on a small
+packing (sim/host/words.py); the AXI4-Stream top against the model on a small
 scene in two modes, with random gaps on the command port and random tready
 pauses on both outputs; corrupted headers and misplaced tlast; parameter
 checks; and the top's Verilog, lint-clean, with the AXI4-Stream port
@@ -16,12 +16,13 @@ from amaranth.lib.data import ArrayLayout, StructLayout
 from hshade.hdl.axis import (BODY_WORDS, HEADER_MAGIC, TDATA_WIDTHS, AxiStreamShader,
                              CommandDeframer, DeframeError, WordSerializer, words_of)
 from hshade.hdl.shader import COMMAND_LAYOUT, Op
-from hshade.model.shader import OP_CLEAR, OP_READ_OUT, ShaderParams, shade, triangle_command
-from hshade.sim.harness import CosimMismatch, cosim, pack, run_stream, unpack
+from hshade.model.shader import OP_CLEAR, OP_READ_OUT, shade, triangle_command
+from hshade.formats import ShaderConfig
+from hshade.sim.engines.harness import CosimMismatch, cosim, pack, run_stream, unpack
 from hshade.sim.render import prepare, prepare_tiles
-from hshade.sim.verilog import lint, to_verilog
-from hshade.sim.words import (from_words, header_word, item_words, run_axis,
-                              to_beats, to_words)
+from hshade.sim.flow.verilog import lint, to_verilog
+from hshade.sim.host.words import from_words, header_word, item_words, to_beats, to_words
+from hshade.sim.engines.axis_sim import run_axis
 
 from unbuilt import unbuilt
 
@@ -75,12 +76,12 @@ def test_every_engine_takes_the_words():
     both engines of the whole module take: the same runs as from the
     command payloads."""
     from hshade.hdl.shader import ShadingModule
-    from hshade.sim.shader_sim import run_shader
-    from hshade.sim.verilator_shader import run_verilated_shader
+    from hshade.sim.engines.shader_sim import run_shader
+    from hshade.sim.engines.verilator_shader import run_verilated_shader
     commands = scene("gouraud", triangles=4)
     words = to_words(commands)
-    assert shade(from_words(words), ShaderParams(width=SIZE, height=SIZE)).fragments == \
-        shade(commands, ShaderParams(width=SIZE, height=SIZE)).fragments
+    assert shade(from_words(words), ShaderConfig(width=SIZE, height=SIZE)).fragments == \
+        shade(commands, ShaderConfig(width=SIZE, height=SIZE)).fragments
     rtl = run_shader(ShadingModule(width=SIZE, height=SIZE), words, stall=0.2, seed=3)
     assert rtl.fragments == run_shader(ShadingModule(width=SIZE, height=SIZE), commands,
                                        stall=0.2, seed=3).fragments
@@ -249,7 +250,7 @@ def test_tdata_width_checked(bad):
 
 def test_top_parameters_checked():
     error = refused(AxiStreamShader, width=8.0, height=8)
-    assert isinstance(error, TypeError) and str(error) == "width must be an int, not 8.0"
+    assert isinstance(error, TypeError) and str(error) == "width must be an integer, not 8.0"
     assert isinstance(refused(AxiStreamShader, 8, 8), TypeError)     # keyword-only
 
 
@@ -258,7 +259,7 @@ def test_top_parameters_checked():
 def check_top(commands, beats, *, tdata_width=32, seed=0, name="axis", gap=0.3, stall=0.3,
               frame_stall=0.3, errors=0):
     dut = AxiStreamShader(width=SIZE, height=SIZE, tdata_width=tdata_width)
-    model = shade(commands, ShaderParams(width=SIZE, height=SIZE))
+    model = shade(commands, ShaderConfig(width=SIZE, height=SIZE))
     run = run_axis(dut, beats, gap=gap, stall=stall, frame_stall=frame_stall, seed=seed,
                    name=name)
     for k, (want, got) in enumerate(zip(model.fragments, run.fragments)):
@@ -366,7 +367,7 @@ def cocotb_cases(tdata_width):
     pixel_layout = FRAME_OUT_LAYOUT
 
     def case(name, commands, beats, *, errors=0, expect_mismatch=False):
-        model = shade(commands, ShaderParams(width=SIZE, height=SIZE))
+        model = shade(commands, ShaderConfig(width=SIZE, height=SIZE))
         assert model.frames, name
         packets, packet = [], b""
         for word, last in beats:
@@ -405,7 +406,7 @@ def test_cocotb_axis(tmp_path, monkeypatch):
     import os
     import pathlib
     from hshade.hdl.axis import axis_status_layout
-    from hshade.sim.verilog import verilator_command
+    from hshade.sim.flow.verilog import verilator_command
     tdata_width = 32
     config = {"cases": cocotb_cases(tdata_width), "gap": 0.3, "stall": 0.3, "seed": 3,
               "cmd_errors_offset": axis_status_layout()["cmd_errors"].offset}

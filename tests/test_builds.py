@@ -13,10 +13,11 @@ import pytest
 from hshade.hdl.light import LightUnit
 from hshade.hdl.shader import ShadingModule
 from hshade.hdl.vertex import VertexStage
-from hshade.model.shader import OP_READ_OUT, OP_TRIANGLE, ShaderParams, shade
+from hshade.model.shader import OP_READ_OUT, OP_TRIANGLE, shade
+from hshade.formats import ShaderConfig
 from hshade.sim.render import build_params, prepare, report
-from hshade.sim.shader_sim import run_shader
-from hshade.sim.verilator_shader import run_verilated_shader
+from hshade.sim.engines.shader_sim import run_shader
+from hshade.sim.engines.verilator_shader import run_verilated_shader
 
 from test_shader import assert_same_runs, check_run
 from test_subpixel_shader import config_command, random_fractional
@@ -34,13 +35,13 @@ def cosim(commands, build, *, name, stall=0.2, frame_stall=0.0, seed=0, verilato
     of ``build`` (compared, :func:`check_run`), and through Verilator (the
     same run, event for event)."""
     commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    model = shade(commands, ShaderParams(width=SIZE, height=SIZE, **build))
+    model = shade(commands, ShaderConfig(width=SIZE, height=SIZE, **build))
     dut = ShadingModule(width=SIZE, height=SIZE, **build)
     run = run_shader(dut, commands, n_fragments=len(model.fragments), stall=stall,
                      frame_stall=frame_stall, seed=seed, name=name)
     check_run(name, model, run)
     if verilator:
-        fast = run_verilated_shader(commands, width=SIZE, height=SIZE, build=build,
+        fast = run_verilated_shader(commands, width=SIZE, height=SIZE, **build,
                                     stall=stall, frame_stall=frame_stall, seed=seed)
         assert_same_runs(name, fast, run)
     return model, run
@@ -55,7 +56,7 @@ def cosim(commands, build, *, name, stall=0.2, frame_stall=0.0, seed=0, verilato
     ({"light_units": "1"}, "light_units must be 1 or 2, not '1'"),
 ])
 def test_bad_builds_are_refused(params, words, unused_units):
-    for make in (ShadingModule, ShaderParams, build_params):
+    for make in (ShadingModule, ShaderConfig, build_params):
         with pytest.raises(ValueError, match=words):
             make(**params) if make is not build_params else make(params)
 
@@ -110,8 +111,8 @@ def test_one_pixel_a_cycle_draws_the_default_frame():
     one model, and the RTL of both matches it (the cosimulations below)."""
     _, _, commands = prepare("cube", "htest")
     commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    default = shade(commands, ShaderParams(width=SIZE, height=SIZE))
-    fast = shade(commands, ShaderParams(width=SIZE, height=SIZE, pixel_interval=1))
+    default = shade(commands, ShaderConfig(width=SIZE, height=SIZE))
+    fast = shade(commands, ShaderConfig(width=SIZE, height=SIZE, pixel_interval=1))
     assert fast.fragments == default.fragments and fast.frames == default.frames
 
 
@@ -120,8 +121,8 @@ def test_one_light_unit_without_normalize_draws_the_default_frame():
     which normalizes; without ``normalize`` that unit is the vertex
     stage's, and the frame is the two-unit build's, bit for bit."""
     _, _, commands = prepare("torus", "gouraud")
-    one = shade(commands, ShaderParams(width=SIZE, height=SIZE, normalize=False, light_units=1))
-    two = shade(commands, ShaderParams(width=SIZE, height=SIZE, normalize=False))
+    one = shade(commands, ShaderConfig(width=SIZE, height=SIZE, normalize=False, light_units=1))
+    two = shade(commands, ShaderConfig(width=SIZE, height=SIZE, normalize=False))
     assert one.fragments == two.fragments
 
 
@@ -201,7 +202,7 @@ def test_shared_latency_is_the_rtl_latency(mode):
     on the RTL, as tests/test_schedule.py measures the default build's:
     a pass-mode triangle's result FIFO adds a cycle, and its first pixel
     then waits one for the unit's phase, which the schedule counts."""
-    from hshade.sim.schedule import schedule
+    from hshade.sim.flow.schedule import schedule
     from test_schedule import _shader_run
     sched = schedule("shader", {"width": 4, "height": 4, "light_units": 1})
     cycles, run = _shader_run(mode, 1, build=BUILDS["lu1"])
@@ -221,7 +222,7 @@ def _fake_cycles(steady):
 
 def _write(folder, build, device, seed, figures):
     import json
-    from hshade.sim.builds import synth_file_name
+    from hshade.sim.studies.builds import synth_file_name
     (folder / synth_file_name(build, device, seed)).write_text(json.dumps(figures))
 
 
@@ -229,7 +230,7 @@ def test_efficiency_rows_from_synth_results(tmp_path):
     """Mpixel/s at the lower seed's Fmax over the worst steady state, per
     1,000 LUT4 and per DSP block; a build that does not fit keeps its
     message; the references follow."""
-    from hshade.sim.builds import REFERENCES, efficiency_rows, format_rows, synth_results
+    from hshade.sim.studies.builds import REFERENCES, efficiency_rows, format_rows, synth_results
     base = {"device": "ecp5-85k", "lut4": 20000, "ff": 16000, "dsp": 20, "bram": 19}
     _write(tmp_path, "pixel_interval=1", "ecp5-85k", 1, {**base, "fmax_mhz": 104.0})
     _write(tmp_path, "pixel_interval=1", "ecp5-85k", 2, {**base, "fmax_mhz": 100.0})
@@ -249,7 +250,7 @@ def test_efficiency_rows_from_synth_results(tmp_path):
 
 
 def test_a_result_of_another_build_is_refused(tmp_path):
-    from hshade.sim.builds import synth_results
+    from hshade.sim.studies.builds import synth_results
     _write(tmp_path, "light_units=1", "ecp5-25k", 1,
            {"device": "ecp5-25k", "params": {"pixel_interval": 1}, "fmax_mhz": 90.0})
     with pytest.raises(ValueError, match="params is .* not {'light_units': 1}"):
@@ -259,7 +260,7 @@ def test_a_result_of_another_build_is_refused(tmp_path):
 def test_builds_cli(tmp_path, monkeypatch, capsys):
     """``hshade builds --synth-dir DIR --no-synth`` prints the cycles and
     the table from the results there; a missing folder is a usage error."""
-    import hshade.sim.builds as builds
+    import hshade.sim.studies.builds as builds
     from hshade.sim.cli import main
     monkeypatch.setattr(builds, "build_cycles", lambda build, engine: _fake_cycles(
         {"default": 2.0, "pixel_interval=1": 1.0, "light_units=1": 2.043}[build]))
@@ -282,7 +283,7 @@ def test_builds_cli(tmp_path, monkeypatch, capsys):
 def test_one_light_unit_is_within_one_lsb_of_the_default():
     """The one-unit build's vertex passes go through the normalizing unit:
     its frames are within 1 LSB of the default build's."""
-    from hshade.sim.builds import shared_light_difference
+    from hshade.sim.studies.builds import shared_light_difference
     diff = shared_light_difference(("sphere",), ("flat", "gouraud"), 64)
     assert max(row["max_lsb"] for row in diff.values()) <= 1
 
@@ -296,7 +297,7 @@ def test_one_light_unit_is_within_one_lsb_of_the_default():
 ])
 def test_generate_each_build_and_lint(argv, tmp_path):
     from hshade.sim.cli import main
-    from hshade.sim.verilog import lint
+    from hshade.sim.flow.verilog import lint
     out = tmp_path / "hshade_build.v"
     assert main(["generate", "-o", str(out), "--param", "width=16", "--param", "height=16",
                  *argv]) == 0

@@ -104,7 +104,7 @@ def test_accuracy_table():
     (["bench", "sim", "--runs", "0"], ["--runs", "not 0"]),
 ])
 def test_bench_refuses_before_work(args, words, monkeypatch):
-    forbid(monkeypatch, "hshade.sim.bench.bench_sim")
+    forbid(monkeypatch, "hshade.sim.studies.bench.bench_sim")
     assert_refused(run_cli(*args), *words)
 
 
@@ -134,8 +134,8 @@ def test_quality_refuses_before_work(args, words, monkeypatch):
     (["--param", "width=0"], ["width must be from 2 to 32, not 0"]),
 ])
 def test_synth_refuses_before_work(args, words, monkeypatch):
-    monkeypatch.setattr("hshade.sim.synth.check_tools", lambda device: None)
-    forbid(monkeypatch, "hshade.sim.synth.synthesize")
+    monkeypatch.setattr("hshade.sim.flow.synth.check_tools", lambda device: None)
+    forbid(monkeypatch, "hshade.sim.flow.synth.synthesize")
     assert_refused(run_cli("synth", "--unit", "log2", *args), *words)
 
 
@@ -147,9 +147,9 @@ def test_synth_takes_good_values(monkeypatch, capsys):
         seen.update(kwargs)
         return {"device": kwargs["device"], "fmax_mhz": 1.0, "lut4": 1, "ff": 1, "dsp": 0,
                 "bram": 0, "lut_multipliers": 0}
-    monkeypatch.setattr("hshade.sim.synth.check_tools", lambda device: None)
-    monkeypatch.setattr("hshade.sim.units.build_unit", lambda name, params: name)
-    monkeypatch.setattr("hshade.sim.synth.synthesize", synthesize)
+    monkeypatch.setattr("hshade.sim.flow.synth.check_tools", lambda device: None)
+    monkeypatch.setattr("hshade.sim.flow.units.build_unit", lambda name, params: name)
+    monkeypatch.setattr("hshade.sim.flow.synth.synthesize", synthesize)
     assert main(["synth", "--unit", "log2", "--freq", "62.5", "--seed", "7", "--json"]) == 0
     assert seen["freq_mhz"] == 62.5 and seen["seed"] == 7 and seen["dsp_registers"] == "input"
     assert json.loads(capsys.readouterr().out)["unit"] == "log2"
@@ -157,7 +157,7 @@ def test_synth_takes_good_values(monkeypatch, capsys):
 
 @pytest.mark.parametrize("name", ["bad name", "bad-name", "9lives", "$top", "module", "wire", ""])
 def test_generate_refuses_a_name_that_is_not_an_identifier(name, tmp_path, monkeypatch):
-    forbid(monkeypatch, "hshade.sim.verilog.to_verilog")
+    forbid(monkeypatch, "hshade.sim.flow.verilog.to_verilog")
     out = tmp_path / "x.v"
     assert_refused(run_cli("generate", "--unit", "log2", "-o", out, "--name", name),
                    "--name", repr(name))
@@ -165,13 +165,13 @@ def test_generate_refuses_a_name_that_is_not_an_identifier(name, tmp_path, monke
 
 
 def test_generate_refuses_a_missing_folder_before_work(monkeypatch):
-    forbid(monkeypatch, "hshade.sim.verilog.to_verilog")
+    forbid(monkeypatch, "hshade.sim.flow.verilog.to_verilog")
     assert_refused(run_cli("generate", "--unit", "log2", "-o", "/nonexistent/x.v"),
                    "cannot write /nonexistent/x.v", "-o")
 
 
 def test_a_parameter_error_is_a_user_error():
-    from hshade.sim.units import ParameterError, build_unit, parse_params
+    from hshade.sim.flow.units import ParameterError, build_unit, parse_params
     with pytest.raises(ParameterError, match="width must be from 2 to 32, not 0"):
         build_unit("log2", {"width": 0})
     with pytest.raises(ParameterError, match="must be an integer, not 'wide'"):
@@ -186,7 +186,7 @@ def test_a_configuration_parameter_error_is_a_user_error():
     """:func:`construct` does for a configuration (``accuracy --raster
     --param``) what :func:`build_unit` does for a unit."""
     from hshade.formats import RasterConfig
-    from hshade.sim.units import ParameterError, construct
+    from hshade.sim.flow.units import ParameterError, construct
     with pytest.raises(ParameterError, match=r"table_size must be a power of two, not 3 "
                                              r"\(unit raster with table_size=3\)"):
         construct(RasterConfig, {"table_size": 3}, what="raster")
@@ -201,7 +201,7 @@ def test_a_bug_is_not_a_user_error(error, monkeypatch, tmp_path):
     is a bug: it leaves :func:`main` with its traceback, not as one line."""
     def broken(*args, **kwargs):
         raise error("a bug")
-    monkeypatch.setattr("hshade.sim.units.build_unit", broken)
+    monkeypatch.setattr("hshade.sim.flow.units.build_unit", broken)
     with pytest.raises(error, match="a bug"):
         main(["generate", "--unit", "log2", "-o", str(tmp_path / "x.v")])
 

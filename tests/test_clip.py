@@ -21,7 +21,7 @@ from hshade.model.ideal import render_ideal
 from hshade.model.light import LightSetup
 from hshade.model.scene import BUILTIN_SCENES, Lighting, Scene, builtin_scene
 from hshade.model.shader import frame_commands, triangle_command
-from hshade.sim.harness import pack
+from hshade.sim.engines.harness import pack
 from hshade.sim.render import MODES, threshold_of
 
 from test_shader import cosim_frame

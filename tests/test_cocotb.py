@@ -9,10 +9,10 @@ import pytest
 
 from hshade.hdl.shader import COMMAND_LAYOUT, fragment_out_layout
 from hshade.model.shader import shade
-from hshade.sim.harness import pack
+from hshade.sim.engines.harness import pack
 from hshade.sim.render import prepare
-from hshade.sim.verilator_shader import TOP, verilog_of
-from hshade.sim.verilog import verilator_command
+from hshade.sim.engines.verilator_shader import TOP, verilog_of
+from hshade.sim.flow.verilog import verilator_command
 
 cocotb_tools = pytest.importorskip("cocotb_tools.runner")
 
@@ -40,7 +40,7 @@ def test_cocotb_square10(tmp_path, monkeypatch):
             "stall": 0.3, "seed": 5}
     (tmp_path / "case.json").write_text(json.dumps(case))
     source = tmp_path / f"{TOP}.v"
-    source.write_text(verilog_of(64, 64))
+    source.write_text(verilog_of(width=64, height=64))
     for key, value in verilator_on_path(tmp_path).items():
         monkeypatch.setenv(key, value)
     monkeypatch.setenv("HSHADE_COCOTB_CASE", str(tmp_path / "case.json"))

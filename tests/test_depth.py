@@ -15,7 +15,7 @@ from hshade.hdl.depth import DepthCommand, DepthUnit
 from hshade.model.depth import DepthBuffers, depth_test, frame_payloads
 from hshade.model.raster import rasterize
 from hshade.model.setup import triangle_payload
-from hshade.sim.harness import cosim, pack, receive, send
+from hshade.sim.engines.harness import cosim, pack, receive, send
 
 from raster_cases import check_frame, clear_first, read_out, wait_idle
 

@@ -11,8 +11,8 @@ from amaranth.hdl import signed, unsigned
 from hshade.hdl.dsp import DspTarget, fits_dsp
 from hshade.hdl.light import CONFIG_LAYOUT, LightUnit
 from hshade.model.light import corner_normals, normal_set, setup_normals, setup_set
-from hshade.sim.harness import CosimMismatch, compare, pack
-from hshade.sim.verilator import run_verilated
+from hshade.sim.engines.harness import CosimMismatch, compare, pack
+from hshade.sim.engines.verilator import run_verilated
 
 from test_light import light_case
 
@@ -165,14 +165,15 @@ def test_shading_module_with_blocks_matches_the_generic_one():
     and counters, on the same cycles as the generic Verilog."""
     from amaranth.back import verilog
     from hshade.hdl.shader import ShadingModule
-    from hshade.model.shader import OP_READ_OUT, ShaderParams, shade
+    from hshade.model.shader import OP_READ_OUT, shade
+    from hshade.formats import ShaderConfig
     from hshade.sim.render import prepare
-    from hshade.sim.verilator_shader import TOP, run_verilated_shader
+    from hshade.sim.engines.verilator_shader import TOP, run_verilated_shader
 
     size = 32
     _, _, commands = prepare("sphere", "htest", size=size)
     commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    model = shade(commands, ShaderParams(width=size, height=size))
+    model = shade(commands, ShaderConfig(width=size, height=size))
     target = DspTarget(registers="input", min_width=12)
     text = verilog.convert(ShadingModule(width=size, height=size), name=TOP, platform=target,
                            emit_src=False)

@@ -152,7 +152,7 @@ def test_top_tlast_ends_every_read_out(size, lasts):
     word of each tile's read-out, whatever its origin (check_top asserts it
     from the model's READ_OUTs), here stated in words."""
     _, _, grid, _, commands = prepare_tiles("sphere", "gouraud", size=size, tile=16)
-    from hshade.sim.words import to_beats
+    from hshade.sim.host.words import to_beats
     _, run = check_top(commands, to_beats(commands, tlast="stream"), name="axis_tiles",
                        gap=0.1, stall=0.2, frame_stall=0.2)
     assert [k for k, (_, last, _) in enumerate(run.frame_words) if last] == lasts

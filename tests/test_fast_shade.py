@@ -11,9 +11,10 @@ from hshade.formats import NORMAL, SCREEN, SCREEN_DEPTH
 from hshade.model.host import QuantizedGeometry, quantize
 from hshade.model.light import LightSetup, setup_set
 from hshade.model.scene import BUILTIN_SCENES, Lighting
-from hshade.model.shader import (OP_CLEAR, OP_CONFIG, OP_READ_OUT, POLY_ID_WIDTH, ShaderParams,
-                                 ShadeRun, _shade_arrays, _triangle_fields, frame_commands, shade,
+from hshade.model.shader import (OP_CLEAR, OP_CONFIG, OP_READ_OUT, POLY_ID_WIDTH, ShadeRun,
+                                 _shade_arrays, _triangle_fields, frame_commands, shade,
                                  shade_geometry, triangle_command)
+from hshade.formats import ShaderConfig
 from hshade.model.depth import DepthBuffers
 from hshade.sim.render import MODES, prepare
 
@@ -103,7 +104,7 @@ def test_random_streams(seed):
             frame.insert(cut, {"op": OP_CONFIG, "body": {"config": other.port_value()}})
         commands += frame
     commands.append({"op": OP_READ_OUT, "body": {}})
-    params = ShaderParams(width=size, height=size, normalize=bool(seed % 2))
+    params = ShaderConfig(width=size, height=size, normalize=bool(seed % 2))
     assert_same_runs(shade(commands, params), shade(commands, params, reference=True),
                      f"seed {seed}")
 
@@ -124,7 +125,7 @@ def test_polygon_numbers_wrap():
     q = random_triangles(rng, 40, 32)
     setup = LightSetup.from_lighting(Lighting(), threshold=0.5)
     tris = [c["body"]["triangle"] for c in frame_commands(q, 2, setup)[1:]]
-    params = ShaderParams(width=32, height=32)
+    params = ShaderConfig(width=32, height=32)
     first = (1 << POLY_ID_WIDTH) - 15
     runs = []
     for reference in (False, True):

@@ -8,7 +8,7 @@ from amaranth.lib.wiring import In, Out
 
 from hshade.hdl.exp2 import Exp2Unit
 from hshade.hdl.pipeline import can_take, load_ahead
-from hshade.sim.formal import prove, failures
+from hshade.sim.flow.formal import prove, failures
 
 
 class IgnoresReady(wiring.Component):
@@ -87,9 +87,9 @@ def test_top_bound_reaches_the_fragments():
     from hshade.model.light import LightSetup
     from hshade.model.scene import builtin_scene
     from hshade.model.shader import OP_CONFIG, triangle_command
-    from hshade.sim.formal import TOP_DEPTH, _top
+    from hshade.sim.flow.formal import TOP_DEPTH, _top
     from hshade.sim.render import threshold_of
-    from hshade.sim.shader_sim import run_shader
+    from hshade.sim.engines.shader_sim import run_shader
     lighting = builtin_scene("square10").lighting
     setup = LightSetup.from_lighting(lighting, threshold=threshold_of(lighting))
     up = [0, 0, 1 << 14]

@@ -443,7 +443,7 @@ def _fake_bench(scene, mode, size, runs):
 def check_bench_flags(data):
     with pytest.MonkeyPatch.context() as mp:
         work = Work(_fake_bench)
-        mp.setattr("hshade.sim.bench.bench_sim", work)
+        mp.setattr("hshade.sim.studies.bench.bench_sim", work)
         argv, bad = ["bench", "sim"], []
         _size(data.draw, argv, bad)
         _int_flag(data.draw, argv, bad, "--runs", 1, 100)
@@ -477,9 +477,9 @@ def _fake_synthesize(unit, *, device, **kwargs):
 def check_synth_flags(data):
     with tempfile.TemporaryDirectory() as folder, pytest.MonkeyPatch.context() as mp:
         work = Work(_fake_synthesize)
-        mp.setattr("hshade.sim.synth.synthesize", work)
-        mp.setattr("hshade.sim.synth.check_tools", lambda device: None)
-        mp.setattr("hshade.sim.units.build_unit", lambda name, params: name)
+        mp.setattr("hshade.sim.flow.synth.synthesize", work)
+        mp.setattr("hshade.sim.flow.synth.check_tools", lambda device: None)
+        mp.setattr("hshade.sim.flow.units.build_unit", lambda name, params: name)
         device = data.draw(st.sampled_from(["ecp5-25k", "ecp5-45k", "ice40-up5k"]))
         argv, bad = ["synth", "--unit", "log2", f"--device={device}", "--json"], []
         checks = {  # flag: (its check, good values)
@@ -534,7 +534,7 @@ def check_generate_flags(data):
     import re
     with tempfile.TemporaryDirectory() as folder, pytest.MonkeyPatch.context() as mp:
         work = Work(_no_verilog)
-        mp.setattr("hshade.sim.verilog.to_verilog", work)
+        mp.setattr("hshade.sim.flow.verilog.to_verilog", work)
         unit = data.draw(st.sampled_from(["log2", "exp2", "divider", "power", "light", "raster",
                                           "depth"]))
         out, good = data.draw(output_paths(folder, "unit.v"))

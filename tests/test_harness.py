@@ -16,7 +16,7 @@ from hshade.formats import DepthConfig
 from hshade.hdl.depth import frame_layout
 from hshade.hdl.shader import COMMAND_LAYOUT, STATUS_LAYOUT, fragment_out_layout
 from hshade.hdl.skid import SkidBuffer
-from hshade.sim.harness import (HANG_MARGIN, REFUSAL_BITS, CosimMismatch, pack, receive,
+from hshade.sim.engines.harness import (HANG_MARGIN, REFUSAL_BITS, CosimMismatch, pack, receive,
                                 run_stream, stream_hang_window, unpack, unpacker)
 
 

@@ -1,4 +1,4 @@
-"""The C header generated from the layouts (sim/header.py): it compiles
+"""The C header generated from the layouts (sim/host/header.py): it compiles
 clean; a C program that packs one command of each kind writes the very
 bytes that the Python host's to_words packs; its field readers decode a
 fragment and a frame pixel as the Python unpacker does; and the word map
@@ -17,9 +17,9 @@ from hshade.formats import MODE_NAMES
 from hshade.hdl.axis import BODY_LAYOUT, CommandHeader, body_layouts, body_words
 from hshade.hdl.shader import FRAME_OUT_LAYOUT, Op, fragment_out_layout
 from hshade.model.shader import OP_CLEAR, OP_CONFIG, OP_READ_OUT, triangle_command
-from hshade.sim.header import DOC, c_header, doc_block_pattern, doc_tables, leaves
+from hshade.sim.host.header import DOC, c_header, doc_block_pattern, doc_tables, leaves
 from hshade.sim.render import prepare
-from hshade.sim.words import item_words, to_words
+from hshade.sim.host.words import item_words, to_words
 
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -138,11 +138,11 @@ def test_header_defines_are_the_layouts():
 
 def test_doc_word_map_is_current():
     """Every generated block of docs/axis.md is what the layouts give now
-    (refresh them with ``python -m hshade.sim.header --docs``)."""
+    (refresh them with ``python -m hshade.sim.host.header --docs``)."""
     text = (ROOT / DOC).read_text()
     tables = doc_tables()
     blocks = doc_block_pattern().findall(text)
     assert {name for _, name, _, _ in blocks} == set(tables), f"{DOC}: blocks missing"
     for _, name, quoted, _ in blocks:
         assert quoted == tables[name], (f"{DOC}: the {name} table has changed; run "
-                                        f"python -m hshade.sim.header --docs")
+                                        f"python -m hshade.sim.host.header --docs")

@@ -23,7 +23,7 @@ from hshade.hdl.light import CONFIG_LAYOUT, LightUnit
 from hshade.model.light import (LightSetup, corner_normals, light, light_accuracy, light_ideal,
                                 light_terms, normal_set, setup_normals,
                                 setup_set)
-from hshade.sim.harness import cosim, run_stream
+from hshade.sim.engines.harness import cosim, run_stream
 
 from unbuilt import unbuilt
 
@@ -166,7 +166,7 @@ def test_stream_contract_formal(per_cycle, normalize):
     output holds, nothing comes out that was not taken, and an item taken
     in the first cycles comes out once the output drains (a bound of 24
     covers latency + drain for those only; 44 took 4 to 14 minutes)."""
-    from hshade.sim.formal import prove, failures
+    from hshade.sim.flow.formal import prove, failures
     unit = LightUnit(per_cycle=per_cycle, normalize=normalize, tag_width=4)
     ok, log = prove(unit, drain=unit.latency, depth=24, name="light")
     assert ok, failures(log)
@@ -378,7 +378,7 @@ def test_config_port_holds_a_setup():
                                     {"normalize": True, "tag_width": 1}])
 def test_variants_lint_clean(params, tmp_path):
     from hshade.sim.cli import main
-    from hshade.sim.verilog import lint
+    from hshade.sim.flow.verilog import lint
     out = tmp_path / "light_variant.v"
     args = ["generate", "--unit", "light", "-o", str(out)]
     for key, value in params.items():

@@ -15,7 +15,7 @@ from amaranth.sim import Simulator
 
 from hshade.hdl.pipeline import (MEMORY_DELAY_MIN, MEMORY_DELAY_WIDTH, Stage, layout_leaves,
                                   field_registers)
-from hshade.sim.harness import pack, unpack
+from hshade.sim.engines.harness import pack, unpack
 
 LAYOUT = StructLayout({
     "a": unsigned(3),

@@ -41,8 +41,8 @@ from hshade.model.setup import (Edge, anchor_vertices, approx_quotient, edge_sta
                                 record_payload,
                                 setup, start_value)
 from hshade.sim.cli import main
-from hshade.sim.harness import CosimMismatch, cosim, field_differences, run_stream
-from hshade.sim.verilog import lint
+from hshade.sim.engines.harness import CosimMismatch, cosim, field_differences, run_stream
+from hshade.sim.flow.verilog import lint
 
 from raster_cases import (DEGENERATE, SENTINEL, check_frame, fan, jittered_grid, random_triangles,
                           on_outline, read_out, regular_grid, squares, strictly_inside, tri)
@@ -573,7 +573,7 @@ def test_enable_registers_are_asserted():
     """Elaborated to check its invariants, the rasterizer asserts of each
     enable register that it equals the free it stands for; the formal flow
     proves it (tests/test_formal.py) and every simulated run checks it on
-    every cycle (sim/harness.py)."""
+    every cycle (sim/engines/harness.py)."""
     text = rtlil.convert(Rasterizer(width=8, height=8), platform=CheckInvariants())
     asserted = set(re.findall(r"(\w+) differs from the free it is loaded ahead with", text))
     assert asserted == ENABLE_REGISTERS

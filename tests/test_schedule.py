@@ -1,4 +1,4 @@
-"""The schedules that the pipeline builder reports (sim/schedule.py): each
+"""The schedules that the pipeline builder reports (sim/flow/schedule.py): each
 unit's latency against the one measured on its RTL, for several parameter
 sets; the public latency constants; the schedule's rows; and the step
 tables of docs/, which must be what ``hshade schedule`` prints now."""
@@ -10,10 +10,10 @@ import pytest
 
 from hshade.formats import RasterConfig
 from hshade.hdl.pipeline import schedule_of
-from hshade.sim.harness import run_stream
-from hshade.sim.schedule import (DOCS, SCHEDULED_UNITS, doc_block_text, doc_blocks,
+from hshade.sim.engines.harness import run_stream
+from hshade.sim.flow.schedule import (DOCS, SCHEDULED_UNITS, doc_block_text, doc_blocks,
                                  format_schedule, schedule)
-from hshade.sim.units import ParameterError, build_unit
+from hshade.sim.flow.units import ParameterError, build_unit
 
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -152,14 +152,14 @@ def test_schedule_of_a_unit_is_that_of_its_build():
 @pytest.mark.parametrize("doc", DOCS)
 def test_docs_quote_the_current_schedules(doc):
     """Every schedule block of the document is what ``hshade schedule``
-    prints now (refresh them with ``python -m hshade.sim.schedule --docs``)."""
+    prints now (refresh them with ``python -m hshade.sim.flow.schedule --docs``)."""
     text = (ROOT / doc).read_text()
     blocks = doc_blocks(text)
     assert blocks, f"{doc} has no schedule block"
     for unit, params, quoted in blocks:
         assert quoted == doc_block_text(unit, params), (
             f"{doc}: the schedule of {unit} {params} has changed; run "
-            f"python -m hshade.sim.schedule --docs")
+            f"python -m hshade.sim.flow.schedule --docs")
 
 
 def test_schedule_command_json(capsys):
@@ -230,7 +230,7 @@ def _shader_run(mode, configs, build=None):
     from hshade.model.shader import OP_CONFIG, triangle_command
     from hshade.model.vertex import MODE_NAMES
     from hshade.sim.render import threshold_of
-    from hshade.sim.shader_sim import run_shader
+    from hshade.sim.engines.shader_sim import run_shader
     lighting = builtin_scene("square10").lighting
     light = LightSetup.from_lighting(lighting, threshold=threshold_of(lighting))
     up = [0, 0, 1 << 14]
@@ -265,7 +265,7 @@ def test_shader_schedule_latency_is_the_rtl_latency(mode):
     """The whole module's latency for each mode, from a TRIANGLE command
     taken right after a CONFIG (at cycle 1 after reset, when neither light
     unit makes it wait for its phase) to its first fragment on ``frag``,
-    measured on the 4 x 4 module; the formal proof's bound (sim/formal.py)
+    measured on the 4 x 4 module; the formal proof's bound (sim/flow/formal.py)
     counts the Phong one from reset, a cycle more."""
     sched = schedule("shader", {"width": 4, "height": 4})
     cycles, run = _shader_run(mode, 1)
@@ -290,7 +290,7 @@ def test_schedule_command_of_a_composed_schedule(unit, capsys):
     notes) and the JSON, whose latency is the unit's."""
     import json
     from hshade.sim.cli import main
-    from hshade.sim.units import build_unit
+    from hshade.sim.flow.units import build_unit
     assert main(["schedule", "--unit", unit]) == 0
     text = capsys.readouterr().out.splitlines()
     sched = schedule(unit)

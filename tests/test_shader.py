@@ -12,14 +12,14 @@ import pytest
 
 
 from hshade.hdl.shader import ShadingModule
-from hshade.model.shader import (ShaderParams, shade, triangle_command, OP_CONFIG, OP_READ_OUT,
-                                 OP_CLEAR)
+from hshade.model.shader import shade, triangle_command, OP_CONFIG, OP_READ_OUT, OP_CLEAR
+from hshade.formats import ShaderConfig
 from hshade.formats import MODE_NAMES, NORMAL, SCREEN_DEPTH
-from hshade.sim.harness import CosimMismatch
+from hshade.sim.engines.harness import CosimMismatch
 from hshade.sim.render import prepare, MODES
-from hshade.sim.shader_sim import (ResetPoint, ShaderHang, hang_window, quiet_cycles,
-                                   refusal_cycles, run_shader)
-from hshade.sim.verilator_shader import run_verilated_shader
+from hshade.sim.engines.shader_sim import refusal_cycles, run_shader
+from hshade.sim.engines.runs import ResetPoint, ShaderHang, hang_window, quiet_cycles
+from hshade.sim.engines.verilator_shader import run_verilated_shader
 
 
 ENGINES = ("amaranth", "verilator")
@@ -71,7 +71,7 @@ def cosim_frame(commands, *, name, stall=0.2, frame_stall=0.0, seed=0, size=64):
     """Run ``commands`` + READ_OUT through model and RTL; compare them
     (:func:`check_run`), and the RTL with the Verilator engine."""
     commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    model = shade(commands, ShaderParams(width=size, height=size))
+    model = shade(commands, ShaderConfig(width=size, height=size))
     stalls = dict(stall=stall, frame_stall=frame_stall, seed=seed)
     run = run_engine("amaranth", commands, size=size, name=name,
                      n_fragments=len(model.fragments), **stalls)
@@ -157,7 +157,7 @@ def reset_run(engine, reset_after, jam):
     _, _, before = prepare("sphere", "phong", size)
     _, _, after = prepare("cube", "gouraud", size)
     after = [{"op": OP_CLEAR, "body": {}}] + after + [{"op": OP_READ_OUT, "body": {}}]
-    model = shade(after, ShaderParams(width=size, height=size))
+    model = shade(after, ShaderConfig(width=size, height=size))
     run = run_engine(engine, before, size=size, stall=0.33, seed=7,
                      name=f"reset_{reset_after}_{jam}", n_fragments=len(model.fragments),
                      reset=ResetPoint(reset_after, jam, after))
@@ -206,7 +206,7 @@ def test_heavy_stall_is_no_hang():
     time finishes: 2016 fragments in some 49,000 cycles, more than a limit
     of 1,000 + 5,000 per command + 8 per pixel would allow."""
     commands = fill_commands(64)
-    model = shade(commands, ShaderParams(width=64, height=64))
+    model = shade(commands, ShaderConfig(width=64, height=64))
     run = run_verilated_shader(commands, stall=0.96, seed=0)
     check_run("fill_stalled", model, run, decisions=False)
     assert run.cycles > 1000 + 5000 * 2 + 8 * 64 * 64

@@ -9,7 +9,7 @@ from amaranth.lib.data import StructLayout
 from amaranth.sim import Simulator
 
 from hshade.hdl.skid import SkidBuffer
-from hshade.sim.harness import run_stream
+from hshade.sim.engines.harness import run_stream
 
 LAYOUT = StructLayout({"a": 12, "b": 5})
 

@@ -16,7 +16,8 @@ from hshade.model.light import LightSetup
 from hshade.model.quality import edge_pixels, visible_polygons
 from hshade.model.rotation import rotation_figures, rotation_runs, turned
 from hshade.model.scene import Scene, SceneError, auto_threshold, builtin_scene
-from hshade.model.shader import ShaderParams, shade_geometry
+from hshade.model.shader import shade_geometry
+from hshade.formats import ShaderConfig
 from hshade.sim.render import run_frame
 
 from test_cli import assert_refused, forbid, run_cli
@@ -33,7 +34,7 @@ def _geometry(xy):
 
 def _model_run(scene, quantized):
     setup = LightSetup.from_lighting(scene.lighting, threshold=auto_threshold(scene.lighting))
-    return shade_geometry(quantized, 1, setup, ShaderParams.of(scene))
+    return shade_geometry(quantized, 1, setup, ShaderConfig.of(scene))
 
 
 # -- quantize ------------------------------------------------------------------
@@ -80,7 +81,7 @@ def test_a_scene_quantizes_to_its_bits():
     q = scene.quantize()
     assert q.subpixel_bits == 3
     np.testing.assert_equal(q.xy, quantize(scene.geometry, 3).xy)
-    assert ShaderParams.of(scene).subpixel_bits == 3
+    assert ShaderConfig.of(scene).subpixel_bits == 3
 
 
 # -- the ideal renderer ------------------------------------------------------------

@@ -16,7 +16,7 @@ from hshade.hdl.raster import Rasterizer, TriangleSetup, record_part
 from hshade.model.raster import (coverage_exact, fragment_payloads, interpolate_exact,
                                  rasterize, spans_exact)
 from hshade.model.setup import pixel_row, record_payload, setup, triangle_payload
-from hshade.sim.harness import cosim
+from hshade.sim.engines.harness import cosim
 
 from raster_cases import (DEGENERATE, SENTINEL, fan, jittered_grid, on_outline, random_triangles,
                           regular_grid, strictly_inside, tri)

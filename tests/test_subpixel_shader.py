@@ -9,11 +9,11 @@ import pytest
 
 from hshade.formats import NORMAL, SCREEN_DEPTH, screen_format
 from hshade.hdl.shader import ShadingModule
-from hshade.model.shader import (OP_CONFIG, OP_READ_OUT, OP_TRIANGLE, ShaderParams, shade,
-                                 triangle_command)
+from hshade.model.shader import OP_CONFIG, OP_READ_OUT, OP_TRIANGLE, shade, triangle_command
+from hshade.formats import ShaderConfig
 from hshade.sim.render import prepare
-from hshade.sim.shader_sim import run_shader
-from hshade.sim.verilator_shader import run_verilated_shader
+from hshade.sim.engines.shader_sim import run_shader
+from hshade.sim.engines.verilator_shader import run_verilated_shader
 
 from test_shader import assert_same_runs, check_run
 
@@ -76,7 +76,7 @@ def cosim(commands, bits, *, name, stall=0.2, seed=0, verilator=True):
     (compared, :func:`check_run`), and through Verilator (the same run,
     event for event)."""
     commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    model = shade(commands, ShaderParams(width=SIZE, height=SIZE, subpixel_bits=bits))
+    model = shade(commands, ShaderConfig(width=SIZE, height=SIZE, subpixel_bits=bits))
     dut = ShadingModule(width=SIZE, height=SIZE, subpixel_bits=bits)
     run = run_shader(dut, commands, n_fragments=len(model.fragments), stall=stall, seed=seed,
                      name=name)
@@ -109,9 +109,9 @@ def test_whole_pixels_scaled_draw_the_same_frame():
     fragments, frame and counters as the module without subpixel bits."""
     _, _, commands = prepare("cube", "gouraud")
     commands = commands + [{"op": OP_READ_OUT, "body": {}}]
-    whole = shade(commands, ShaderParams(width=SIZE, height=SIZE))
+    whole = shade(commands, ShaderConfig(width=SIZE, height=SIZE))
     scaled = shade(moved(commands, 4, jitter=False),
-                   ShaderParams(width=SIZE, height=SIZE, subpixel_bits=4))
+                   ShaderConfig(width=SIZE, height=SIZE, subpixel_bits=4))
     assert scaled.fragments == whole.fragments and scaled.frames == whole.frames
 
 
@@ -134,13 +134,14 @@ def test_axi_stream_top_fractional():
     word longer, and the frame is the model's."""
     from hshade.hdl.axis import AxiStreamShader, body_words
     from hshade.hdl.shader import Op
-    from hshade.sim.words import from_words, run_axis, to_beats, to_words
+    from hshade.sim.host.words import from_words, to_beats, to_words
+    from hshade.sim.engines.axis_sim import run_axis
     assert body_words(4)[Op.TRIANGLE] == body_words(0)[Op.TRIANGLE] + 1
     commands = [config_command()] + random_fractional(12, 5, 4, size=16)
     commands.append({"op": OP_READ_OUT, "body": {}})
     assert from_words(to_words(commands, subpixel_bits=4), subpixel_bits=4) == [
         {**c, "body": c["body"] or {"read_out": {"clear": 0}}} for c in commands]
-    model = shade(commands, ShaderParams(width=16, height=16, subpixel_bits=4))
+    model = shade(commands, ShaderConfig(width=16, height=16, subpixel_bits=4))
     run = run_axis(AxiStreamShader(width=16, height=16, subpixel_bits=4),
                    to_beats(commands, subpixel_bits=4), gap=0.2, stall=0.2, frame_stall=0.2,
                    seed=3, name="axis_s4")
@@ -151,7 +152,7 @@ def test_axi_stream_top_fractional():
 def test_generated_verilog_lint(tmp_path):
     """The module with 4 subpixel bits, from the CLI, lint-clean."""
     from hshade.sim.cli import main
-    from hshade.sim.verilog import lint
+    from hshade.sim.flow.verilog import lint
     out = tmp_path / "shader.v"
     assert main(["generate", "-o", str(out), "--param", "subpixel_bits=4"]) == 0
     ok, messages = lint(out, top="shader")

@@ -10,9 +10,9 @@ from amaranth.back import verilog
 
 from hshade.hdl.log2 import Log2Unit
 from hshade.hdl.dsp import DspTarget
-from hshade.sim import synth
+from hshade.sim.flow import synth
 from hshade.sim.cli import main
-from hshade.sim.synth import (DEVICES, FIGURES, Device, RegisteredIO, SynthError, _platform,
+from hshade.sim.flow.synth import (DEVICES, FIGURES, Device, RegisteredIO, SynthError, _platform,
                               _run, check_dsp_fit, netlist_cells, pin_constraints, synthesize,
                               verilog_instances)
 
@@ -390,7 +390,7 @@ def test_too_many_dsp_blocks_from_the_command_line(tmp_path, monkeypatch, capsys
     """Exit 2 and one line that names the unit and the counts."""
     _tools_present(monkeypatch, _no_tool)
     unit = _dsp_unit(30)
-    monkeypatch.setattr("hshade.sim.units.build_unit", lambda name, params: unit)
+    monkeypatch.setattr("hshade.sim.flow.units.build_unit", lambda name, params: unit)
     keep = tmp_path / "build"
     assert main(["synth", "--unit", "log2", "--device", "ecp5-25k", "--keep", str(keep)]) == 2
     err = capsys.readouterr().err

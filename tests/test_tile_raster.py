@@ -18,7 +18,7 @@ from hshade.hdl.raster import Rasterizer, TriangleSetup, record_part
 from hshade.model.fast import rasterize_many
 from hshade.model.raster import fragment_payloads, rasterize
 from hshade.model.setup import record_payload, setup
-from hshade.sim.harness import cosim
+from hshade.sim.engines.harness import cosim
 
 from raster_cases import DEGENERATE, random_triangles, tri
 
@@ -102,7 +102,7 @@ def test_a_triangle_far_left_and_above_costs_no_row():
 
 
 def set_origin(dut, origin):
-    """A ``setup`` hook for :func:`~hshade.sim.harness.run_stream`: the
+    """A ``setup`` hook for :func:`~hshade.sim.engines.harness.run_stream`: the
     origin on ``dut.origin`` before the first triangle."""
     async def setup(ctx):
         ctx.set(dut.origin, {"x": origin[0], "y": origin[1]})

@@ -11,8 +11,8 @@ from hshade.model.host import project
 from hshade.model.host import QuantizedGeometry, quantize
 from hshade.model.light import LightSetup
 from hshade.model.scene import builtin_scene, load_scene
-from hshade.model.shader import (OP_CLEAR, OP_CONFIG, OP_READ_OUT, OP_TRIANGLE, ShaderParams,
-                                 shade_geometry)
+from hshade.model.shader import OP_CLEAR, OP_CONFIG, OP_READ_OUT, OP_TRIANGLE, shade_geometry
+from hshade.formats import ShaderConfig
 from hshade.model.tiles import (TileGrid, assemble, bin_triangles, sent_triangles,
                                 tiled_commands)
 from hshade.sim.render import MODES, _polygon_numbers, prepare_tiles, run_frame
@@ -143,7 +143,7 @@ def _assert_fragments_binned(xy, grid, bins):
                                   face=np.zeros((count, 3), np.int64))
     setup = LightSetup.from_lighting(builtin_scene("fill").lighting)
     run = shade_geometry(quantized, MODES["flat"], setup,
-                         ShaderParams(width=grid.width, height=grid.height))
+                         ShaderConfig(width=grid.width, height=grid.height))
     f = run.fragment_arrays
     assert len(f) > 1000
     tile = (f.y // grid.tile_height) * grid.columns + f.x // grid.tile_width

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from hshade.formats import NORMAL, SCREEN_DEPTH
-from hshade.model.shader import OP_CONFIG, OP_READ_OUT, ShaderParams, shade, triangle_command
+from hshade.model.shader import OP_CONFIG, OP_READ_OUT, shade, triangle_command
+from hshade.formats import ShaderConfig
 from hshade.model.tiles import TileGrid, clear_command
 from hshade.sim.render import prepare
 
@@ -47,7 +48,7 @@ def pixels_of(words, frame):
 def whole_frame(config, triangles, frame):
     """The reference: the frame in one viewport of its size."""
     run = shade([config] + triangles + [{"op": OP_READ_OUT, "body": {}}],
-                ShaderParams(width=frame[0], height=frame[1]))
+                ShaderConfig(width=frame[0], height=frame[1]))
     return pixels_of(run.frames[0], frame)
 
 
@@ -83,7 +84,7 @@ def check_tiled(engine, triangles, frame, tile, *, name, stall=0.2, frame_stall=
     fragment, word and counter) and its frame against the whole frame."""
     config = config_command()
     commands = tiled_commands(config, triangles, frame, tile)
-    model = shade(commands, ShaderParams(width=tile[0], height=tile[1]))
+    model = shade(commands, ShaderConfig(width=tile[0], height=tile[1]))
     run = run_engine(engine, commands, size=None, width=tile[0], height=tile[1], name=name,
                      stall=stall, frame_stall=frame_stall, seed=seed)
     check_run(name, model, run, decisions=engine == "amaranth")
@@ -125,11 +126,11 @@ def test_origin_far_in_the_frame():
     triangles.append(triangle_command(np.array([[-2048, -2048], [2047, -2048], [2047, 2040]]),
                                       [10, 20, 30], np.full((3, 3), 9000), [9000] * 3, 3))
     commands = _per_tile(config, triangles, [(2016, 2016), (1984, 2016), (2016, 1984)])
-    model = shade(commands, ShaderParams(width=32, height=32))
+    model = shade(commands, ShaderConfig(width=32, height=32))
     run = run_engine("verilator", commands, size=None, width=32, height=32, stall=0.1, seed=8)
     check_run("far_tiles", model, run, decisions=False)
     whole = shade([config] + triangles + [{"op": OP_READ_OUT, "body": {}}],
-                  ShaderParams(width=frame[0], height=frame[1]))
+                  ShaderConfig(width=frame[0], height=frame[1]))
     want = {(w["x"], w["y"]): (w["z"], tuple(w["rgb"])) for w in whole.frames[0]
             if w["x"] >= 1984 and w["y"] >= 1984}
     got = pixels_of(run.frames, frame)

@@ -5,9 +5,9 @@ tests, with random gaps and stalls, and the same latency."""
 import numpy as np
 import pytest
 
-from hshade.sim.harness import compare
-from hshade.sim.verilator import run_verilated
-from hshade.sim.verilog import to_verilog
+from hshade.sim.engines.harness import compare
+from hshade.sim.engines.verilator import run_verilated
+from hshade.sim.flow.verilog import to_verilog
 
 from arith_cases import (log2_case, exp2_case, divider_case, power_case, divider_operands,
                          power_operands)

@@ -5,8 +5,8 @@ import re
 import pytest
 
 from hshade.sim.cli import main
-from hshade.sim.units import UNITS
-from hshade.sim.verilog import lint
+from hshade.sim.flow.units import UNITS
+from hshade.sim.flow.verilog import lint
 
 
 @pytest.mark.parametrize("unit", list(UNITS))
@@ -44,7 +44,7 @@ def test_generate_axi_stream_and_lint(tmp_path):
 
 
 def test_generate_header(tmp_path):
-    from hshade.sim.header import c_header
+    from hshade.sim.host.header import c_header
     out = tmp_path / "shader.h"
     assert main(["generate", "--header", str(out)]) == 0
     assert out.read_text() == c_header()

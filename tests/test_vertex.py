@@ -9,7 +9,7 @@ from hshade.hdl.light import CONFIG_LAYOUT
 from hshade.hdl.vertex import VertexStage
 from hshade.model.light import setup_set
 from hshade.model.vertex import ADAPTIVE, FLAT, GOURAUD, PHONG, HTEST, vertex_stage
-from hshade.sim.harness import pack, run_stream, CosimMismatch
+from hshade.sim.engines.harness import pack, run_stream, CosimMismatch
 
 
 def _units(rng, shape):

@@ -1,6 +1,6 @@
 """The rasterizer: triangles in, the fragments the top-left rule gives them
 out, one per cycle. Its model twin is :mod:`hshade.model.setup` and
-:mod:`hshade.model.raster`; ``docs/raster.md`` derives the arithmetic.
+:mod:`hshade.model.walker`; ``docs/raster.md`` derives the arithmetic.
 
 =================  ============================================================
 ``records``        the layouts: a triangle, an edge's DDA state, a channel's

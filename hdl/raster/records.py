@@ -86,7 +86,7 @@ RECORD_PARTS = {
 
 def record_part(path):
     """The part of the set-up that makes record field ``path`` (as
-    :func:`hshade.sim.harness.field_differences` names it, e.g.
+    :func:`hshade.sim.engines.harness.field_differences` names it, e.g.
     ``chan[1].dy``), or None."""
     return RECORD_PARTS.get(re.sub(r"\[\d+\]", "", path))
 

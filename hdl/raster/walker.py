@@ -3,7 +3,7 @@
 The walker takes a record (:mod:`.records`, from :mod:`.setup`),
 walks its rows by DDA and each row's span pixel by pixel, and emits a
 fragment (x, y, z, attr[3], tag) per cycle while the consumer takes them. Its
-model twin is :mod:`hshade.model.raster`.
+model twin is :mod:`hshade.model.walker`.
 
 Walker pipeline, each step with its own valid and *free* (so that bubbles
 close up), every *free* from registered state only:

@@ -18,7 +18,11 @@ that does not fit a device is recorded as such, with the counts.
 import json
 import os
 
-from .render import report
+import numpy as np
+
+from ..flow.synth import SynthError, synthesize
+from ..flow.units import build_unit
+from ..render import report, run_frame
 
 
 __all__ = ["BUILDS", "SEEDS", "REFERENCES", "synth_file_name", "build_cycles", "synth_results",
@@ -62,8 +66,6 @@ def shared_light_difference(scenes, modes, size):
     and mode (the model's frames, which the RTL equals): the largest
     difference of a channel, in LSB, and the fraction of pixels that
     differ."""
-    import numpy as np
-    from .render import run_frame
     out = {}
     for scene in scenes:
         for mode in modes:
@@ -117,8 +119,6 @@ def synth_results(folder, build, device, *, run_missing=True, progress=print):
     seed of :data:`SEEDS`, from ``folder``; a missing one is synthesized
     and saved first (``run_missing``), else left out. A build that does
     not fit is saved as ``{"error": message}``."""
-    from .synth import SynthError, synthesize
-    from .units import build_unit
     results, params = {}, BUILDS[build][0]
     for seed in SEEDS:
         path = os.path.join(folder, synth_file_name(build, device, seed))

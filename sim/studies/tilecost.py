@@ -10,7 +10,7 @@ read-out (one pixel a cycle over the buffers: the frame's pixels, plus the
 part of the last column and row of tiles that lies outside the frame).
 """
 
-from .render import report
+from ..render import report
 
 
 __all__ = ["tile_cost"]

@@ -18,8 +18,12 @@ import os
 import platform
 import time
 
-from ..model.shader import ShaderParams, frame_commands, shade, shade_geometry
-from .render import MODES, _prepare_geometry, prepare
+from ...hdl.shader import ShadingModule
+from ...formats import ShaderConfig
+from ...model.shader import frame_commands, shade, shade_geometry
+from ..engines.shader_sim import run_shader
+from ..engines.verilator_shader import run_verilated_shader, verilog_of
+from ..host.commands import MODES, prepare, prepare_geometry
 
 
 __all__ = ["bench_sim", "bench_model", "VERILATOR_MIN_PIXELS"]
@@ -41,11 +45,8 @@ def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
     machine's other work only ever slows a run down)."""
     if not isinstance(runs, int) or runs < 1:
         raise ValueError(f"runs must be a positive integer, not {runs!r}")
-    from ..hdl.shader import ShadingModule
-    from .shader_sim import run_shader
-    from .verilator_shader import run_verilated_shader, verilog_of
     sc, _, commands = prepare(scene, mode, size)
-    params = ShaderParams(width=sc.width, height=sc.height)
+    params = ShaderConfig(width=sc.width, height=sc.height)
 
     start = time.perf_counter()
     model = shade(commands, params)
@@ -55,7 +56,7 @@ def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
               for _ in range(runs)]
     pysim = min(pysims, key=lambda r: r.seconds)
 
-    text = verilog_of(sc.width, sc.height)
+    text = verilog_of(width=sc.width, height=sc.height)
     single = run_verilated_shader(commands, width=sc.width, height=sc.height, verilog_text=text)
     if (single.cycles, single.frag_cycles, single.fragments) != (
             pysim.cycles, pysim.frag_cycles, pysim.fragments):
@@ -109,8 +110,8 @@ def bench_model(scene="sphere", mode="phong", size=None, runs=3, *, verilator=Tr
     ``runs``."""
     if not isinstance(runs, int) or isinstance(runs, bool) or runs < 1:
         raise ValueError(f"runs must be a positive integer, not {runs!r}")
-    sc, setup, quantized = _prepare_geometry(scene, mode, size)
-    params = ShaderParams.of(sc)
+    sc, setup, quantized = prepare_geometry(scene, mode, size)
+    params = ShaderConfig.of(sc)
     seconds = None
     for _ in range(runs):
         start = time.perf_counter()
@@ -125,9 +126,8 @@ def bench_model(scene="sphere", mode="phong", size=None, runs=3, *, verilator=Tr
         "runs": runs,
     }
     if verilator:
-        from .verilator_shader import run_verilated_shader, verilog_of
         commands = frame_commands(quantized, MODES[mode], setup)
-        text = verilog_of(sc.width, sc.height)
+        text = verilog_of(width=sc.width, height=sc.height)
         single = run_verilated_shader(commands, width=sc.width, height=sc.height,
                                       verilog_text=text)
         if single.fragments != model.fragments:

@@ -1,8 +1,8 @@
 """The pieces every C++ driver of a Verilated module is written from.
 
 Both engines' drivers -- the stream harness of one unit
-(:mod:`hshade.sim.verilator`) and the shading module's driver
-(:mod:`hshade.sim.verilator_shader`) -- start with :data:`CPP_PRELUDE` and
+(:mod:`hshade.sim.engines.verilator`) and the shading module's driver
+(:mod:`hshade.sim.engines.verilator_shader`) -- start with :data:`CPP_PRELUDE` and
 name and load ports with these helpers, so the two agree on Verilator's
 member names, on how a wide port is split into 32-bit words and on the
 stall generator's draws.
@@ -13,7 +13,7 @@ __all__ = ["CPP_PRELUDE", "cpp_name", "words_of", "cpp_setter", "cpp_hex_writer"
 
 
 #: The includes, the stall generator (xorshift64*, 16-bit draws; mirrored by
-#: :class:`hshade.sim.shader_sim.Xorshift`) and the hex-line parser that every
+#: :class:`hshade.sim.engines.shader_sim.Xorshift`) and the hex-line parser that every
 #: C++ driver starts with.
 CPP_PRELUDE = r"""#include <cstdio>
 #include <cstdint>

@@ -1,14 +1,14 @@
 """The schedule of a unit's pipeline, by name: what ``hshade schedule
 --unit NAME`` prints, and the step tables of ``docs/`` are made of.
 
-:func:`schedule` builds the unit (:func:`~hshade.sim.units.build_unit`) and
+:func:`schedule` builds the unit (:func:`~hshade.sim.flow.units.build_unit`) and
 reads its schedule from the pipeline builder
 (:func:`~hshade.hdl.pipeline.schedule_of`): the latency, each step with the
 registers made there, the delay lines, the registers of held values.
 Two schedules are put together from others: the set-up's, from its two
 stages (:func:`setup_schedule`), and the whole module's, from its units'
 latencies (:func:`shader_schedule`).
-:func:`format_schedule` is its text form. ``python -m hshade.sim.schedule
+:func:`format_schedule` is its text form. ``python -m hshade.sim.flow.schedule
 --docs`` rewrites the marked schedule blocks of ``docs/`` from it
 (``tests/test_schedule.py`` checks that they are current).
 """
@@ -21,10 +21,15 @@ import textwrap
 import warnings
 
 from amaranth.hdl import UnusedElaboratable
+from amaranth.lib import stream
 
-from ..formats import MODE_NAMES
-from ..hdl.pipeline import schedule_of
-from .units import ParameterError, build_unit
+from ...formats import MODE_NAMES, RASTER_LANES
+from ...hdl.pipeline import measure, schedule_of
+from ...hdl.layouts import Mode, PASSES
+from ...hdl.raster import build_setup, record_layout, screen_triangle_layout
+from ...hdl.skid import SkidBuffer
+from ...hdl.vertex import FIFO_LATENCY
+from .units import ParameterError, UNITS, build_unit, parse_params
 
 
 __all__ = ["SCHEDULED_UNITS", "schedule", "setup_schedule", "shader_schedule",
@@ -48,7 +53,7 @@ def schedule(unit_name, params=None):
     ``unit_name`` built with ``params`` (see
     :meth:`~hshade.hdl.pipeline.Stage.schedule`; the set-up's and the
     whole module's also have ``notes``, and the module's
-    ``latency_by_mode``). Raises :class:`~hshade.sim.units.ParameterError`
+    ``latency_by_mode``). Raises :class:`~hshade.sim.flow.units.ParameterError`
     for a unit without one."""
     if unit_name not in SCHEDULED_UNITS and unit_name in _unit_names():
         raise ParameterError(f"unit {unit_name!r} has no schedule: its steps are counted by "
@@ -88,10 +93,6 @@ def setup_schedule(unit):
     (:func:`~hshade.hdl.pipeline.schedule_of` of the stages of
     :func:`~hshade.hdl.raster.build_setup`), and the last row is at the
     unit's latency (:func:`~hshade.hdl.raster.setup_latency` of them)."""
-    from amaranth.lib import stream
-    from ..formats import RASTER_LANES
-    from ..hdl.pipeline import measure
-    from ..hdl.raster import build_setup, record_layout, screen_triangle_layout
     cfg = unit.cfg
     built = measure(lambda m: build_setup(m, cfg, stream.Signature(screen_triangle_layout(cfg)).create(),
                                           stream.Signature(record_layout(cfg)).create()))
@@ -133,9 +134,6 @@ def shader_schedule(unit):
     :meth:`~hshade.hdl.vertex.VertexStage.latency_of`). ``latency_by_mode``:
     that latency for each mode; flat, Gouraud and H-test triangles take the
     vertex stage's light passes first."""
-    from ..hdl.layouts import Mode
-    from ..hdl.skid import SkidBuffer
-    from ..hdl.vertex import FIFO_LATENCY
     vertex, raster, light, depth = unit.vertex, unit.raster, unit.pixel_light, unit.depth
     rows, at = [], 0
 
@@ -202,7 +200,6 @@ def _shader_notes(unit, by_mode, parts):
     (``by_mode``) with their light passes and ``parts``, each mode's vertex
     stage latency and its first pixel's wait for the pixel unit's phase;
     the light units' phase; the shared unit."""
-    from ..hdl.layouts import Mode, PASSES
     others = {}
     for mode, name in sorted(MODE_NAMES.items()):
         if mode != Mode.PHONG.value:
@@ -230,7 +227,6 @@ _COMPOSED = {"setup": setup_schedule, "shader": shader_schedule}
 
 
 def _unit_names():
-    from .units import UNITS
     return UNITS
 
 
@@ -288,7 +284,6 @@ DOC_BLOCK = re.compile(r"(<!-- schedule: (\S+)((?: \S+=\S+)*) -->\n)(.*?)(<!-- /
 
 
 def _doc_params(text):
-    from .units import parse_params
     return parse_params(text.split())
 
 
@@ -326,8 +321,8 @@ DOCS = ("docs/arithmetic.md", "docs/light.md", "docs/raster.md", "docs/shader.md
 
 if __name__ == "__main__":
     if sys.argv[1:] != ["--docs"]:
-        sys.exit("usage: python -m hshade.sim.schedule --docs   (rewrites the schedule blocks "
+        sys.exit("usage: python -m hshade.sim.flow.schedule --docs   (rewrites the schedule blocks "
                  "of " + ", ".join(DOCS) + ")")
-    root = pathlib.Path(__file__).resolve().parent.parent
+    root = pathlib.Path(__file__).resolve().parents[2]
     for path in update_docs([root / d for d in DOCS]) or ["no block changed"]:
         print(path)

@@ -32,8 +32,8 @@ from amaranth.hdl import (Cat, ClockDomain, ClockSignal, DomainRenamer, Elaborat
 from amaranth.back import verilog
 from amaranth.lib import wiring
 
-from ..hdl.arith import LOGIC_PRODUCT_WIDTH
-from ..hdl.dsp import DSP_WIDTH, DspTarget
+from ...hdl.arith import LOGIC_PRODUCT_WIDTH
+from ...hdl.dsp import DSP_WIDTH, DspTarget
 
 
 __all__ = ["Device", "DEVICES", "DSP_REGISTERS", "FIGURES", "LUT_MUL_WIDTH", "RegisteredIO",

@@ -1,16 +1,5 @@
-"""Pipeline plumbing shared by every datapath block.
-
-The arithmetic units are *global-stall* pipelines: every register of a unit
-moves on one enable, ``advance``. A stream-facing unit advances when its last
-stage is empty or its output is taken::
-
-    advance = ~o.valid | o.ready        i.ready = advance
-
-so one item enters and one leaves per cycle while the consumer is ready, and
-nothing moves (nothing is lost, nothing duplicated, the output payload holds)
-while it is not. Datapaths are written as functions of a :class:`Stage`
-builder, so a larger unit (the divider, the power unit, the light unit) can
-embed a smaller one's datapath under its own ``advance``.
+"""The step builder, :class:`Stage`: registers that load on one enable,
+each value placed at the step of ``advance`` that holds its item.
 
 Steps
 -----
@@ -63,18 +52,14 @@ multipliers) are declared with :meth:`Stage.share`.
 import contextlib
 from dataclasses import dataclass
 
-from amaranth.hdl import Assert, Cat, Fragment, Module, Shape, Signal, Value
-from amaranth.lib import data, wiring, stream
+from amaranth.hdl import Cat, Signal, Value
+from amaranth.lib import data
 from amaranth.lib.memory import Memory
-from amaranth.lib.wiring import In, Out
 
-from .dsp import product_register
+from ..dsp import product_register
 
 
-__all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage",
-           "StreamPipeline", "measure", "latency_of", "built_latency", "schedule_of",
-           "layout_leaves", "field_registers", "CheckInvariants", "checks_invariants", "load_ahead",
-           "payload_register", "can_take"]
+__all__ = ["MEMORY_DELAY_MIN", "MEMORY_DELAY_WIDTH", "MEMORY_DELAY_BITS", "Stage"]
 
 #: Data delays of this many steps or more are memories (:meth:`Stage.delay`).
 MEMORY_DELAY_MIN = 8
@@ -82,88 +67,6 @@ MEMORY_DELAY_MIN = 8
 MEMORY_DELAY_WIDTH = 8
 #: Width of a stage's step counter: delays up to 2^MEMORY_DELAY_BITS steps.
 MEMORY_DELAY_BITS = 8
-
-
-def can_take(o):
-    """``~o.valid | o.ready``: the register stage that drives stream ``o``
-    may load a new item this cycle, because it is empty or its item leaves
-    now. It is the one condition under which such a stage loads: a stalled
-    output (``o.valid & ~o.ready``) must keep its payload, and an empty or
-    draining stage must not wait, or the stream would lose its full rate."""
-    return ~o.valid | o.ready
-
-
-def payload_register(m, payload, *, name):
-    """A register without reset that drives a port's ``payload``: the
-    port's own signal would reset, and a payload is data (see
-    :class:`Stage`). Assign the returned register, not the port."""
-    reg = Signal(payload.shape(), name=name, reset_less=True)
-    m.d.comb += payload.eq(reg)
-    return reg
-
-
-class CheckInvariants:
-    """The platform of an elaboration that checks the design's own
-    invariants (:func:`load_ahead`'s): each becomes an ``Assert``, which
-    the formal flow proves from reset (``sim/formal.py``) and the Amaranth
-    simulator checks on every cycle of a run (``sim/harness.py``,
-    ``sim/shader_sim.py``). Verilog and synthesis elaborations pass no such
-    platform, so the generated Verilog holds no assertion."""
-
-
-def checks_invariants(platform):
-    return isinstance(platform, CheckInvariants)
-
-
-def load_ahead(m, reg, ahead, now, *, platform=None):
-    """Load ``reg`` on every cycle with ``ahead``, a function's value on the
-    next state, so that it holds that function of the current state,
-    ``now`` (its ``init`` being the value on the reset state). A wide
-    enable so built starts at a flip-flop, and the control logic, which
-    computes ``now`` on nets of a few loads, stays off its fan-out
-    (docs/raster.md, "Enables"). On a :class:`CheckInvariants` platform,
-    ``reg == now`` is asserted on every cycle."""
-    m.d.sync += reg.eq(ahead)
-    if checks_invariants(platform):
-        # checked at each clock edge, on the settled values (a comb assertion
-        # would see the simulator's delta cycles between the two)
-        m.d.sync += Assert(reg == now, f"{reg.name} differs from the free it is loaded ahead with")
-    return reg
-
-
-def layout_leaves(layout, offset=0, path=()):
-    """``(offset, shape, path)`` of each field of ``layout`` (a layout or a
-    ``data.Struct`` class) that is not a struct or an array, in layout
-    order; ``path`` holds the field names and array indices (ints) from
-    the top. A union is one leaf: its members overlap."""
-    if isinstance(layout, type) and issubclass(layout, data.Struct):
-        layout = data.Layout.cast(layout)
-    if isinstance(layout, (data.StructLayout, data.ArrayLayout)):
-        for key, field in layout:
-            yield from layout_leaves(field.shape, offset + field.offset, path + (key,))
-    else:
-        yield offset, Shape.cast(layout), path
-
-
-def field_registers(m, payload, *, name):
-    """Like :func:`payload_register`, but one register for each field: a
-    record written field by field under different conditions then has a
-    multiplexer per field, not one as wide as the record for each
-    condition (which a simulator evaluates whole, word by word). Returns a
-    :class:`~amaranth.lib.data.View` of the registers; assign its fields."""
-    layout = payload.shape()
-    parts, at = [], 0
-    for offset, shape, path in sorted(layout_leaves(layout), key=lambda leaf: leaf[0]):
-        if offset > at:                    # padding: bits no field owns
-            parts.append(Signal(offset - at, name=f"{name}_pad{at}", reset_less=True))
-        parts.append(Signal(shape.width, name="_".join(map(str, (name,) + path)),
-                            reset_less=True))
-        at = offset + shape.width
-    if layout.size > at:
-        parts.append(Signal(layout.size - at, name=f"{name}_pad{at}", reset_less=True))
-    view = data.View(layout, Cat(*parts))
-    m.d.comb += payload.eq(view)
-    return view
 
 
 def _signals_read(value):
@@ -606,116 +509,3 @@ class Stage:
         delays = [{"value": name, "from": made, "to": None if made is None else made + cycles,
                    "ring": ring} for name, made, cycles, ring in self._segments]
         return {"steps": steps, "delays": delays, "held": [n for _, n in self._held]}
-
-
-def measure(build):
-    """Run ``build(m)`` (which returns its :class:`Stage`) on a throw-away
-    module and return the stage: its :attr:`~Stage.latency` and
-    :meth:`~Stage.schedule`. The module is then elaborated (without a
-    platform) so that nothing built in it warns as unused; a unit costs
-    that elaboration twice, once here and once for real, some tens of
-    milliseconds, and its latency is cached per configuration."""
-    m = Module()
-    stage = build(m)
-    Fragment.get(m, None)
-    return stage
-
-
-def schedule_of(unit):
-    """``{"unit", "latency", "steps", "delays", "held"}`` (see
-    :meth:`Stage.schedule`) of a unit with a ``build(m,
-    platform)`` method (every :class:`StreamPipeline`, the light unit), or
-    of a :class:`Stage` already built."""
-    stage = unit if isinstance(unit, Stage) else measure(lambda m: unit.build(m, None))
-    name = "stage" if isinstance(unit, Stage) else type(unit).__name__
-    return {"unit": name, "latency": stage.latency, **stage.schedule()}
-
-
-def latency_of(datapath, *shapes):
-    """The latency of ``datapath(stage, *inputs)`` (which returns a value
-    or a tuple of values) for inputs of ``shapes`` at step 0, from a build
-    on a throw-away module (:func:`measure`): for a module's public
-    latency constant."""
-    def build(m):
-        stage = Stage(m, Signal(name="advance"))
-        inputs = [stage.mark(Signal(shape, name=f"in{k}"), 0) for k, shape in enumerate(shapes)]
-        out = datapath(stage, *inputs)
-        stage.outputs(dict(enumerate(out if isinstance(out, tuple) else (out,))))
-        return stage
-    return measure(build).latency
-
-
-#: (unit class, configuration) -> latency, for :func:`built_latency`.
-_LATENCIES = {}
-
-
-def built_latency(unit):
-    """The latency of a unit with a ``build(m, platform)`` method, from a
-    build on a throw-away module (:func:`measure`), once per class and
-    configuration (``unit.cfg``, a frozen dataclass), or per unit for a
-    unit without one."""
-    cache, key = ((_LATENCIES, (type(unit), unit.cfg)) if hasattr(unit, "cfg")
-                  else (unit.__dict__, "_built_latency"))
-    if key not in cache:
-        cache[key] = measure(lambda m: unit.build(m, None)).latency
-    return cache[key]
-
-
-class StreamPipeline(wiring.Component):
-    """Base of a fully pipelined unit with one stream in and one stream out.
-
-    A subclass passes its payload layouts and implements :meth:`datapath`;
-    the output payload is taken at the step of the latest output value,
-    which is the unit's :attr:`latency`, and the valid bits follow it.
-
-    Members
-    -------
-    i : In(stream.Signature(in_layout))
-    o : Out(stream.Signature(out_layout))
-    """
-    def __init__(self, in_layout, out_layout):
-        super().__init__({
-            "i": In(stream.Signature(in_layout)),
-            "o": Out(stream.Signature(out_layout)),
-        })
-
-    @property
-    def latency(self):
-        """Cycles from an accepted input to its output, with no stall: the
-        step of the datapath's outputs, from a build on a throw-away module
-        (:func:`built_latency`)."""
-        return built_latency(self)
-
-    #: Cycles between accepted inputs at full rate.
-    initiation_interval = 1
-
-    def datapath(self, stage, payload):
-        """Build the datapath from ``payload`` (at step 0); return the
-        output payload (a Value, or a dict of field values)."""
-        raise NotImplementedError
-
-    def build(self, m, platform):
-        """Build the unit into ``m``; return its :class:`Stage`."""
-        advance = Signal()
-        m.d.comb += advance.eq(can_take(self.o))
-        stage = Stage(m, advance, platform=platform)
-
-        payload = stage.mark(self.i.payload, 0)
-        valid = stage.mark(self.i.valid, 0)
-        result = self.datapath(stage, payload)
-        fields = result if isinstance(result, dict) else {None: result}
-        fields = stage.outputs(fields)
-        for k, v in fields.items():
-            m.d.comb += (self.o.payload if k is None else self.o.payload[k]).eq(v)
-        declared = type(self).latency
-        if not isinstance(declared, property) and declared != stage.latency:
-            raise ValueError(f"{type(self).__name__}: latency {declared} declared, "
-                             f"{stage.latency} built")
-        m.d.comb += [self.o.valid.eq(stage.at(valid, stage.latency, name="valid", control=True)),
-                     self.i.ready.eq(advance)]
-        return stage
-
-    def elaborate(self, platform):
-        m = Module()
-        self.build(m, platform)
-        return m
