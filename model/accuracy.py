@@ -10,6 +10,7 @@ import numpy as np
 from ..formats import Log2Config, Exp2Config, DividerConfig, PowerConfig
 from .divider import divide, divide_ideal
 from .exp2 import exp2, exp2_ideal
+from .light import light_accuracy, light_float_accuracy
 from .log2 import log2, log2_ideal
 from .power import power, power_ideal
 
@@ -84,7 +85,6 @@ def light_float_figures():
     """``light_float`` of ``hshade accuracy --json``: the light unit end to
     end from the float lighting, for every n in 1..255, normalized and
     plain (:func:`hshade.model.light.light_float_accuracy`)."""
-    from .light import light_float_accuracy
     figures = {}
     for name, normalize in (("normalize", True), ("plain", False)):
         fig = light_float_accuracy(normalize)
@@ -95,7 +95,6 @@ def light_float_figures():
 
 def arithmetic_accuracy():
     """The figures of ``hshade accuracy --json``."""
-    from .light import light_accuracy
     light = light_accuracy(normalize=True)
     return {
         "light": {k: light[k] for k in ("max_abs_err", "max_rel_err", "samples")}

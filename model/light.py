@@ -27,6 +27,7 @@ from .arith import as_int, floor_at_min, round_shift_right
 from .exp2 import exp2
 from .log2 import log2
 from .power import power, scale_log
+from .scene import Lighting, auto_threshold
 
 
 __all__ = ["LightSetup", "dot_sums", "light_terms", "light", "light_ideal", "eq1",
@@ -85,7 +86,6 @@ class LightSetup:
         lengths kept closest to 1: the unit takes them as unit vectors."""
         t = lighting.threshold if threshold is None else threshold
         if t is None:
-            from .scene import auto_threshold
             t = auto_threshold(lighting)
         return cls(light=quantize_unit(lighting.L), half=quantize_unit(lighting.H),
                    ambient=COEF.quantize(lighting.ambient),
@@ -312,7 +312,6 @@ def lighting_set(count=8, seed=4):
     unit(L + V); ambient 0..0.3, diffuse 0..1.2, specular 0..1.2 per
     channel (above 1 the sum saturates); n log-uniform in 1..128 with the
     first two n = 1 and n = 128; T in 0.5..1."""
-    from .scene import Lighting
     rng = np.random.default_rng(seed)
     lightings = []
     for k in range(count):
@@ -422,7 +421,6 @@ def float_lightings():
     """The float lightings of :func:`light_float_accuracy`: the built-in
     scenes' default (:class:`hshade.model.scene.Lighting`) and the random
     ones of :func:`lighting_set`."""
-    from .scene import Lighting
     return [Lighting(), *lighting_set()]
 
 

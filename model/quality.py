@@ -27,13 +27,12 @@ import math
 
 import numpy as np
 
+from ..formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND, MODE_NUMBERS, ShaderConfig
+from .host import Camera, centroid_normals
 from .ideal import GEOMETRIES, ideal_owners, psnr, render_ideal
 from .light import LightSetup
-from .scene import auto_threshold, builtin_scene, mode_threshold
-from ..formats import ShaderConfig
+from .scene import Lighting, _mesh_scene, auto_threshold, builtin_scene, mode_threshold
 from .shader import shade_geometry
-from ..formats import DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND, MODE_NUMBERS
-from .host import centroid_normals
 from .vertex import ADAPTIVE, HTEST, vertex_stage
 
 
@@ -72,8 +71,6 @@ def _trimesh_shape(name):
 
 def _scene(name, size, shininess, subpixel_bits=0):
     if name in ("capsule",) + UNTUNED_SCENES:
-        from .scene import _mesh_scene, Lighting
-        from .host import Camera
         scene = _mesh_scene(name, _trimesh_shape(name), size, Lighting(),
                             Camera(azimuth=30, elevation=60, fill=0.9))
     else:
@@ -543,7 +540,6 @@ def plot_htest_cases(path, size=64):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from .scene import builtin_scene
     cases = []
     for name, n, gain in (("torus", 128, 4), ("square10", 32, 1)):
         scene = _scene(name, size, n) if name == "torus" else builtin_scene(name, size)

@@ -16,13 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..formats import BUILD_PARAMS, ShaderConfig
-from ..hdl.shader import ShadingModule
 from ..model.shader import (OP_TRIANGLE, POLY_ID_WIDTH, frame_commands, shade,
                             shade_geometry)
 from ..model.tiles import TileGrid, assemble
 from .engines.runs import polygon_report
-from .engines.shader_sim import run_shader
-from .engines.verilator_shader import run_verilated_shader
+from .engines import select
 from .host.commands import (DEFAULT_TILE, MODES, prepare, prepare_geometry, prepare_tiles,
                             threshold_of, tile_grid, tiled_stream)
 
@@ -33,7 +31,8 @@ from .host.commands import (DEFAULT_TILE, MODES, prepare, prepare_geometry, prep
 __all__ = ["MODES", "ENGINES", "DEFAULT_TILE", "Frame", "prepare", "prepare_tiles", "tile_grid",
            "threshold_of", "run_frame", "report"]
 
-ENGINES = ("model", "rtl", "verilator")
+#: The engines' names (:data:`hshade.sim.engines.select.ENGINES`).
+ENGINES = tuple(select.ENGINES)
 PAPER_CLOCK_MHZ = 68.9
 
 
@@ -80,8 +79,7 @@ def _image_of(buffers):
 
 
 def _check_engine(engine, tile):
-    if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; choose from {', '.join(ENGINES)}")
+    select.engine_of(engine)
     if tile is None and engine != "model":
         raise ValueError(f"tile=None (the whole frame in one viewport) is the model engine's "
                          f"reference; the {engine} engine renders a frame in tiles of the "
@@ -108,17 +106,14 @@ def run_frame(scene_spec, mode, engine, *, size=None, tile=DEFAULT_TILE, vcd=Non
     stream = tiled_stream(scene_spec, mode, size, tile, subpixel_bits)
     scene, commands = stream.scene, stream.commands
     params = _tile_params(stream.grid, scene, build)
-    if engine == "model":
-        run = shade(commands, params)
-        sent_phong, phong_polygons = run.phong, run.phong_polygons
-    else:
-        run = _run_engine(engine, commands, scene, params, stall=stall, seed=seed, vcd=vcd,
-                          progress=progress, name=f"{scene.name}_{mode}")
-        sent_phong, phong_polygons = _decisions(run, commands), run.status["phong_polygons"]
+    run = _run_engine(engine, commands, scene, params, stall=stall, seed=seed, vcd=vcd,
+                      progress=progress, name=f"{scene.name}_{mode}")
     rgb, depth = assemble(run.frames, stream.grid)
     return Frame(rgb=rgb, depth=depth, fragments=run.fragments,
-                 phong=_per_polygon(sent_phong, stream.sent, len(stream.quantized)),
-                 phong_polygons=phong_polygons, run=None if engine == "model" else run,
+                 phong=_per_polygon(_decisions(run, commands), stream.sent,
+                                    len(stream.quantized)),
+                 phong_polygons=run.status["phong_polygons"],
+                 run=run if select.engine_of(engine).cycle_accurate else None,
                  commands=commands, tiles=stream.grid, sent=stream.sent,
                  source=stream.quantized.sources)
 
@@ -170,14 +165,9 @@ def _per_polygon(sent_phong, sent, count):
 
 def _run_engine(engine, commands, scene, params, *, stall=0.0, seed=0, vcd=None,
                 progress=False, name="frame"):
-    """The command stream through a cycle-accurate engine: a ShaderRun."""
-    if engine == "verilator":
-        if vcd:
-            raise ValueError("--vcd needs the rtl engine")
-        return run_verilated_shader(commands, params, stall=stall, seed=seed)
-    dut = ShadingModule(params)
-    return run_shader(dut, commands, stall=stall, seed=seed, vcd=vcd, progress=progress,
-                      name=name, n_fragments=_pixels_estimate(scene))
+    """The command stream through ``engine``: a ShaderRun."""
+    return select.run(engine, commands, params, stall=stall, seed=seed, vcd=vcd,
+                      progress=progress, name=name, n_fragments=_pixels_estimate(scene))
 
 
 def _decisions(run, commands):
@@ -217,7 +207,7 @@ def report(scene_spec, mode, engine="rtl", *, size=None, tile=DEFAULT_TILE,
     ``subpixel_bits``) through a cycle-accurate engine on the module's
     ``build`` (:func:`build_params`), its fragments and read-out checked
     against the model's run of the same command stream."""
-    if engine == "model":
+    if engine in select.ENGINES and not select.ENGINES[engine].cycle_accurate:
         raise ValueError("report needs a cycle-accurate engine: --engine rtl")
     _check_engine(engine, tile)
     if (isinstance(clock_mhz, bool) or not isinstance(clock_mhz, (int, float))

@@ -15,9 +15,9 @@ from hshade.hdl.shader import ShadingModule
 from hshade.model.shader import shade, triangle_command, OP_CONFIG, OP_READ_OUT, OP_CLEAR
 from hshade.formats import ShaderConfig
 from hshade.formats import MODE_NAMES, NORMAL, SCREEN_DEPTH
-from hshade.sim.engines.harness import CosimMismatch
+from hshade.sim.engines.harness import CosimMismatch, refusal_cycles
 from hshade.sim.render import prepare, MODES
-from hshade.sim.engines.shader_sim import refusal_cycles, run_shader
+from hshade.sim.engines.shader_sim import run_shader
 from hshade.sim.engines.runs import ResetPoint, ShaderHang, hang_window, quiet_cycles
 from hshade.sim.engines.verilator_shader import run_verilated_shader
 

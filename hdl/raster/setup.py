@@ -9,16 +9,8 @@ which documents the arithmetic; ``docs/raster.md`` derives it.
 Structure: a triangle pipeline (sort, differences, area, normalization)
 holds each triangle for ``RASTER_LANES`` = 8 cycles while it issues eight
 *lanes* into a lane pipeline, one per cycle, through **one divider** and one
-set of multipliers:
-
-=====  ===========================  =====================================
-lane   on the divider               channel work
-=====  ===========================  =====================================
-0      R ~ 2^23 / area_n            depth, x gradient
-1..3   edge k's dx / dy (its step)  1: depth, y; 2, 3: attr[0], x and y
-4..6   edge k's m / dy (its start)  attr[1], x and y; attr[2], x
-7      -                            attr[2], y
-=====  ===========================  =====================================
+set of multipliers (the lane map, :data:`.bundles.LANES`, and its table
+in :mod:`.bundles`).
 
 Lane 0's reciprocal is caught in a register at the step after the divider
 for the lanes behind it; lanes 0 and 7 carry the triangle's own fields (x0,

@@ -17,6 +17,11 @@ __all__ = ["Log2Config", "Exp2Config", "DividerConfig", "PowerConfig"]
 TABLE_KINDS = ("minimax", "mitchell")
 
 
+def _check_table_kind(kind):
+    if kind not in TABLE_KINDS:
+        raise ValueError(f"table_kind must be one of {TABLE_KINDS}, not {kind!r}")
+
+
 @dataclass(frozen=True)
 class Log2Config:
     """log2 of an unsigned ``width``-bit number with ``frac_bits`` fractional bits.
@@ -38,8 +43,7 @@ class Log2Config:
         _check_int("log_frac", self.log_frac, 1, 24)
         _check_pow2("table_size", self.table_size, 2, 1 << (self.width - 1))
         _check_int("guard_bits", self.guard_bits, 0, 8)
-        if self.table_kind not in TABLE_KINDS:
-            raise ValueError(f"table_kind must be one of {TABLE_KINDS}, not {self.table_kind!r}")
+        _check_table_kind(self.table_kind)
 
     @property
     def index_bits(self):
@@ -110,8 +114,7 @@ class Exp2Config:
         _check_int("mant_frac", self.mant_frac, 4, 24)
         if self.exp_bound is not None:
             _check_int("exp_bound", self.exp_bound, self.exp_min, None)
-        if self.table_kind not in TABLE_KINDS:
-            raise ValueError(f"table_kind must be one of {TABLE_KINDS}, not {self.table_kind!r}")
+        _check_table_kind(self.table_kind)
 
     @property
     def index_bits(self):

@@ -131,6 +131,34 @@ def maybe_vcd(sim, name, vcd):
         yield
 
 
+def _check_progress(name, cycle, last, done, window, max_cycles, **counts):
+    """Raise a CosimMismatch if nothing was taken for ``window`` cycles
+    (before the end: ``done`` is False) or at ``max_cycles``."""
+    reason = _stuck_reason(cycle, cycle if done else last, window, max_cycles)
+    if reason is not None:
+        raise CosimMismatch(_hang_message(name, reason, cycle=cycle, last=last, **counts))
+
+
+def _take_output(ctx, dut, o_payload, out_shape, ready, held, run, cycle, name):
+    """This cycle's output: it must be the one ``held`` since a refusal, if
+    any; recorded in ``run`` if ``ready``. Returns the payload now held
+    (refused) and whether one was taken."""
+    o_valid = ctx.get(dut.o.valid)
+    if held is not None:
+        raw = ctx.get(o_payload)
+        if not o_valid or raw != held:
+            raise CosimMismatch(f"{name}: cycle {cycle}: stalled output changed "
+                                f"(valid={o_valid}, payload {held:#x} -> {raw:#x})")
+    if not o_valid:
+        return held, False
+    raw = ctx.get(o_payload)
+    if not ready:
+        return raw, False
+    run.outputs.append(unpack(out_shape, raw))
+    run.out_cycles.append(cycle)
+    return None, True
+
+
 def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
                name="run", vcd=None, setup=None, n_outputs=None, extra_cycles=0,
                ready_every=None, finish=None, monitor=None, margin=HANG_MARGIN):
@@ -176,12 +204,9 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
         done_at = None
         while done_at is None or cycle < done_at + extra_cycles:
             # after the end, the extra cycles only watch for surplus outputs
-            reason = _stuck_reason(cycle, last if done_at is None else cycle, window,
-                                   max_cycles)
-            if reason is not None:
-                raise CosimMismatch(_hang_message(
-                    name, reason, cycle=cycle, sent=sent, total=len(raws),
-                    received=len(run.outputs), wanted=n_outputs, last=last))
+            _check_progress(name, cycle, last, done_at is not None, window, max_cycles,
+                            sent=sent, total=len(raws), received=len(run.outputs),
+                            wanted=n_outputs)
             offer = sent < len(raws) and rng.random() >= gap
             ctx.set(dut.i.valid, offer)
             if offer:
@@ -191,22 +216,10 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
             ctx.set(dut.o.ready, ready)
             if monitor is not None:
                 monitor(ctx, cycle)
-            o_valid = ctx.get(dut.o.valid)
-            if held is not None:
-                raw = ctx.get(o_payload)
-                if not o_valid or raw != held:
-                    raise CosimMismatch(
-                        f"{name}: cycle {cycle}: stalled output changed "
-                        f"(valid={o_valid}, payload {held:#x} -> {raw:#x})")
-            if o_valid:
-                raw = ctx.get(o_payload)
-                if ready:
-                    run.outputs.append(unpack(out_shape, raw))
-                    run.out_cycles.append(cycle)
-                    held = None
-                    last = cycle
-                else:
-                    held = raw
+            held, taken = _take_output(ctx, dut, o_payload, out_shape, ready, held, run,
+                                       cycle, name)
+            if taken:
+                last = cycle
             if offer and ctx.get(dut.i.ready):
                 run.in_cycles.append(cycle)
                 sent += 1

@@ -62,60 +62,30 @@ class _StalledOutput:
         return None
 
 
-def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments=None,
-               max_cycles=None, name="shader", vcd=None, progress=None, reset=None):
-    """Run ``commands`` (payloads, or the words of
-    :func:`~hshade.sim.host.words.to_words`) through ``dut`` (a ShadingModule).
+class _ShaderDriver:
+    """The testbench of one run: the command stream offered, both outputs
+    taken with their stalls, the vertex stage's Phong decisions watched."""
 
-    ``stall`` and ``frame_stall`` are the probabilities that ``frag.ready``
-    and ``frame.ready`` are low on a cycle (0..1, the draws of ``seed``'s
-    two :class:`Xorshift` streams). The run ends when every command has
-    been taken and the module is idle (``status.busy`` low, no fragment or
-    frame word pending). It fails with :class:`ShaderHang` when nothing has
-    been taken for :func:`hang_window` cycles, or at ``max_cycles`` (None:
-    no limit). ``n_fragments`` (if given) is only used for the progress bar.
+    def __init__(self, dut, *, seed, stall16, frame_stall16, window, bar):
+        self.dut, self.window, self.bar = dut, window, bar
+        self.frags = _StalledOutput(dut.frag, Xorshift(seed), stall16, "fragment")
+        self.words = _StalledOutput(dut.frame, Xorshift(seed, "frame"), frame_stall16,
+                                    "frame word")
+        self.cmd_shape = dut.cmd.payload.shape()
+        self.frag_shape = dut.frag.payload.shape()
+        self.frame_shape = dut.frame.payload.shape()
+        self.cmd_payload = Value.cast(dut.cmd.payload)
+        self.vertex_out = dut.vertex.o      # watched for the per-polygon Phong decision
 
-    With ``reset`` (a :class:`ResetPoint`), ``dut`` gets a reset input and
-    ``commands`` run only until ``reset.fragments`` fragments have been
-    taken and ``reset.jam`` more cycles with ``frag.ready`` low have passed
-    (the stalls before are the same ``stall``/``seed`` stream as the rest of
-    the run; the hang detector is off during the jam, which ends by
-    itself); then ``cmd.valid`` drops, the module is reset for exactly one
-    cycle, must be idle right after, and ``reset.commands`` run from the
-    start as an ordinary run. The returned :class:`ShaderRun` then reports
-    only what happens after the reset: its fragments, frame words, commands
-    and Phong decisions, with cycles counted from the first cycle after the
-    reset; ``n_fragments`` is that part's count, and ``max_cycles`` bounds
-    each part (the first, plus the jam). If ``commands`` are done before the
-    reset point, that is a :class:`CosimMismatch`.
-    """
-    stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
-    if reset is not None and not isinstance(reset, ResetPoint):
-        raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
-    commands = commands_of(commands, subpixel_bits=dut.subpixel_bits)
-    window = hang_window(dut.width, dut.height, stall16=stall16, frame_stall16=frame_stall16,
-                         vertex_fifo=dut.vertex.fifo_depth, normalize=dut.normalize)
-    frags = _StalledOutput(dut.frag, Xorshift(seed), stall16, "fragment")
-    words = _StalledOutput(dut.frame, Xorshift(seed, "frame"), frame_stall16, "frame word")
-    cmd_shape = dut.cmd.payload.shape()
-    frag_shape = dut.frag.payload.shape()
-    frame_shape = dut.frame.payload.shape()
-    expected = n_fragments if n_fragments is not None else 0
-
-    after = commands if reset is None else reset.commands    # the part the run reports
-    before = 0 if reset is None else reset.fragments + len(commands)     # for the progress bar
-    run = ShaderRun()
-    cmd_payload = Value.cast(dut.cmd.payload)
-    bar = Progress(before + expected + len(after), f"{name}") if progress else None
-    vertex_out = dut.vertex.o      # watched for the per-polygon Phong decision
-    rst = Signal()
-
-    async def drive(ctx, cmds, record, limit, label, stop=None, done=0):
+    async def drive(self, ctx, cmds, record, limit, label, stop=None, done=0):
         """One part of the run: offer ``cmds`` and note what comes out in
         ``record`` until the module is idle, or (``stop``, a ResetPoint) until
         that point has passed; return the cycles it took. ``limit`` is the
         part's max_cycles (or None), ``done`` what the progress bar counts
         from."""
+        dut, frags, words, window, bar = self.dut, self.frags, self.words, self.window, self.bar
+        cmd_shape, frag_shape, frame_shape = self.cmd_shape, self.frag_shape, self.frame_shape
+        cmd_payload, vertex_out = self.cmd_payload, self.vertex_out
         raws = [pack(cmd_shape, c) for c in cmds]
         sent = 0
         cycle = 0
@@ -171,11 +141,54 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
             if bar is not None and cycle % 256 == 0:
                 bar.update(done + len(record.fragments) + sent)
 
+
+def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments=None,
+               max_cycles=None, name="shader", vcd=None, progress=None, reset=None):
+    """Run ``commands`` (payloads, or the words of
+    :func:`~hshade.sim.host.words.to_words`) through ``dut`` (a ShadingModule).
+
+    ``stall`` and ``frame_stall`` are the probabilities that ``frag.ready``
+    and ``frame.ready`` are low on a cycle (0..1, the draws of ``seed``'s
+    two :class:`Xorshift` streams). The run ends when every command has
+    been taken and the module is idle (``status.busy`` low, no fragment or
+    frame word pending). It fails with :class:`ShaderHang` when nothing has
+    been taken for :func:`hang_window` cycles, or at ``max_cycles`` (None:
+    no limit). ``n_fragments`` (if given) is only used for the progress bar.
+
+    With ``reset`` (a :class:`ResetPoint`), ``dut`` gets a reset input and
+    ``commands`` run only until ``reset.fragments`` fragments have been
+    taken and ``reset.jam`` more cycles with ``frag.ready`` low have passed
+    (the stalls before are the same ``stall``/``seed`` stream as the rest of
+    the run; the hang detector is off during the jam, which ends by
+    itself); then ``cmd.valid`` drops, the module is reset for exactly one
+    cycle, must be idle right after, and ``reset.commands`` run from the
+    start as an ordinary run. The returned :class:`ShaderRun` then reports
+    only what happens after the reset: its fragments, frame words, commands
+    and Phong decisions, with cycles counted from the first cycle after the
+    reset; ``n_fragments`` is that part's count, and ``max_cycles`` bounds
+    each part (the first, plus the jam). If ``commands`` are done before the
+    reset point, that is a :class:`CosimMismatch`.
+    """
+    stall16, frame_stall16 = threshold16("stall", stall), threshold16("frame_stall", frame_stall)
+    if reset is not None and not isinstance(reset, ResetPoint):
+        raise TypeError(f"reset must be a ResetPoint or None, not {reset!r}")
+    commands = commands_of(commands, subpixel_bits=dut.subpixel_bits)
+    window = hang_window(dut.width, dut.height, stall16=stall16, frame_stall16=frame_stall16,
+                         vertex_fifo=dut.vertex.fifo_depth, normalize=dut.normalize)
+    expected = n_fragments if n_fragments is not None else 0
+    after = commands if reset is None else reset.commands    # the part the run reports
+    before = 0 if reset is None else reset.fragments + len(commands)     # for the progress bar
+    run = ShaderRun()
+    bar = Progress(before + expected + len(after), f"{name}") if progress else None
+    driver = _ShaderDriver(dut, seed=seed, stall16=stall16, frame_stall16=frame_stall16,
+                           window=window, bar=bar)
+    rst = Signal()
+
     async def bench(ctx):
         # hold reset low: the module starts idle
         if reset is not None:
             first_limit = None if max_cycles is None else max_cycles + reset.jam
-            await drive(ctx, commands, ShaderRun(), first_limit, f"{name} (before the reset)",
+            await driver.drive(ctx, commands, ShaderRun(), first_limit, f"{name} (before the reset)",
                         reset, 0)
             ctx.set(dut.cmd.valid, 0)
             ctx.set(rst, 1)
@@ -183,7 +196,7 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
             ctx.set(rst, 0)     # lets stale state drain from reset inputs
             if ctx.get(dut.status.busy):
                 raise CosimMismatch(f"{name}: still busy right after the reset")
-        run.cycles = await drive(ctx, after, run, max_cycles, name, done=before)
+        run.cycles = await driver.drive(ctx, after, run, max_cycles, name, done=before)
         run.status = unpack(dut.status.shape(), ctx.get(Value.cast(dut.status)))
 
     top = dut if reset is None else ResetInserter(rst)(dut)

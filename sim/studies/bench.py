@@ -18,11 +18,10 @@ import os
 import platform
 import time
 
-from ...hdl.shader import ShadingModule
 from ...formats import ShaderConfig
 from ...model.shader import frame_commands, shade, shade_geometry
-from ..engines.shader_sim import run_shader
-from ..engines.verilator_shader import run_verilated_shader, verilog_of
+from ..engines import select
+from ..engines.verilator_shader import verilog_of
 from ..host.commands import MODES, prepare, prepare_geometry
 
 
@@ -52,19 +51,18 @@ def bench_sim(scene="sphere", mode="phong", size=64, repeat=100, runs=3):
     model = shade(commands, params)
     model_s = time.perf_counter() - start
 
-    pysims = [run_shader(ShadingModule(width=sc.width, height=sc.height), commands)
-              for _ in range(runs)]
+    pysims = [select.run("rtl", commands, params) for _ in range(runs)]
     pysim = min(pysims, key=lambda r: r.seconds)
 
-    text = verilog_of(width=sc.width, height=sc.height)
-    single = run_verilated_shader(commands, width=sc.width, height=sc.height, verilog_text=text)
+    text = verilog_of(params)
+    single = select.run("verilator", commands, params, verilog_text=text)
     if (single.cycles, single.frag_cycles, single.fragments) != (
             pysim.cycles, pysim.frag_cycles, pysim.fragments):
         raise RuntimeError("the engines disagree on the frame or its cycles")
     # the same frame ``repeat`` times in one process, a run long enough
     # for the driver's clock
-    run = min((run_verilated_shader(commands * repeat, width=sc.width, height=sc.height,
-                                    verilog_text=text) for _ in range(runs)),
+    run = min((select.run("verilator", commands * repeat, params, verilog_text=text)
+               for _ in range(runs)),
               key=lambda r: r.seconds)
     cycles, seconds = run.cycles, run.seconds
     return {
@@ -127,14 +125,13 @@ def bench_model(scene="sphere", mode="phong", size=None, runs=3, *, verilator=Tr
     }
     if verilator:
         commands = frame_commands(quantized, MODES[mode], setup)
-        text = verilog_of(width=sc.width, height=sc.height)
-        single = run_verilated_shader(commands, width=sc.width, height=sc.height,
-                                      verilog_text=text)
+        text = verilog_of(params)
+        single = select.run("verilator", commands, params, verilog_text=text)
         if single.fragments != model.fragments:
             raise RuntimeError("the Verilator engine's fragments differ from the model's")
         frames = max(1, min(100, -(-VERILATOR_MIN_PIXELS // max(pixels, 1))))
-        run = min((run_verilated_shader(commands * frames, width=sc.width, height=sc.height,
-                                        verilog_text=text) for _ in range(runs)),
+        run = min((select.run("verilator", commands * frames, params, verilog_text=text)
+                   for _ in range(runs)),
                   key=lambda r: r.seconds)
         fig.update({
             "verilator_pixels_per_s": pixels * frames / run.seconds,

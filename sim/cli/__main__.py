@@ -1,0 +1,7 @@
+"""``python -m hshade.sim.cli``, as ``hshade``."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
