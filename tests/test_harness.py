@@ -2,7 +2,8 @@
 engine uses gives what :func:`unpack` gives, on the layouts it reads
 (structs, arrays, signed fields, a union); run_stream and receive fail a
 stuck run after their hang window, with a message naming where it stopped,
-and not a correct run under a heavy stall."""
+and not a correct run under a heavy stall; the AXI4-Stream rule every
+testbench checks on a stalled output (:class:`HeldOutput`)."""
 
 import random
 
@@ -16,8 +17,9 @@ from hshade.formats import DepthConfig
 from hshade.hdl.depth import frame_layout
 from hshade.hdl.shader import COMMAND_LAYOUT, STATUS_LAYOUT, fragment_out_layout
 from hshade.hdl.skid import SkidBuffer
-from hshade.sim.engines.harness import (HANG_MARGIN, REFUSAL_BITS, CosimMismatch, pack, receive,
-                                run_stream, stream_hang_window, unpack, unpacker)
+from hshade.sim.engines.harness import (HANG_MARGIN, REFUSAL_BITS, CosimMismatch, HeldOutput,
+                                       pack, receive, run_stream, stream_hang_window, unpack,
+                                       unpacker)
 
 
 @pytest.mark.parametrize("shape", [fragment_out_layout(64, 64), frame_layout(DepthConfig()),
@@ -129,3 +131,23 @@ def test_window_covers_the_refusal_runs():
         assert p ** run <= 2.0 ** -REFUSAL_BITS < p ** (run - 1)
         assert stream_hang_window(0, gap=p, margin=0) == run
     assert stream_hang_window(0, ready_every=4, margin=0) == 4
+
+
+def test_held_output_takes_and_holds():
+    out = HeldOutput("fragment")
+    assert out.take(False, None, True, "t", 0) is None          # nothing offered
+    assert out.take(True, 5, False, "t", 1) is None             # refused: held
+    assert out.take(True, 5, False, "t", 2) is None             # refused again, unchanged
+    assert out.take(True, 5, True, "t", 3) == 5                 # taken
+    assert out.take(True, 6, True, "t", 4) == 6                 # a new one, taken at once
+
+
+@pytest.mark.parametrize("valid,payload,message", [
+    (True, 8, r"^t: cycle 2: a refused fragment changed \(7 -> 8\)$"),
+    (False, None, r"^t: cycle 2: a refused fragment changed \(7 -> 'no valid'\)$"),
+])
+def test_held_output_refuses_a_change(valid, payload, message):
+    out = HeldOutput("fragment")
+    assert out.take(True, 7, False, "t", 1) is None
+    with pytest.raises(CosimMismatch, match=message):
+        out.take(valid, payload, True, "t", 2)

@@ -23,7 +23,8 @@ from ...model.shader import OP_READ_OUT, shade
 from ..host.commands import prepare
 from ..host.payloads import unpack
 from ..host.words import items_of_words, to_beats
-from .harness import CosimMismatch, maybe_vcd
+from .driver import Source, drive
+from .harness import CosimMismatch, HeldOutput, maybe_vcd
 from .runs import hang_window
 from .shader_sim import run_shader
 
@@ -45,29 +46,25 @@ class AxisRun:
 
 class _Sink:
     """A master port taken with random ``tready`` pauses, checked: a word
-    refused stays offered as it was."""
-    def __init__(self, dut, prefix, rng, stall, what):
+    refused stays offered as it was. A word taken, ``(tdata, tlast,
+    cycle)``, goes to ``record``."""
+    def __init__(self, dut, prefix, rng, stall, what, record, label):
         port = axis_port(dut, prefix)
         self.valid, self.ready, self.tdata, self.tlast = (port.tvalid, port.tready, port.tdata,
                                                           port.tlast)
-        self.rng, self.stall, self.what = rng, stall, what
-        self.held = None
+        self.rng, self.stall, self.record, self.label = rng, stall, record, label
+        self.output = HeldOutput(f"{what} word")
 
-    def take(self, ctx, label, cycle):
+    def take(self, ctx, cycle):
         ready = self.rng.random() >= self.stall
         ctx.set(self.ready, ready)
         valid = ctx.get(self.valid)
         beat = (ctx.get(self.tdata), ctx.get(self.tlast)) if valid else None
-        if self.held is not None and beat != self.held:
-            raise CosimMismatch(f"{label}: cycle {cycle}: a refused {self.what} word changed "
-                                f"({self.held} -> {beat})")
-        self.held = None
+        beat = self.output.take(valid, beat, ready, self.label, cycle)
         if beat is None:
-            return None
-        if ready:
-            return beat
-        self.held = beat
-        return None
+            return False
+        self.record.append((*beat, cycle))
+        return True
 
 
 def run_axis(dut, beats, *, gap=0.0, stall=0.0, frame_stall=0.0, seed=0, max_cycles=None,
@@ -82,9 +79,12 @@ def run_axis(dut, beats, *, gap=0.0, stall=0.0, frame_stall=0.0, seed=0, max_cyc
     the shading module's hang window (plus the words a command and an item
     take), or at ``max_cycles``."""
     rng = random.Random(seed)
-    frags = _Sink(dut, "m_axis_frag", random.Random(rng.random()), stall, "fragment")
-    frame = _Sink(dut, "m_axis_frame", random.Random(rng.random()), frame_stall, "frame")
-    source = random.Random(rng.random())
+    run = AxisRun()
+    sinks = [_Sink(dut, "m_axis_frag", random.Random(rng.random()), stall, "fragment",
+                   run.frag_words, name),
+             _Sink(dut, "m_axis_frame", random.Random(rng.random()), frame_stall, "frame",
+                   run.frame_words, name)]
+    source_rng = random.Random(rng.random())
     shader = dut.shader
     window = hang_window(dut.width, dut.height, stall16=int(stall * 65536),
                          frame_stall16=int(frame_stall * 65536),
@@ -92,39 +92,30 @@ def run_axis(dut, beats, *, gap=0.0, stall=0.0, frame_stall=0.0, seed=0, max_cyc
     window += 4 * (dut.frag_words.words + dut.frame_words.words + 16)
     frag_shape = shader.frag.payload.shape()
     frame_shape = dut.frame_words.shape
-    run = AxisRun()
+
+    def put(ctx, beat):
+        ctx.set(dut.s_axis_cmd_tdata, beat[0])
+        ctx.set(dut.s_axis_cmd_tlast, beat[1])
+    source = Source(dut.s_axis_cmd_tvalid, dut.s_axis_cmd_tready, put, beats,
+                    gap=lambda: source_rng.random() < gap)
+    run.word_cycles = source.cycles
+
+    def guard(cycle, last):
+        if max_cycles is not None and cycle >= max_cycles:
+            raise CosimMismatch(f"{name}: max_cycles ({max_cycles}) reached at word "
+                                f"{source.sent} of {len(beats)}")
+        if cycle - last > window:
+            raise CosimMismatch(f"{name}: stuck at cycle {cycle} (nothing taken for "
+                                f"{window} cycles): {source.sent} of {len(beats)} words sent, "
+                                f"{len(run.frag_words)} fragment and "
+                                f"{len(run.frame_words)} frame words taken")
+
+    def idle(ctx, offer):
+        return (source.done and not ctx.get(dut.m_axis_frag_tvalid)
+                and not ctx.get(dut.m_axis_frame_tvalid) and not ctx.get(dut.status.busy))
 
     async def bench(ctx):
-        sent, cycle, last = 0, 0, -1
-        while True:
-            if max_cycles is not None and cycle >= max_cycles:
-                raise CosimMismatch(f"{name}: max_cycles ({max_cycles}) reached at word {sent} "
-                                    f"of {len(beats)}")
-            if cycle - last > window:
-                raise CosimMismatch(f"{name}: stuck at cycle {cycle} (nothing taken for "
-                                    f"{window} cycles): {sent} of {len(beats)} words sent, "
-                                    f"{len(run.frag_words)} fragment and "
-                                    f"{len(run.frame_words)} frame words taken")
-            offer = sent < len(beats) and source.random() >= gap
-            ctx.set(dut.s_axis_cmd_tvalid, offer)
-            if offer:
-                ctx.set(dut.s_axis_cmd_tdata, beats[sent][0])
-                ctx.set(dut.s_axis_cmd_tlast, beats[sent][1])
-            if (sent == len(beats) and not ctx.get(dut.m_axis_frag_tvalid)
-                    and not ctx.get(dut.m_axis_frame_tvalid) and not ctx.get(dut.status.busy)):
-                break
-            for sink, record in ((frags, run.frag_words), (frame, run.frame_words)):
-                beat = sink.take(ctx, name, cycle)
-                if beat is not None:
-                    record.append((*beat, cycle))
-                    last = cycle
-            if offer and ctx.get(dut.s_axis_cmd_tready):
-                run.word_cycles.append(cycle)
-                sent += 1
-                last = cycle
-            await ctx.tick()
-            cycle += 1
-        run.cycles = cycle
+        run.cycles = await drive(ctx, source, sinks, guard=guard, idle=idle)
         run.status = unpack(dut.status.shape(), ctx.get(dut.status.as_value()))
 
     sim = Simulator(Fragment.get(dut, CheckInvariants()))

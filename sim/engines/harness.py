@@ -28,12 +28,39 @@ from amaranth.sim import Simulator
 
 from ...hdl.pipeline import CheckInvariants
 from ..host.payloads import pack, unpack, unpacker
+from .driver import STOP, Source, drive
 
 
-__all__ = ["pack", "unpack", "unpacker", "StreamRun", "run_stream", "compare",
+__all__ = ["pack", "unpack", "unpacker", "HeldOutput", "StreamRun", "run_stream", "compare",
            "field_differences", "CosimMismatch",
            "records", "cosim", "send", "receive", "maybe_vcd", "REFUSAL_BITS",
            "refusal_cycles", "HANG_MARGIN", "stream_hang_window"]
+
+
+class HeldOutput:
+    """The AXI4-Stream rule on an output taken with stalls, for every
+    testbench: a payload refused (offered while ``ready`` was low) must be
+    offered again, unchanged, on the next cycle."""
+
+    def __init__(self, what):
+        self.what = what
+        self.held = None         # the payload refused on the last cycle
+
+    def take(self, valid, payload, ready, label, cycle):
+        """This cycle's output, ``payload`` (read while ``valid``): the one
+        taken (``ready``), or None; a refused one that changed or left is a
+        :class:`CosimMismatch` naming the cycle."""
+        if self.held is not None and (not valid or payload != self.held):
+            now = payload if valid else "no valid"
+            raise CosimMismatch(f"{label}: cycle {cycle}: a refused {self.what} changed "
+                                f"({self.held!r} -> {now!r})")
+        self.held = None
+        if not valid:
+            return None
+        if ready:
+            return payload
+        self.held = payload
+        return None
 
 
 @dataclass
@@ -139,24 +166,28 @@ def _check_progress(name, cycle, last, done, window, max_cycles, **counts):
         raise CosimMismatch(_hang_message(name, reason, cycle=cycle, last=last, **counts))
 
 
-def _take_output(ctx, dut, o_payload, out_shape, ready, held, run, cycle, name):
-    """This cycle's output: it must be the one ``held`` since a refusal, if
-    any; recorded in ``run`` if ``ready``. Returns the payload now held
-    (refused) and whether one was taken."""
-    o_valid = ctx.get(dut.o.valid)
-    if held is not None:
-        raw = ctx.get(o_payload)
-        if not o_valid or raw != held:
-            raise CosimMismatch(f"{name}: cycle {cycle}: stalled output changed "
-                                f"(valid={o_valid}, payload {held:#x} -> {raw:#x})")
-    if not o_valid:
-        return held, False
-    raw = ctx.get(o_payload)
-    if not ready:
-        return raw, False
-    run.outputs.append(unpack(out_shape, raw))
-    run.out_cycles.append(cycle)
-    return None, True
+class _StreamSink:
+    """A unit's output ``o``, taken with random stalls (``stall``, drawn from
+    ``rng``) or one cycle in ``ready_every``, into ``run``."""
+
+    def __init__(self, dut, run, name, rng, stall, ready_every):
+        self.dut, self.run, self.name = dut, run, name
+        self.rng, self.stall, self.ready_every = rng, stall, ready_every
+        self.payload, self.shape = Value.cast(dut.o.payload), dut.o.payload.shape()
+        self.output = HeldOutput("output")
+
+    def take(self, ctx, cycle):
+        every = self.ready_every
+        ready = self.rng.random() >= self.stall if every is None else cycle % every == every - 1
+        ctx.set(self.dut.o.ready, ready)
+        valid = ctx.get(self.dut.o.valid)
+        raw = self.output.take(valid, ctx.get(self.payload) if valid else None, ready,
+                               self.name, cycle)
+        if raw is None:
+            return False
+        self.run.outputs.append(unpack(self.shape, raw))
+        self.run.out_cycles.append(cycle)
+        return True
 
 
 def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
@@ -185,50 +216,35 @@ def run_stream(dut, items, *, gap=0.0, stall=0.0, seed=0, max_cycles=None,
     """
     rng = random.Random(seed)
     in_shape = dut.i.payload.shape()
-    out_shape = dut.o.payload.shape()
     raws = [pack(in_shape, item) for item in items]
     n_outputs = len(raws) if n_outputs is None else n_outputs
     window = stream_hang_window(getattr(dut, "latency", 0), stall=stall, gap=gap,
                                 ready_every=ready_every, margin=margin)
     run = StreamRun()
     i_payload = Value.cast(dut.i.payload)
-    o_payload = Value.cast(dut.o.payload)
 
     async def bench(ctx):
         if setup is not None:
             await setup(ctx)
-        sent = 0
-        held = None   # (raw) of an output offered but not taken
-        cycle = 0
-        last = -1     # the last cycle anything was taken
+        source = Source(dut.i.valid, dut.i.ready, lambda ctx, raw: ctx.set(i_payload, raw), raws,
+                        gap=lambda: rng.random() < gap)
+        run.in_cycles = source.cycles
+        sink = _StreamSink(dut, run, name, rng, stall, ready_every)
         done_at = None
-        while done_at is None or cycle < done_at + extra_cycles:
+
+        def guard(cycle, last):
+            if done_at is not None and cycle >= done_at + extra_cycles:
+                return STOP
             # after the end, the extra cycles only watch for surplus outputs
             _check_progress(name, cycle, last, done_at is not None, window, max_cycles,
-                            sent=sent, total=len(raws), received=len(run.outputs),
+                            sent=source.sent, total=len(raws), received=len(run.outputs),
                             wanted=n_outputs)
-            offer = sent < len(raws) and rng.random() >= gap
-            ctx.set(dut.i.valid, offer)
-            if offer:
-                ctx.set(i_payload, raws[sent])
-            ready = rng.random() >= stall if ready_every is None else \
-                cycle % ready_every == ready_every - 1
-            ctx.set(dut.o.ready, ready)
-            if monitor is not None:
-                monitor(ctx, cycle)
-            held, taken = _take_output(ctx, dut, o_payload, out_shape, ready, held, run,
-                                       cycle, name)
-            if taken:
-                last = cycle
-            if offer and ctx.get(dut.i.ready):
-                run.in_cycles.append(cycle)
-                sent += 1
-                last = cycle
-            await ctx.tick()
-            cycle += 1
-            if done_at is None and len(run.outputs) >= n_outputs and sent == len(raws):
-                done_at = cycle
-                run.cycles = cycle
+
+        def after(cycle):
+            nonlocal done_at
+            if done_at is None and len(run.outputs) >= n_outputs and source.done:
+                done_at = run.cycles = cycle
+        await drive(ctx, source, [sink], guard=guard, watch=monitor, after=after)
         if finish is not None:
             run.finish = await finish(ctx)
 
@@ -270,29 +286,21 @@ async def receive(ctx, port, count, *, stall=0.0, seed=0, max_cycles=None, name=
     shape = port.payload.shape()
     payload = Value.cast(port.payload)
     window = stream_hang_window(latency, stall=stall, margin=margin)
-    items, held = [], None
+    items, output = [], HeldOutput("output")
     cycle, last = 0, -1
     while True:
         if len(items) == count:
             ctx.set(port.ready, 0)
             return items
-        reason = _stuck_reason(cycle, last, window, max_cycles)
-        if reason is not None:
-            raise CosimMismatch(_hang_message(
-                name, reason, cycle=cycle, sent=None, total=None,
-                received=len(items), wanted=count, last=last))
+        _check_progress(name, cycle, last, False, window, max_cycles, sent=None, total=None,
+                        received=len(items), wanted=count)
         ready = rng.random() >= stall
         ctx.set(port.ready, ready)
         valid = ctx.get(port.valid)
-        if held is not None and (not valid or ctx.get(payload) != held):
-            raise CosimMismatch(f"{name}: cycle {cycle}: stalled output changed")
-        held = None
-        if valid:
-            if ready:
-                items.append(unpack(shape, ctx.get(payload)))
-                last = cycle
-            else:
-                held = ctx.get(payload)
+        raw = output.take(valid, ctx.get(payload) if valid else None, ready, name, cycle)
+        if raw is not None:
+            items.append(unpack(shape, raw))
+            last = cycle
         await ctx.tick()
         cycle += 1
 

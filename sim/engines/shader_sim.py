@@ -24,7 +24,8 @@ from amaranth.sim import Simulator
 
 from ...hdl.pipeline import CheckInvariants
 from ..host.words import commands_of
-from .harness import pack, unpack, CosimMismatch, maybe_vcd
+from .driver import STOP, Source, drive
+from .harness import pack, unpack, CosimMismatch, HeldOutput, maybe_vcd
 from .runs import (Progress, ResetPoint, ShaderHang, ShaderRun, Xorshift, hang_message,
                    hang_window, threshold16, unreached_message)
 
@@ -34,32 +35,35 @@ __all__ = ["run_shader"]
 
 class _StalledOutput:
     """An output stream taken with random stalls: ``ready`` drawn each cycle
-    from the output's own :class:`Xorshift` stream, and a check that a
-    refused payload stays offered as it was."""
+    from the output's own :class:`Xorshift` stream (and held low while
+    ``refuse()``), a refused payload checked to stay offered as it was, a
+    payload taken handed to ``on_take(raw, cycle)``."""
 
     def __init__(self, port, rng, stall16, what):
-        self.port, self.rng, self.stall16, self.what = port, rng, stall16, what
+        self.port, self.rng, self.stall16 = port, rng, stall16
         self.payload = Value.cast(port.payload)
         self.ready = None        # as last set: set again only when it changes
-        self.held = None         # the payload refused on the last cycle
+        self.output = HeldOutput(what)
+        self.label, self.on_take, self.refuse = None, None, lambda: False
 
-    def take(self, ctx, valid, label, cycle, refuse=False):
-        """Draw this cycle's ``ready`` (and hold it low anyway if
-        ``refuse``); return the raw payload taken, or None."""
-        ready = self.rng.draw16() >= self.stall16 and not refuse
+    def start(self, label, on_take, refuse=None):
+        """A part of the run begins: what is refused before it is dropped."""
+        self.output.held = None
+        self.label, self.on_take = label, on_take
+        self.refuse = refuse or (lambda: False)
+
+    def take(self, ctx, cycle):
+        ready = self.rng.draw16() >= self.stall16 and not self.refuse()
         if ready != self.ready:
             ctx.set(self.port.ready, ready)
             self.ready = ready
-        if self.held is not None and (not valid or ctx.get(self.payload) != self.held):
-            raise CosimMismatch(f"{label}: cycle {cycle}: a stalled {self.what} changed")
-        self.held = None
-        if not valid:
-            return None
-        raw = ctx.get(self.payload)
-        if ready:
-            return raw
-        self.held = raw
-        return None
+        valid = ctx.get(self.port.valid)
+        raw = self.output.take(valid, ctx.get(self.payload) if valid else None, ready,
+                               self.label, cycle)
+        if raw is None:
+            return False
+        self.on_take(raw, cycle)
+        return True
 
 
 class _ShaderDriver:
@@ -77,69 +81,66 @@ class _ShaderDriver:
         self.cmd_payload = Value.cast(dut.cmd.payload)
         self.vertex_out = dut.vertex.o      # watched for the per-polygon Phong decision
 
-    async def drive(self, ctx, cmds, record, limit, label, stop=None, done=0):
+    async def run_part(self, ctx, cmds, record, limit, label, stop=None, done=0):
         """One part of the run: offer ``cmds`` and note what comes out in
         ``record`` until the module is idle, or (``stop``, a ResetPoint) until
         that point has passed; return the cycles it took. ``limit`` is the
         part's max_cycles (or None), ``done`` what the progress bar counts
         from."""
-        dut, frags, words, window, bar = self.dut, self.frags, self.words, self.window, self.bar
-        cmd_shape, frag_shape, frame_shape = self.cmd_shape, self.frag_shape, self.frame_shape
-        cmd_payload, vertex_out = self.cmd_payload, self.vertex_out
-        raws = [pack(cmd_shape, c) for c in cmds]
-        sent = 0
-        cycle = 0
-        last = -1          # the last cycle anything was taken
-        frags.held = words.held = None          # a reset drops what was refused
+        dut = self.dut
+        source = Source(dut.cmd.valid, dut.cmd.ready,
+                        lambda ctx, raw: ctx.set(self.cmd_payload, raw),
+                        [pack(self.cmd_shape, c) for c in cmds])
+        record.cmd_cycles = source.cycles
         # the cycle the reset point's last fragment was taken (-1: at the start)
         jammed = -1 if stop is not None and stop.fragments == 0 else None
 
-        def stuck(reason):
+        def on_fragment(raw, cycle):
+            nonlocal jammed
+            record.fragments.append(unpack(self.frag_shape, raw))
+            record.frag_cycles.append(cycle)
+            if stop is not None and len(record.fragments) == stop.fragments:
+                jammed = cycle
+
+        def on_word(raw, cycle):
+            record.frames.append(unpack(self.frame_shape, raw))
+            record.frame_cycles.append(cycle)
+        self.frags.start(label, on_fragment, refuse=lambda: jammed is not None)
+        self.words.start(label, on_word)
+
+        def stuck(reason, cycle, last):
             return ShaderHang(hang_message(
-                label, reason, cycle=cycle, sent=sent, total=len(raws),
+                label, reason, cycle=cycle, sent=source.sent, total=len(source.items),
                 fragments=len(record.fragments), words=len(record.frames), last=last))
 
-        while True:
+        def guard(cycle, last):
             if limit is not None and cycle >= limit:
-                raise stuck(f"max_cycles ({limit}) reached")
-            if jammed is None and cycle - last > window:
-                raise stuck(f"stuck (nothing taken for {window} cycles)")
+                raise stuck(f"max_cycles ({limit}) reached", cycle, last)
+            if jammed is None and cycle - last > self.window:
+                raise stuck(f"stuck (nothing taken for {self.window} cycles)", cycle, last)
             if jammed is not None and cycle - jammed > stop.jam:
-                return cycle
-            offer = sent < len(raws)
-            ctx.set(dut.cmd.valid, offer)
-            if offer:
-                ctx.set(cmd_payload, raws[sent])
-            f_valid = ctx.get(dut.frag.valid)
-            w_valid = ctx.get(dut.frame.valid)
-            if (jammed is None and not offer and not f_valid and not w_valid
-                    and not ctx.get(dut.status.busy)):
-                if stop is not None:
-                    raise CosimMismatch(unreached_message(label, len(record.fragments),
-                                                           stop.fragments))
-                return cycle    # every command taken (at an earlier edge) and all done
-            frag_raw = frags.take(ctx, f_valid, label, cycle, refuse=jammed is not None)
-            word_raw = words.take(ctx, w_valid, label, cycle)
-            if frag_raw is not None:
-                record.fragments.append(unpack(frag_shape, frag_raw))
-                record.frag_cycles.append(cycle)
-                last = cycle
-                if stop is not None and len(record.fragments) == stop.fragments:
-                    jammed = cycle
-            if word_raw is not None:
-                record.frames.append(unpack(frame_shape, word_raw))
-                record.frame_cycles.append(cycle)
-                last = cycle
-            if ctx.get(vertex_out.valid) and ctx.get(vertex_out.ready):
-                record.phong.append(bool(ctx.get(vertex_out.payload.phong)))
-            if offer and ctx.get(dut.cmd.ready):
-                record.cmd_cycles.append(cycle)
-                sent += 1
-                last = cycle
-            await ctx.tick()
-            cycle += 1
-            if bar is not None and cycle % 256 == 0:
-                bar.update(done + len(record.fragments) + sent)
+                return STOP
+
+        def idle(ctx, offer):
+            # every command taken (at an earlier edge) and all done
+            if (jammed is not None or offer or ctx.get(dut.frag.valid)
+                    or ctx.get(dut.frame.valid) or ctx.get(dut.status.busy)):
+                return False
+            if stop is not None:
+                raise CosimMismatch(unreached_message(label, len(record.fragments),
+                                                       stop.fragments))
+            return True
+
+        def watch(ctx, cycle):
+            out = self.vertex_out
+            if ctx.get(out.valid) and ctx.get(out.ready):
+                record.phong.append(bool(ctx.get(out.payload.phong)))
+
+        def after(cycle):
+            if self.bar is not None and cycle % 256 == 0:
+                self.bar.update(done + len(record.fragments) + source.sent)
+        return await drive(ctx, source, [self.frags, self.words], guard=guard, idle=idle,
+                           watch=watch, after=after)
 
 
 def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments=None,
@@ -188,15 +189,15 @@ def run_shader(dut, commands, *, stall=0.0, frame_stall=0.0, seed=0, n_fragments
         # hold reset low: the module starts idle
         if reset is not None:
             first_limit = None if max_cycles is None else max_cycles + reset.jam
-            await driver.drive(ctx, commands, ShaderRun(), first_limit, f"{name} (before the reset)",
-                        reset, 0)
+            await driver.run_part(ctx, commands, ShaderRun(), first_limit,
+                                  f"{name} (before the reset)", reset, 0)
             ctx.set(dut.cmd.valid, 0)
             ctx.set(rst, 1)
             await ctx.tick()    # one cycle, the strictest: a longer reset
             ctx.set(rst, 0)     # lets stale state drain from reset inputs
             if ctx.get(dut.status.busy):
                 raise CosimMismatch(f"{name}: still busy right after the reset")
-        run.cycles = await driver.drive(ctx, after, run, max_cycles, name, done=before)
+        run.cycles = await driver.run_part(ctx, after, run, max_cycles, name, done=before)
         run.status = unpack(dut.status.shape(), ctx.get(Value.cast(dut.status)))
 
     top = dut if reset is None else ResetInserter(rst)(dut)
