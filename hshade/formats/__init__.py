@@ -34,7 +34,7 @@ from .raster import (ATTR, FRAME_XY, MAX_SUBPIXEL_BITS, MAX_VIEWPORT, RASTER_ATT
 from .shader import (DEFAULT_LIGHT_UNITS, DEFAULT_PIXEL_INTERVAL, DIFFUSE_LIMIT, DIFFUSE_LIMIT_BOUND,
                      LIGHT_UNITS, MODE_NAMES, MODE_NUMBERS, MODE_PASSES, OP_CODES, PIXEL_INTERVALS,
                      POLY_ID_WIDTH, check_build, check_diffuse_limit, diffuse_limit_thirds)
-from .module import BUILD_PARAMS, SHADER_PARAMS, ShaderConfig
+from .module import BUILD_PARAMS, ShaderConfig
 
 
 # also importable from here, but not in __all__: unsigned_width (hdl/raster uses it)
@@ -50,5 +50,5 @@ __all__ = [
     "check_diffuse_limit", "diffuse_limit_thirds",
     "OP_CODES", "POLY_ID_WIDTH",
     "PIXEL_INTERVALS", "LIGHT_UNITS", "DEFAULT_PIXEL_INTERVAL", "DEFAULT_LIGHT_UNITS",
-    "check_build", "ShaderConfig", "BUILD_PARAMS", "SHADER_PARAMS",
+    "check_build", "ShaderConfig", "BUILD_PARAMS",
 ]

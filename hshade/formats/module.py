@@ -4,7 +4,7 @@ engines, the C header writer and the CLI's ``--param`` all take, so that a
 default is written once."""
 
 import numbers
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass
 from fractions import Fraction
 
 from .light import LightConfig
@@ -84,10 +84,6 @@ class ShaderConfig:
         return cls(width=int(width), height=int(height),
                    subpixel_bits=int(getattr(params, "subpixel_bits", 0)))
 
-    def replace(self, **changes):
-        """A copy with ``changes``, checked again."""
-        return replace(self, **changes)
-
     @property
     def build(self):
         """The :data:`BUILD_PARAMS` of this configuration, by name."""
@@ -124,7 +120,3 @@ class ShaderConfig:
 def _is_int(value):
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
-
-#: The parameters by name, for the CLI's ``--param`` list.
-SHADER_PARAMS = tuple(f.name for f in fields(ShaderConfig))
-__all__ += ["SHADER_PARAMS"]

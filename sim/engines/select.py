@@ -37,9 +37,11 @@ class Engine:
         return self.runner(commands, ShaderConfig.of(cfg), **options)
 
 
-def _run_model(commands, cfg, *, vcd=None, **_ignored):
-    """The model's run as a ShaderRun (stalls and seeds move cycles, which
-    it has none of)."""
+def _run_model(commands, cfg, *, vcd=None, stall=0.0, frame_stall=0.0, seed=0,
+               max_cycles=None, name=None, progress=None, n_fragments=None):
+    """The model's run as a ShaderRun. The options of the cycle-accurate
+    engines are taken and have nothing to act on: stalls and seeds move
+    cycles, of which the model has none."""
     if vcd:
         raise ValueError("--vcd needs the rtl engine")
     run = shade(commands, cfg)
