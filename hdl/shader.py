@@ -36,7 +36,7 @@ from amaranth.lib.fifo import SyncFIFO
 from amaranth.lib.wiring import In, Out
 
 from ..formats import (DEFAULT_PIXEL_INTERVAL, FRAME_XY, READOUT_XY, INTENSITY, SCREEN_DEPTH,
-                       RASTER_ATTRS, RasterConfig, DepthConfig, ShaderConfig)
+                       RASTER_ATTRS, ShaderConfig)
 from .depth import DepthCommand, DepthUnit
 from .layouts import POLY_ID_WIDTH, TILE_ORIGIN, triangle_cmd_layout
 from .light import CONFIG_LAYOUT, LightUnit
@@ -171,9 +171,10 @@ class ShadingModule(wiring.Component):
         width, height, normalize = cfg.width, cfg.height, cfg.normalize
         subpixel_bits, pixel_interval, light_units = (cfg.subpixel_bits, cfg.pixel_interval,
                                                       cfg.light_units)
-        self.raster_cfg = RasterConfig(width=width, height=height,
-                                       tag_width=_raster_tag().size, subpixel_bits=subpixel_bits)
-        self.depth_cfg = DepthConfig(width=width, height=height)
+        # the configuration's own rasterizer and depth unit, which the model
+        # takes too; the tag is the layout carried through the rasterizer
+        self.raster_cfg, self.depth_cfg = cfg.raster, cfg.depth
+        assert self.raster_cfg.tag_width == _raster_tag().size
         self.width, self.height, self.normalize = width, height, normalize
         self.subpixel_bits, self.light_units = subpixel_bits, light_units
         self.command_layout = command_layout(subpixel_bits)
@@ -184,7 +185,7 @@ class ShadingModule(wiring.Component):
         self.vertex = VertexStage(fifo_depth=cfg.vertex_fifo, subpixel_bits=subpixel_bits,
                                   shared_light=self.pixel_light if light_units == 1 else None,
                                   diffuse_limit=cfg.diffuse_limit)
-        self.raster = Rasterizer(width=width, height=height, tag_width=_raster_tag().size,
+        self.raster = Rasterizer(width=width, height=height, tag_width=self.raster_cfg.tag_width,
                                  subpixel_bits=subpixel_bits)
         self.depth = DepthUnit(width=width, height=height)
         super().__init__({

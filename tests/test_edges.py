@@ -13,8 +13,7 @@
 import numpy as np
 import pytest
 
-from hshade.formats import MAX_SUBPIXEL_BITS, largest_frame_side, screen_format
-from hshade.model.host import Geometry
+from hshade.formats import MAX_SUBPIXEL_BITS, largest_frame_side
 from hshade.model.scene import Lighting, Scene, SceneError
 from hshade.sim.render import MODES, prepare_tiles, run_frame
 
@@ -37,7 +36,7 @@ def edge_scene(width, height, seed, *, subpixel_bits=0, count=12):
     into pieces), a sixth wholly beyond it (clipping drops them), the rest
     across the frame's right and bottom edges."""
     rng = np.random.default_rng(seed)
-    lo, hi = screen_format(subpixel_bits).raw_min, 2047
+    hi = 2047                       # the coordinate range's last whole pixel
     triangles = []
     for k in range(count):
         kind = k % 6
@@ -50,7 +49,7 @@ def edge_scene(width, height, seed, *, subpixel_bits=0, count=12):
             xy = rng.uniform(hi + 10, hi + 900, (3, 2)) * [1, rng.uniform(0.1, 1)]
         else:                       # across the frame's bottom-right corner
             xy = rng.uniform([width - 40, height - 40], [width + 40, height + 40], (3, 2))
-        triangles.append(_front(np.clip(xy, 2 * lo, 4 * hi)))
+        triangles.append(_front(xy))
     depth = rng.uniform(0.05, 0.95, (count, 3))
     return Scene(f"edges{seed}", (width, height), geometry(np.array(triangles), depth, seed=seed),
                  Lighting(), subpixel_bits=subpixel_bits)
@@ -132,7 +131,7 @@ def test_engines_random_tiled_frames(engine, seed):
                          stall=0.2, seed=seed)
 
 
-def test_frame_source_and_report_rows_are_the_scene_triangles():
+def test_frame_source_is_the_scene_triangle():
     """A built-in scene that clipping cuts (``fill`` at 2048 wide): the
     polygons' triangles come from the scene, in order."""
     frame = run_frame("fill", "flat", "model", size=(2048, 64), tile=(512, 64),
