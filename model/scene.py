@@ -11,7 +11,7 @@ import json
 import math
 import os
 import reprlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -222,7 +222,9 @@ def scene_fill(size=64, lighting=None):
                                         _unit(n.sum(axis=0))[None]), lighting)
 
 
-def _mesh_scene(name, mesh, size, lighting, camera=Camera()):
+def _mesh_scene(name, mesh, size, lighting, camera=Camera(), spin=0.0):
+    # turned by the camera, before culling: the faces culled at one angle show at another
+    camera = replace(camera, azimuth=camera.azimuth + spin)
     geometry = cull_back_faces(project(mesh, camera, size))
     return Scene(name, size, geometry, lighting or Lighting())
 
@@ -242,24 +244,25 @@ def mesh_scene(mesh, size=64, *, name="mesh", lighting=None, camera=None):
     return _mesh_scene(name, mesh, check_frame(size), lighting, camera or Camera())
 
 
-def scene_sphere(size=64, lighting=None):
+def scene_sphere(size=64, lighting=None, spin=0.0):
     import trimesh
-    return _mesh_scene("sphere", trimesh.creation.icosphere(subdivisions=2), size, lighting)
+    return _mesh_scene("sphere", trimesh.creation.icosphere(subdivisions=2), size, lighting,
+                       spin=spin)
 
 
-def scene_torus(size=64, lighting=None):
+def scene_torus(size=64, lighting=None, spin=0.0):
     import trimesh
     mesh = trimesh.creation.torus(major_radius=1.0, minor_radius=0.4,
                                   major_sections=24, minor_sections=12)
-    return _mesh_scene("torus", mesh, size, lighting, Camera(azimuth=20, elevation=50))
+    return _mesh_scene("torus", mesh, size, lighting, Camera(azimuth=20, elevation=50), spin)
 
 
-def scene_cube(size=64, lighting=None):
+def scene_cube(size=64, lighting=None, spin=0.0):
     """A cube: flat faces, meant for flat shading (its vertex normals are
     the averages trimesh gives)."""
     import trimesh
     return _mesh_scene("cube", trimesh.creation.box(), size, lighting,
-                       Camera(azimuth=35, elevation=25, fill=0.8))
+                       Camera(azimuth=35, elevation=25, fill=0.8), spin)
 
 
 BUILTIN_SCENES = {
@@ -314,11 +317,15 @@ def check_frame(size):
     return width, height
 
 
-def builtin_scene(name, size=64, lighting=None):
+def builtin_scene(name, size=64, lighting=None, *, spin=0.0):
+    """A built-in scene; a mesh scene turned ``spin`` degrees more (:func:`get_scene`)."""
     if name not in BUILTIN_SCENES:
         raise SceneError(f"unknown scene {name!r}; built-in scenes: {', '.join(BUILTIN_SCENES)}, "
                          f"or a .json/.toml scene file")
-    return BUILTIN_SCENES[name](check_frame(size), lighting)
+    if spin and name in ("square10", "fill"):
+        raise SceneError(f"scene {name!r} is flat, on the screen: only a mesh scene turns")
+    make = BUILTIN_SCENES[name]
+    return make(check_frame(size), lighting, spin) if spin else make(check_frame(size), lighting)
 
 
 # -- scene files --------------------------------------------------------------
@@ -544,18 +551,17 @@ def _lighting(path, light, material):
         threshold=threshold)
 
 
-def load_scene(path, size=None):
+def load_scene(path, size=None, *, spin=0.0):
     """Build a scene from a JSON or TOML file.
 
     Fields: ``mesh`` (a path to OBJ/PLY/STL, relative to the scene file) or
     ``primitive`` (sphere, torus, cube, cylinder, capsule) and for the
-    sphere ``subdivisions`` (0 to 6, default 2: 320 triangles); ``size`` (N
-    for N x N, or [width, height]);
-    ``[camera]`` azimuth, elevation, fill; ``[light]`` direction, color,
-    ambient; ``[material]`` ambient, diffuse, specular (ka, kd, ks), shininess,
-    threshold. ``size``, if given, replaces the file's (which is checked
-    all the same, so that a file is good or bad whatever the caller asks).
-    """
+    sphere ``subdivisions`` (0 to 6, default 2: 320 triangles); ``size`` (N for
+    N x N, or [width, height]); ``[camera]`` azimuth, elevation, fill; ``[light]``
+    direction, color, ambient; ``[material]`` ambient, diffuse, specular (ka, kd,
+    ks), shininess, threshold. ``size``, if given, replaces the file's (which is
+    checked all the same, so that a file is good or bad whatever the caller
+    asks); ``spin`` as :func:`get_scene` takes it."""
     top = _Fields(path, "", _read_file(path))
     top.known(["mesh", "primitive", "subdivisions", "size", "camera", "light", "material"])
     if ("mesh" in top.data) == ("primitive" in top.data):
@@ -568,24 +574,26 @@ def load_scene(path, size=None):
     lighting = _lighting(path, top.data.get("light", {}), top.data.get("material", {}))
     mesh = _mesh_file(top, path) if "mesh" in top.data else _primitive(top)
     name = os.path.splitext(os.path.basename(path))[0]
-    return _mesh_scene(name, mesh, size, lighting, camera)
+    return _mesh_scene(name, mesh, size, lighting, camera, spin)
 
 
-def get_scene(spec, size=None):
-    """A built-in scene by name, a scene file by path (a string or an
-    ``os.PathLike``), or a :class:`Scene` itself. ``size`` is N for N x N
-    or (width, height). A Scene is built for its frame: a ``size`` other
-    than its own raises ``ValueError``."""
+def get_scene(spec, size=None, *, spin=0.0):
+    """A built-in scene by name, a scene file by path (a string or an ``os.PathLike``), or
+    a :class:`Scene` itself. ``size`` is N for N x N or (width, height). A Scene is built
+    for its frame: a ``size`` other than its own raises ``ValueError``. ``spin`` (degrees,
+    added to the camera's azimuth) turns a mesh scene about its vertical axis."""
     if isinstance(spec, Scene):
         if size is not None and frame_shape(size) != (spec.width, spec.height):
             shown = size if _is_int(size) else _shown_shape(size)
             raise ValueError(f"scene {spec.name!r} is built for {spec.width} x {spec.height}, "
                              f"not size {shown}; build it again for that frame")
+        if spin:
+            raise ValueError(f"scene {spec.name!r} is projected: turn its mesh or file")
         return spec
     if isinstance(spec, os.PathLike):
-        return load_scene(os.fspath(spec), size)
+        return load_scene(os.fspath(spec), size, spin=spin)
     if not isinstance(spec, str):
         raise TypeError(f"a scene is a name, a path or a Scene, not {spec!r}")
     if spec.lower().endswith((".json", ".toml")) or os.sep in spec:
-        return load_scene(spec, size)
-    return builtin_scene(spec, 64 if size is None else size)
+        return load_scene(spec, size, spin=spin)
+    return builtin_scene(spec, 64 if size is None else size, spin=spin)

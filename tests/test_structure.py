@@ -31,8 +31,11 @@ MAY_IMPORT = {
     "hshade.sim.studies": LOW | {"hshade.hdl", "hshade.model", "hshade.sim.host",
                                  "hshade.sim.flow", "hshade.sim.engines",
                                  "hshade.sim.render"},
+    "hshade.sim.board": LOW | {"hshade.hdl", "hshade.model", "hshade.sim.host",
+                               "hshade.sim.flow", "hshade.sim.engines"},
     "hshade.sim.cli": LOW | {"hshade.hdl", "hshade.model", "hshade.sim.host", "hshade.sim.flow",
-                             "hshade.sim.engines", "hshade.sim.render", "hshade.sim.studies"},
+                             "hshade.sim.engines", "hshade.sim.render", "hshade.sim.studies",
+                             "hshade.sim.board"},
     "hshade.sim": set(), "hshade": set(),
 }
 #: ``python -m hshade``: the command line.

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 from ...model.fast import keep_freed_memory
-from . import arithmetic, frames, hardware, quality, studies
+from . import arithmetic, board, frames, hardware, quality, studies
 from .common import USER_ERRORS, Parser, UsageError
 # also importable from here: the tests check the keyword list and the
 # accuracy tables
@@ -23,7 +23,7 @@ from .common import VERILOG_KEYWORDS
 __all__ = ["main", "UsageError", "USER_ERRORS"]
 
 #: The command modules, in the order ``hshade --help`` lists their commands.
-COMMAND_MODULES = (hardware, frames, studies, quality, arithmetic)
+COMMAND_MODULES = (hardware, frames, studies, quality, arithmetic, board)
 
 
 def build_parser():

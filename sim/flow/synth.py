@@ -36,9 +36,10 @@ from ...hdl.arith import LOGIC_PRODUCT_WIDTH
 from ...hdl.dsp import DSP_WIDTH, DspTarget
 
 
-__all__ = ["Device", "DEVICES", "DSP_REGISTERS", "FIGURES", "LUT_MUL_WIDTH", "RegisteredIO",
-           "build_figures", "check_dsp_fit", "check_tools", "netlist_cells", "pin_constraints",
-           "synthesize", "SynthError", "verilog_instances"]
+__all__ = ["Device", "DEVICES", "DSP_REGISTERS", "ECP5_PLACER", "FIGURES", "LUT_MUL_WIDTH",
+           "RegisteredIO", "build_figures", "check_dsp_fit", "narrow_multiplier_passes",
+           "check_tools", "netlist_cells", "pin_constraints", "synthesize", "SynthError",
+           "verilog_instances", "run_tool"]
 
 #: nextpnr-ecp5's placer weighting timing more than its defaults (10 and 2):
 #: on the whole module, seeds 1 / 2, 95.3 / 99.4 MHz against 89.0 / 93.3
@@ -151,12 +152,7 @@ def _yosys_script(synth_cmd, lut_mul_width):
     """Read, flatten and narrow the design (so the multipliers' operand widths
     are the ones synthesis sees), build the narrow multipliers from logic,
     then the device flow."""
-    lines = ["read_verilog top.v", "hierarchy -top top", "proc", "flatten", "opt_expr",
-             "opt_clean", "wreduce", "opt_clean"]
-    if lut_mul_width:
-        w = int(lut_mul_width)
-        lines += [f"select -set narrow t:$mul r:A_WIDTH<{w} %i t:$mul r:B_WIDTH<{w} %i %u",
-                  "tee -q -o narrow.txt select -count @narrow", "booth @narrow"]
+    lines = ["read_verilog top.v", "hierarchy -top top", *narrow_multiplier_passes(lut_mul_width)]
     # through RTLIL and back: Yosys keeps the Verilog's syntax tree of a
     # module that instantiates a cell it does not know yet (the MULT18X18D
     # of hdl/dsp.py), and would elaborate it again, unflattened, once the
@@ -164,6 +160,18 @@ def _yosys_script(synth_cmd, lut_mul_width):
     lines += ["write_rtlil prepared.il", "design -reset", "read_rtlil prepared.il",
               f"{synth_cmd} -top top -json top.json"]
     return "\n".join(lines) + "\n"
+
+
+def narrow_multiplier_passes(lut_mul_width):
+    """The Yosys passes, after reading, that flatten and narrow the design and
+    build every multiplier with an operand narrower than ``lut_mul_width``
+    from logic (counted into ``narrow.txt``); 0: none."""
+    lines = ["proc", "flatten", "opt_expr", "opt_clean", "wreduce", "opt_clean"]
+    if lut_mul_width:
+        w = int(lut_mul_width)
+        lines += [f"select -set narrow t:$mul r:A_WIDTH<{w} %i t:$mul r:B_WIDTH<{w} %i %u",
+                  "tee -q -o narrow.txt select -count @narrow", "booth @narrow"]
+    return lines
 
 
 def _count_selected(path):
@@ -264,7 +272,7 @@ def check_tools(device):
     _tool(DEVICES[device].pnr)
 
 
-def _run(cmd, cwd, what, timeout_min=None):
+def run_tool(cmd, cwd, what, timeout_min=None):
     exe = _tool(cmd[0])
     log_path = os.path.join(cwd, f"{what}.log")       # kept with keep=DIR; grows as it runs
     with open(log_path, "w") as log:
@@ -418,7 +426,7 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
         f.write(text)
     with open(os.path.join(work, "synth.ys"), "w") as f:
         f.write(_yosys_script(spec.synth, lut_mul_width))
-    _run([YOSYS, "-q", "-s", "synth.ys"], work, "yosys", timeout_min)
+    run_tool([YOSYS, "-q", "-s", "synth.ys"], work, "yosys", timeout_min)
     with open(os.path.join(work, "top.json")) as f:
         netlist = json.load(f)
     check_dsp_fit(netlist_cells(netlist, spec.dsp_cell), device=device, name=name)
@@ -427,7 +435,7 @@ def synthesize(unit, *, device="ecp5-25k", freq_mhz=100, seed=1, keep=None,
         with open(os.path.join(work, "top.cst"), "w") as f:
             f.write(pin_constraints(spec, _top_ports(netlist)))
         pnr_args += ["--vopt", "cst=top.cst"]
-    _run([spec.pnr, *pnr_args, "--json", "top.json", "--freq", str(freq_mhz),
+    run_tool([spec.pnr, *pnr_args, "--json", "top.json", "--freq", str(freq_mhz),
           "--seed", str(seed), "--report", "report.json", "--timing-allow-fail"], work,
          "nextpnr", timeout_min)
     figures = build_figures(work, device)
