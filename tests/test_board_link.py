@@ -15,12 +15,12 @@ import pytest
 from amaranth.back import verilog
 from amaranth.hdl import Const, Elaboratable, Module, Value
 from amaranth.lib import wiring
-from amaranth.sim import Simulator
 
 from hshade.formats.board import (BOARD_STATUS_FIELDS, ESCAPE, FLAG, MAX_PACKET_WORDS,
                                   PACKET_CRC, PacketType, packet_bytes, parse_packets)
 from hshade.hdl.board.link import (ENTRY_LAYOUT, PacketReceiver, PacketRing, PacketSender)
-from hshade.sim.engines.harness import CosimMismatch, HeldOutput, maybe_vcd, unpack
+from board_bench import simulate
+from hshade.sim.engines.harness import CosimMismatch, HeldOutput, unpack
 from hshade.sim.flow.verilog import lint
 from board_bytes import (Expected, drop, entries_of, expect, flip, garbage, insert, items,
                          mark_error, random_packets, raw_packet, special_words)
@@ -67,14 +67,6 @@ class LinkRun:
                         self.status_requests)
 
 
-def _run(dut, bench, name):
-    sim = Simulator(dut)
-    sim.add_clock(1e-8)
-    sim.add_testbench(bench)
-    with maybe_vcd(sim, name, None):
-        sim.run()
-
-
 def run_link(line, *, wanted, depth=2048, max_words=MAX_PACKET_WORDS, period=1, gap=0.0,
              stall=0.0, hold=False, seed=0, name="link"):
     """``line`` (items ``(byte, error)``) into a :class:`LinkTop`, a byte
@@ -118,7 +110,7 @@ def run_link(line, *, wanted, depth=2048, max_words=MAX_PACKET_WORDS, period=1, 
         run.packets, run.bad_packets = ctx.get(rx.packets), ctx.get(rx.bad_packets)
         run.lost_bytes, run.cycles = ctx.get(rx.lost_bytes), cycle
 
-    _run(top, bench, name)
+    simulate(top, bench, name)
     return run
 
 
@@ -352,7 +344,7 @@ def run_ring(*, depth, cycles, write, commit, rollback, stall, seed, name):
             cycle += 1
             assert cycle < cycles + 4 * depth, f"{name}: not drained"
 
-    _run(dut, bench, name)
+    simulate(dut, bench, name)
     return out, out_cycles, full
 
 
@@ -421,7 +413,7 @@ def run_sender(script, *, wanted, stall=0.0, seed=0, name="sender"):
                 end = cycle + EXTRA_CYCLES
             assert cycle - last < QUIET_CYCLES, f"{name}: no byte since cycle {last}"
 
-    _run(dut, bench, name)
+    simulate(dut, bench, name)
     return bytes(got), cycles
 
 

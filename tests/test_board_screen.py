@@ -3,15 +3,16 @@ line to the picture on the monitor: the decoded screen equals the model's
 frame (RGB565, doubled) in every pixel, the video timing is 640 x 480 at
 60 Hz, a packet hit by a flipped bit or a dropped byte is counted and
 dropped and the next frame is drawn whole, and the built-in picture shows
-with nothing attached. One frame takes about a minute (13 KB at 3 Mbaud is
+with nothing attached; the system's Verilog is lint-clean. One frame takes about a minute (13 KB at 3 Mbaud is
 3.2 M core cycles, and a video frame 1.3 M)."""
 
 import pytest
 
 from hshade.formats.board import BOARD_STATUS_FIELDS, PacketError, PacketType, parse_packets
 from hshade.sim.board.link import board_frame_commands, frame_packets, status_request
-from hshade.sim.board.screen import (check_screen, model_frame, simulate_board,
-                                     simulate_scene)
+from hshade.sim.board.screen import (board_verilog, check_screen, model_frame,
+                                     simulate_board, simulate_scene)
+from hshade.sim.flow.verilog import lint
 
 
 def _status(run):
@@ -71,3 +72,10 @@ def test_the_screen_is_the_model_frame(scene, mode):
     _assert_shows(check)
     status = _status(run)
     assert status["frames"] == 1 and status["bad_packets"] == 0
+
+
+def test_the_board_verilog_is_lint_clean(tmp_path):
+    path = tmp_path / "board.v"
+    path.write_text(board_verilog())
+    ok, messages = lint(path, top="board")
+    assert ok, messages

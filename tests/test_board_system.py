@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from amaranth.hdl import Module, Signal
 from amaranth.lib.memory import Memory
-from amaranth.sim import Simulator
 
 from hshade.formats.board import (CORE_HZ, FB_HEIGHT, FB_WIDTH, PIXEL_HZ, TMDS_BIT_HZ,
                                   packet_bytes, PacketType, rgb565, rgb565_to_888)
@@ -16,18 +15,12 @@ from hshade.hdl.board.framebuffer import FB_PIXEL, BankSwap, FrameWriter, bank_a
 from hshade.hdl.board.player import SETTLE_CYCLES, CommandPlayer, RomFeeder
 from hshade.hdl.board.ulx3s import PLL, pll_parameters
 from hshade.sim.board.build import BoardFitError, check_board, frame_buffer_blocks
-from hshade.sim.engines.harness import maybe_vcd
+from board_bench import simulate
 from unbuilt import unbuilt
 
 
-def simulate(top, bench, name, *, pixel=False):
-    sim = Simulator(top)
-    sim.add_clock(1 / CORE_HZ)
-    if pixel:
-        sim.add_clock(1 / PIXEL_HZ, domain="pixel")
-    sim.add_testbench(bench)
-    with maybe_vcd(sim, name, None):
-        sim.run()
+#: The board's two clocks, for a block that runs in both.
+BOTH_DOMAINS = {"sync": 1 / CORE_HZ, "pixel": 1 / PIXEL_HZ}
 
 
 # -- the frame writer ----------------------------------------------------------
@@ -96,9 +89,7 @@ def test_reader_expands_every_rgb565_word():
             ctx.set(word.as_value(), int(value))
             assert [ctx.get(c) for c in rgb] == list(expected[value]), hex(value)
 
-    sim = Simulator(m)
-    sim.add_testbench(bench)
-    sim.run()
+    simulate(m, bench, "board_rgb565", clocks={})
 
 
 # -- the swap across the clock domains -----------------------------------------
@@ -137,7 +128,7 @@ def test_swap_waits_for_the_blank_and_changes_both_banks():
             await ctx.tick().repeat(8)
             assert ctx.get(swap.show_bank) == (frame + 1) % 2 and not ctx.get(swap.pending)
 
-    simulate(swap, bench, "board_swap", pixel=True)
+    simulate(swap, bench, "board_swap", clocks=BOTH_DOMAINS)
     # two synchronizer stages and the edge: a few core cycles, never hundreds
     assert all(c <= 8 for c in events), events
 

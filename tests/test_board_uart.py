@@ -9,26 +9,16 @@ import re
 
 import pytest
 from amaranth.hdl import Module
-from amaranth.sim import Simulator
 
 from hshade.formats.board import UART_DIVISOR
 from hshade.hdl.board.uart import CHARACTER_BITS, MIN_DIVISOR, UartRx, UartTx
-from hshade.sim.engines.harness import maybe_vcd
+from board_bench import simulate
 from uart_line import (char_segments, decode_line, frame_bits, line_levels, random_gaps,
                        sample_segments)
 from unbuilt import unbuilt
 
 
 # -- simulation --------------------------------------------------------------
-
-def simulate(dut, bench, name):
-    """Run ``bench`` against ``dut`` on a clock; a waveform on request."""
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(bench)
-    with maybe_vcd(sim, name, None):
-        sim.run()
-
 
 def receive(divisor, levels, name):
     """The beats of a receiver fed ``levels``, one a clock: a list of

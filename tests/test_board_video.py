@@ -19,7 +19,7 @@ from hshade.formats.board import TMDS_CONTROL, VGA_640X480, VideoTiming
 from hshade.hdl.board.video import (CLOCK_SYMBOL, TmdsEncoder, TmdsSerializer, TmdsShifter,
                                     VideoTimer)
 from hshade.sim.board.tmds import decode_screen, decode_symbols, valid_symbols
-from hshade.sim.engines.harness import maybe_vcd
+from board_bench import simulate
 from unbuilt import unbuilt
 
 #: Small modes, to run whole frames: one of each polarity, one with no porches.
@@ -31,14 +31,6 @@ NO_PORCHES = VideoTiming(h_active=6, h_front=0, h_sync=3, h_back=0,
                          v_active=4, v_front=0, v_sync=2, v_back=0)
 
 TIMER_OUTPUTS = ("active", "hsync", "vsync", "frame_start", "vblank_start")
-
-
-def _simulate(dut, bench, name):
-    sim = Simulator(dut)
-    sim.add_clock(1e-6)
-    sim.add_testbench(bench)
-    with maybe_vcd(sim, name, None):
-        sim.run()
 
 
 def _ones(symbols):
@@ -77,7 +69,7 @@ def test_timer_every_cycle(timing):
                 seen[name].append(ctx.get(getattr(dut, name)))
             await ctx.tick()
 
-    _simulate(dut, bench, "timer_small")
+    simulate(dut, bench, "timer_small")
     want = _timer_model(timing, cycles)
     for name in names:
         np.testing.assert_equal(np.array(seen[name]), want[name].astype(int), err_msg=name)
@@ -151,7 +143,7 @@ def _encode(inputs, name="encoder"):
             ctx.set(dut.data, byte)
             await ctx.tick()
 
-    _simulate(dut, bench, name)
+    simulate(dut, bench, name)
     return np.array(out[dut.latency:])
 
 
@@ -231,7 +223,7 @@ def test_shifter_bit_order():
                 for lane in range(4):
                     ctx.set(dut.i[lane], symbols[min(taken, len(symbols) - 1)][lane])
 
-    _simulate(dut, bench, "shifter")
+    simulate(dut, bench, "shifter")
     assert np.all(np.diff(loads) == 5)
     start = loads[0] + 1
     for lane in range(4):
@@ -316,7 +308,7 @@ def _capture(timing, frames=3):
                 await ctx.tick()
                 out.append([ctx.get(e.symbol) for e in dut.encoders])
 
-        _simulate(dut, bench, "screen")
+        simulate(dut, bench, "screen")
         _CAPTURES[key] = np.array(out).T
     return _CAPTURES[key].copy()
 

@@ -115,10 +115,19 @@ def place_and_route(build, *, seed):
     return figures
 
 
+def _domain_of(net):
+    """The clock domain of a clock net as nextpnr names it
+    (``$glbnet$dvi.pixel_clk``, ...): ``core`` for the module's."""
+    for domain in ("pixel", "tmds"):
+        if domain in net:
+            return domain
+    return "core"
+
+
 def _figures(report):
     """Clocks (achieved and constraint, MHz; met) and resources from a
     nextpnr report."""
-    clocks = {name: {"achieved_mhz": round(v["achieved"], 2),
+    clocks = {_domain_of(name): {"net": name, "achieved_mhz": round(v["achieved"], 2),
                      "constraint_mhz": round(v["constraint"], 2),
                      "met": v["achieved"] >= v["constraint"]}
               for name, v in report.get("fmax", {}).items()}
