@@ -14,7 +14,10 @@ from hshade.formats.board import (CORE_HZ, FB_HEIGHT, FB_WIDTH, PIXEL_HZ, TMDS_B
 from hshade.hdl.board.framebuffer import FB_PIXEL, BankSwap, FrameWriter, bank_address, rgb888_of
 from hshade.hdl.board.player import SETTLE_CYCLES, CommandPlayer, RomFeeder
 from hshade.hdl.board.ulx3s import PLL, pll_parameters
-from hshade.sim.board.build import BoardFitError, check_board, frame_buffer_blocks
+from hshade.hdl.board.system import BoardSystem
+from hshade.hdl.board.ulx3s import Ulx3sTop
+from hshade.sim.board.build import (NAME, BoardFitError, check_board, frame_buffer_blocks,
+                                    platform_files)
 from board_bench import simulate
 from unbuilt import unbuilt
 
@@ -221,3 +224,16 @@ def test_frame_buffer_blocks():
     # two banks of 76,800 16-bit words in 1024 x 18 blocks
     assert frame_buffer_blocks() == 150
     assert check_board("ulx3s-85f").device == "LFE5U-85F"
+
+
+def test_the_pins_and_clocks_of_the_ulx3s():
+    files = platform_files(check_board("ulx3s-85f")(), Ulx3sTop(system=BoardSystem()))
+    lpf = files[f"{NAME}.lpf"]
+    # the oscillator, the FTDI UART (the FPGA receives on M1), the GPDI pairs
+    for port, site in (("clk25_0__io", "G2"), ("uart_0__rx__io", "M1"), ("uart_0__tx__io", "L4"),
+                       ("hdmi_0__d__p[0]", "A16"), ("hdmi_0__d__p[1]", "A14"),
+                       ("hdmi_0__d__p[2]", "A12"), ("hdmi_0__clk__p", "A17")):
+        assert f'LOCATE COMP "{port}" SITE "{site}";' in lpf
+    for net, hz in (("pll_sync", CORE_HZ), ("pll_pixel", PIXEL_HZ), ("pll_tmds", TMDS_BIT_HZ // 2)):
+        assert f'FREQUENCY NET "{net}" {float(hz)} HZ;' in lpf
+    assert "EHXPLLL" in files[f"{NAME}.il"] and "booth" in files[f"{NAME}.ys"]

@@ -157,9 +157,10 @@ class ScreenReader(wiring.Component):
     rgb : Out(data.ArrayLayout(8, 3))   8-bit channels (``rgb565_to_888``)
     de, hs, vs : Out(1)   ``active``, ``hsync``, ``vsync`` of the same pixel
     """
-    #: pixel cycles from the timer's place to ``rgb``: the address register
-    #: and the memory's read register
-    latency = 2
+    #: pixel cycles from the timer's place to ``rgb``: the address register,
+    #: the memory's read register, and a register after the multiplexer of
+    #: the frame buffer's 150 blocks (so the encoders start a cycle of their own)
+    latency = 3
 
     x: In(12)
     y: In(12)
@@ -184,7 +185,7 @@ class ScreenReader(wiring.Component):
         m.d.pixel += addr.eq(Mux(self.active,
                                  bank_address(self.bank, self.x[1:10], self.y[1:9]), 0))
         m.d.comb += [port.addr.eq(addr), port.en.eq(1)]
-        m.d.comb += [self.rgb[i].eq(c) for i, c in enumerate(rgb888_of(FB_PIXEL(port.data)))]
+        m.d.pixel += [self.rgb[i].eq(c) for i, c in enumerate(rgb888_of(FB_PIXEL(port.data)))]
         sync_in = [self.active, self.hsync, self.vsync]
         for stage in range(self.latency):
             delayed = [Signal(init=s.init, name=f"{n}_d{stage}")

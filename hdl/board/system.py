@@ -25,7 +25,8 @@ from ...formats.board import UART_DIVISOR, VGA_640X480
 from ..axis import AxiStreamShader, axis_port
 from ..shader import FRAME_OUT_LAYOUT
 from .framebuffer import FrameBuffer
-from .link import PacketReceiver, PacketRing, PacketSender
+from ..skid import SkidBuffer
+from .link import ENTRY_LAYOUT, PacketReceiver, PacketRing, PacketSender
 from .player import CommandPlayer, RomFeeder
 from .uart import UartRx, UartTx
 from .video import TmdsEncoder, VideoTimer
@@ -80,7 +81,12 @@ class BoardSystem(wiring.Component):
         lost_to_rom = self._input(m, rx, receiver, ring)
         wiring.connect(m, receiver.w, ring.w)
         m.d.comb += [ring.commit.eq(receiver.commit), ring.rollback.eq(receiver.rollback)]
-        wiring.connect(m, ring.o, player.i)
+        # the ring's block RAM output leaves through a register slice: its
+        # clock-to-output and the multiplexer of its blocks are a cycle's
+        # worth before the player and the command deframer see the word
+        m.submodules.ring_skid = ring_skid = SkidBuffer(shape=ENTRY_LAYOUT)
+        wiring.connect(m, ring.o, ring_skid.i)
+        wiring.connect(m, ring_skid.o, player.i)
         self._command_port(m, player, core)
         self._frame_port(m, core, fb, player)
         self._status(m, receiver, core, lost_to_rom)

@@ -24,7 +24,8 @@ from ..flow.synth import ECP5_PLACER, LUT_MUL_WIDTH, narrow_multiplier_passes, r
 
 
 __all__ = ["BOARDS", "BoardFitError", "frame_buffer_blocks", "check_board", "BoardBuild",
-           "prepare_build", "place_and_route", "pack_bitstream", "build_board"]
+           "platform_files", "prepare_build", "place_and_route", "pack_bitstream",
+           "build_board"]
 
 #: Board name -> (its amaranth-boards platform, its DP16KD block RAMs).
 BOARDS = {
@@ -73,7 +74,7 @@ class BoardBuild:
     synth_seconds: float
 
 
-def _platform_files(platform, top):
+def platform_files(platform, top):
     """The design's files as the platform prepares them: RTLIL, Yosys script,
     pin and clock preferences (LPF)."""
     plan = platform.prepare(top, name=NAME,
@@ -88,7 +89,7 @@ def prepare_build(board, system, *, folder):
     for ``board`` in ``folder`` (relative to the working directory)."""
     platform = check_board(board)()
     os.makedirs(folder, exist_ok=True)
-    for path, text in _platform_files(platform, Ulx3sTop(system=system)).items():
+    for path, text in platform_files(platform, Ulx3sTop(system=system)).items():
         mode = "wb" if isinstance(text, bytes) else "w"
         with open(os.path.join(folder, path), mode) as f:
             f.write(text)
