@@ -68,20 +68,18 @@ class Ulx3sTop(Elaboratable):
         m = Module()
         self._clocks(m, platform)
         m.submodules.system = system = self.system
-        uart = platform.request("uart", 0, dir={"rx": "-", "tx": "-"})
+        uart = platform.request("uart", 0, dir="-")
         m.submodules.uart_rx = rx = io.Buffer("i", uart.rx)
         m.submodules.uart_tx = tx = io.Buffer("o", uart.tx)
         m.d.comb += [system.uart_rx.eq(rx.i), tx.o.eq(system.uart_tx)]
-        hdmi = platform.request("hdmi", 0, dir={"d": "-", "clk": "-", "cec": "-", "eth": "-",
-                                                "scl": "-", "sda": "-"})
+        hdmi = platform.request("hdmi", 0, dir="-")
         m.submodules.dvi = dvi = TmdsSerializer(data_port=hdmi.d, clock_port=hdmi.clk)
         m.d.comb += dvi.symbols.eq(system.tmds)
         for k in range(8):
             led = platform.request("led", k, dir="-")
             m.submodules[f"led{k}"] = buf = io.Buffer("o", led)
             m.d.comb += buf.o.eq(system.leds[k])
-        esp32 = platform.request("esp32", 0, dir={"en": "-", "tx": "-", "rx": "-", "gpio0": "-",
-                                                  "gpio5": "-", "gpio16": "-", "gpio17": "-"})
+        esp32 = platform.request("esp32", 0, dir="-")
         m.submodules.esp32_gpio0 = gpio0 = io.Buffer("o", esp32.gpio0)
         m.d.comb += gpio0.o.eq(1)
         return m
