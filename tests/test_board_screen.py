@@ -3,8 +3,9 @@ line to the picture on the monitor: the decoded screen equals the model's
 frame (RGB565, doubled) in every pixel, the video timing is 640 x 480 at
 60 Hz, a packet hit by a flipped bit or a dropped byte is counted and
 dropped and the next frame is drawn whole, and the built-in picture shows
-with nothing attached; the system's Verilog is lint-clean. One frame takes about a minute (13 KB at 3 Mbaud is
-3.2 M core cycles, and a video frame 1.3 M)."""
+with nothing attached; the system's Verilog is lint-clean. A frame of the
+sphere is 13 KB on the line, 3.2 M core cycles at 25 a bit, and a video
+frame 0.84 M: about half a minute each."""
 
 import pytest
 

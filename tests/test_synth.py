@@ -13,7 +13,7 @@ from hshade.hdl.dsp import DspTarget
 from hshade.sim.flow import synth
 from hshade.sim.cli import main
 from hshade.sim.flow.synth import (DEVICES, FIGURES, Device, RegisteredIO, SynthError, _platform,
-                              _run, check_dsp_fit, netlist_cells, pin_constraints, synthesize,
+                              run_tool, check_dsp_fit, netlist_cells, pin_constraints, synthesize,
                               verilog_instances)
 
 
@@ -140,7 +140,7 @@ def test_a_tool_that_runs_too_long_is_stopped(tmp_path):
     long."""
     sleeper = [sys.executable, "-c", "import time; time.sleep(30)"]
     with pytest.raises(SynthError, match=r"^nextpnr did not finish in 0.005 minutes"):
-        _run(sleeper, tmp_path, "nextpnr", timeout_min=0.005)
+        run_tool(sleeper, tmp_path, "nextpnr", timeout_min=0.005)
 
 
 def test_a_tool_that_dies_without_a_word_is_named(tmp_path):
@@ -149,7 +149,7 @@ def test_a_tool_that_dies_without_a_word_is_named(tmp_path):
     silent = [sys.executable, "-c", "import sys; sys.exit(3)"]
     with pytest.raises(SynthError, match=r"^yosys failed with exit status 3 and no message "
                                          r"\(log: .*yosys\.log\)$"):
-        _run(silent, tmp_path, "yosys")
+        run_tool(silent, tmp_path, "yosys")
 
 
 def _without(monkeypatch, missing):
@@ -322,7 +322,7 @@ def _tools_present(monkeypatch, run):
     """The tools as if installed, each run by ``run(cmd, cwd, what)``."""
     # (not shutil.which: Amaranth's Verilog back end looks for its Yosys too)
     monkeypatch.setattr(synth, "_tool", lambda name: f"/usr/bin/{name}")
-    monkeypatch.setattr(synth, "_run", lambda cmd, cwd, what, timeout_min=None:
+    monkeypatch.setattr(synth, "run_tool", lambda cmd, cwd, what, timeout_min=None:
                         run(cmd, cwd, what))
 
 

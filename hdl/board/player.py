@@ -21,9 +21,9 @@ __all__ = ["COMMAND_WORD", "SETTLE_CYCLES", "CommandPlayer", "RomFeeder"]
 COMMAND_WORD = data.StructLayout({"data": 32, "last": 1})
 
 #: Cycles the drawing must be idle before a swap: the AXI4-Stream top's
-#: ``busy`` is a register that rises a cycle after a command is taken, and
-#: the frame writer holds a pixel a cycle; four quiet cycles in a row cover
-#: both with room to spare.
+#: ``busy`` is a register that rises a cycle after a command is taken (the
+#: words on their way to it and the frame writer's pixel are in ``idle``
+#: themselves); four quiet cycles in a row cover that with room to spare.
 SETTLE_CYCLES = 4
 
 
@@ -104,7 +104,7 @@ class RomFeeder(wiring.Component):
 
     #: cycles from a byte's take to its beat on ``o``: the block RAM's read,
     #: then an output register (the RAM's clock-to-output is most of a
-    #: 75 MHz cycle on its own)
+    #: core clock cycle on its own)
     latency = 2
 
     o: Out(stream.Signature(RX_BYTE, always_ready=True))

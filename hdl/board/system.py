@@ -27,7 +27,7 @@ from ..shader import FRAME_OUT_LAYOUT
 from .framebuffer import FrameBuffer
 from ..skid import SkidBuffer
 from .link import ENTRY_LAYOUT, PacketReceiver, PacketRing, PacketSender
-from .player import CommandPlayer, RomFeeder
+from .player import COMMAND_WORD, CommandPlayer, RomFeeder
 from .uart import UartRx, UartTx
 from .video import TmdsEncoder, VideoTimer
 
@@ -35,7 +35,7 @@ from .video import TmdsEncoder, VideoTimer
 __all__ = ["RING_DEPTH", "BoardSystem"]
 
 #: Entries of the input ring: 8 KiB of command words, more than the serial
-#: line brings while a swap waits a whole video frame (16.7 ms, 5 KB).
+#: line brings while a swap waits a whole video frame (16.7 ms, 3.3 KB).
 RING_DEPTH = 2048
 
 class BoardSystem(wiring.Component):
@@ -46,7 +46,7 @@ class BoardSystem(wiring.Component):
     cfg : ShaderConfig, or None for the default build
     rom : bytes or None
         A frame's packets, played at reset (the built-in picture).
-    divisor : core clocks per serial bit (default: 3 Mbaud at 75 MHz)
+    divisor : core clocks per serial bit (default: 2 Mbaud at 50 MHz)
     timing : the video mode (default 640 x 480 at 60 Hz)
 
     Members
@@ -87,8 +87,8 @@ class BoardSystem(wiring.Component):
         m.submodules.ring_skid = ring_skid = SkidBuffer(shape=ENTRY_LAYOUT)
         wiring.connect(m, ring.o, ring_skid.i)
         wiring.connect(m, ring_skid.o, player.i)
-        self._command_port(m, player, core)
-        self._frame_port(m, core, fb, player)
+        cmd_skid = self._command_port(m, player, core)
+        self._frame_port(m, core, fb, player, cmd_skid)
         self._status(m, receiver, core, lost_to_rom)
         self._video(m, fb)
         return m
@@ -116,20 +116,28 @@ class BoardSystem(wiring.Component):
         return lost
 
     def _command_port(self, m, player, core):
-        cmd = axis_port(core, "s_axis_cmd")
-        m.d.comb += [cmd.tdata.eq(player.cmd.payload.data), cmd.tlast.eq(player.cmd.payload.last),
-                     cmd.tvalid.eq(player.cmd.valid), player.cmd.ready.eq(cmd.tready)]
+        # a register slice before the command port: the module's ready runs
+        # through the command deframer, and without the slice on through the
+        # player and back to the deframer's valid, across a chip whose block
+        # RAMs spread the module out (the board's longest path)
+        m.submodules.cmd_skid = cmd_skid = SkidBuffer(shape=COMMAND_WORD)
+        wiring.connect(m, player.cmd, cmd_skid.i)
+        cmd, word = axis_port(core, "s_axis_cmd"), cmd_skid.o
+        m.d.comb += [cmd.tdata.eq(word.payload.data), cmd.tlast.eq(word.payload.last),
+                     cmd.tvalid.eq(word.valid), word.ready.eq(cmd.tready)]
         # the board has no use for the fragment stream: taken and dropped
         m.d.comb += core.m_axis_frag_tready.eq(1)
+        return cmd_skid
 
-    def _frame_port(self, m, core, fb, player):
+    def _frame_port(self, m, core, fb, player, cmd_skid):
         frame = axis_port(core, "m_axis_frame")
         pixel = FRAME_OUT_LAYOUT(frame.tdata)
         m.d.comb += [frame.tready.eq(1),
                      fb.i.valid.eq(frame.tvalid),
                      fb.i.payload.x.eq(pixel.x), fb.i.payload.y.eq(pixel.y),
                      fb.i.payload.rgb.eq(pixel.rgb),
-                     player.idle.eq(~core.status.busy & ~fb.busy & ~frame.tvalid),
+                     player.idle.eq(~core.status.busy & ~fb.busy & ~frame.tvalid
+                                    & ~cmd_skid.busy),
                      fb.swap.eq(player.swap),
                      player.swap_pending.eq(fb.swap_pending)]
         with m.If(fb.swapped):

@@ -7,7 +7,7 @@ connector's three TMDS pairs and clock pair (``hdmi`` 0), the eight LEDs,
 and the ESP32's GPIO0 held high (the ESP32 resets the FPGA's configuration
 if it pulls that line low while it boots).
 
-Clocks: one EHXPLLL makes the core's 75 MHz (``sync``), the pixels' 25 MHz
+Clocks: one EHXPLLL makes the core's 50 MHz (``sync``), the pixels' 25 MHz
 (``pixel``) and the TMDS shift clock's 125 MHz (``tmds``, two bits a cycle
 on DDR outputs) from one 750 MHz VCO, so the three are related and their
 edges aligned. Each domain leaves reset through its own
@@ -29,7 +29,7 @@ OSCILLATOR_HZ = 25_000_000
 
 #: The PLL: VCO and the dividers of its outputs (CLKOP feeds back).
 PLL = {"vco_hz": 750_000_000, "tmds": ("CLKOP", 6), "pixel": ("CLKOS", 30),
-       "sync": ("CLKOS2", 10)}
+       "sync": ("CLKOS2", 15)}
 
 _DOMAIN_HZ = {"sync": CORE_HZ, "pixel": PIXEL_HZ, "tmds": TMDS_BIT_HZ // 2}
 

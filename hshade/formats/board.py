@@ -239,14 +239,17 @@ VGA_640X480 = VideoTiming(h_active=640, h_front=16, h_sync=96, h_back=48,
 
 #: The board's clocks: the module's, the pixels', the TMDS bits' (sent on
 #: both edges of a 125 MHz clock). One PLL makes all three from the board's
-#: 25 MHz oscillator (VCO 750 MHz: divided by 10, 30 and 6).
-CORE_HZ = 75_000_000
+#: 25 MHz oscillator (VCO 750 MHz: divided by 15, 30 and 6). The core runs
+#: at 50 MHz, not 75: at 75 the command path of the module, spread among
+#: the frame buffer's 150 block RAMs, missed on one placer seed of two
+#: (72.6 and 76.9 MHz; docs/board.md).
+CORE_HZ = 50_000_000
 PIXEL_HZ = 25_000_000
 TMDS_BIT_HZ = 10 * PIXEL_HZ
 
-#: The serial line: 8N1 at 3 Mbaud, the FT231X's fastest rate, which is
-#: exactly 25 core clocks a bit.
-BAUD = 3_000_000
+#: The serial line: 8N1 at 2 Mbaud, exactly 25 core clocks a bit (the
+#: FT231X's 3 Mbaud would be 16.7; 2 Mbaud is one of its exact rates).
+BAUD = 2_000_000
 UART_DIVISOR = CORE_HZ // BAUD
 assert UART_DIVISOR * BAUD == CORE_HZ
 

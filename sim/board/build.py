@@ -13,6 +13,7 @@ import math
 import os
 import shutil
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 from amaranth_boards.ulx3s import (ULX3S_12F_Platform, ULX3S_25F_Platform, ULX3S_45F_Platform,
@@ -147,10 +148,12 @@ def pack_bitstream(build, *, seed, output):
 
 
 def build_board(board, system, *, seeds=(1,), output="hshade.bit", folder="build/board"):
-    """Synthesize once, place and route each seed, pack the first seed's
-    placement into ``output``; returns the figures of every seed."""
+    """Synthesize once, place and route each seed (as many at once as there
+    are cores), pack the first seed's placement into ``output``; returns
+    the figures of every seed."""
     build = prepare_build(board, system, folder=folder)
-    runs = [place_and_route(build, seed=seed) for seed in seeds]
+    with ThreadPoolExecutor(max_workers=min(len(seeds), os.cpu_count() or 1)) as pool:
+        runs = list(pool.map(lambda seed: place_and_route(build, seed=seed), seeds))
     pack_bitstream(build, seed=seeds[0], output=output)
     return {"board": board, "synth_seconds": round(build.synth_seconds, 1), "seeds": runs,
             "bitstream": output}

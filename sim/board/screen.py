@@ -3,8 +3,8 @@ bytes on the serial line to the picture on the monitor.
 
 The board system's Verilog (:class:`~hshade.hdl.board.system.BoardSystem`,
 everything but the PLL and the DDR serializer) runs under a C++ driver
-written here: the core clock and the pixel clock in their ratio (75 and
-25 MHz: three core cycles a pixel, edges aligned, as from one PLL), the
+written here: the core clock and the pixel clock in their ratio (50 and
+25 MHz: two core cycles a pixel, edges aligned, as from one PLL), the
 host's bytes put on ``uart_rx`` bit by bit at the serial rate (8N1,
 :data:`~hshade.formats.board.UART_DIVISOR` core cycles a bit), and the
 TMDS symbols of the three channels taken every pixel clock, as they would
