@@ -237,3 +237,14 @@ def test_the_pins_and_clocks_of_the_ulx3s():
     for net, hz in (("pll_sync", CORE_HZ), ("pll_pixel", PIXEL_HZ), ("pll_tmds", TMDS_BIT_HZ // 2)):
         assert f'FREQUENCY NET "{net}" {float(hz)} HZ;' in lpf
     assert "EHXPLLL" in files[f"{NAME}.il"] and "booth" in files[f"{NAME}.ys"]
+
+
+@pytest.mark.parametrize("params, message", [
+    ({"divisor": 3}, "divisor must be an integer of at least 4"),
+    ({"rom": b""}, "rom must be non-empty bytes or None"),
+    ({"rom": "sphere"}, "rom must be non-empty bytes or None"),
+    ({"timing": (640, 480)}, "VideoTiming"),
+])
+def test_a_bad_board_parameter_is_refused(params, message):
+    with unbuilt(), pytest.raises((TypeError, ValueError), match=message):
+        BoardSystem(**params)

@@ -8,6 +8,7 @@ simulated whole (``hshade board sim``).
 
     uart_rx ─► UartRx ─┐                  ┌─► STATUS request ─► PacketSender ─► UartTx ─► uart_tx
     ROM ──► RomFeeder ─┴► PacketReceiver ─┴► PacketRing ─► CommandPlayer ─► AxiStreamShader
+                                            (a SkidBuffer after the ring and before the module)
                                                                 │ SHOW          │ frame pixels
                                                                 ▼               ▼
                           VideoTimer ──────────────────────► FrameBuffer (2 banks, RGB565)
@@ -24,12 +25,12 @@ from ...formats import ShaderConfig
 from ...formats.board import UART_DIVISOR, VGA_640X480
 from ..axis import AxiStreamShader, axis_port
 from ..shader import FRAME_OUT_LAYOUT
-from .framebuffer import FrameBuffer
 from ..skid import SkidBuffer
+from .framebuffer import FrameBuffer
 from .link import ENTRY_LAYOUT, PacketReceiver, PacketRing, PacketSender
 from .player import COMMAND_WORD, CommandPlayer, RomFeeder
-from .uart import UartRx, UartTx
-from .video import TmdsEncoder, VideoTimer
+from .uart import UartRx, UartTx, check_divisor
+from .video import TmdsEncoder, VideoTimer, check_timing
 
 
 __all__ = ["RING_DEPTH", "BoardSystem"]
@@ -37,6 +38,7 @@ __all__ = ["RING_DEPTH", "BoardSystem"]
 #: Entries of the input ring: 8 KiB of command words, more than the serial
 #: line brings while a swap waits a whole video frame (16.7 ms, 3.3 KB).
 RING_DEPTH = 2048
+
 
 class BoardSystem(wiring.Component):
     """The shading module between a serial line and a screen.
@@ -66,6 +68,10 @@ class BoardSystem(wiring.Component):
 
     def __init__(self, *, cfg=None, rom=None, divisor=UART_DIVISOR, timing=VGA_640X480):
         self.cfg = ShaderConfig.make(cfg)
+        check_divisor(divisor)
+        check_timing(timing)
+        if rom is not None and (not isinstance(rom, (bytes, bytearray)) or not rom):
+            raise TypeError(f"rom must be non-empty bytes or None, not {type(rom).__name__}")
         self.rom, self.divisor, self.timing = rom, divisor, timing
         super().__init__()
 
