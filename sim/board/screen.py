@@ -51,7 +51,6 @@ _CAPTURE = VGA_640X480.h_total * (2 * VGA_640X480.v_total - VGA_640X480.v_active
 
 _DRIVER = r"""
 // argv: bytes-file tail-file frames capture-pixels max-cycles divisor symbols-out tx-out
-static long long line_end = 0;     // the cycle the current byte's stop bit ends
 static std::vector<uint8_t> load(const char* path) {
   std::vector<uint8_t> out; FILE* f = std::fopen(path, "rb");
   if (!f) return out;
